@@ -1,0 +1,250 @@
+//! The electrode array: pad names, positions (µm, dish coordinates: origin top-left, x right,
+//! y down), diameters and the sensing/stimulation radius.
+//!
+//! Default layout MCS 60MEA200/30: an 8×8 grid without its corners, 200 µm pitch, 30 µm pads,
+//! named column-then-row (`23` = column 2, row 3), in name order 12–17, 21–28, …, 82–87, centred
+//! on the dish. Electrode 15 is the internal reference of iR arrays. See
+//! `shared/reference/lvm_format.md` §4. Other layouts load from a TOML file of `[[electrode]]`
+//! tables (`name`, `x_um`, `y_um` relative to the dish centre).
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::scene::{Dish, Electrodes, LayoutKind, PadSet};
+
+/// One pad.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Electrode {
+    pub name: String,
+    pub x_um: f32,
+    pub y_um: f32,
+    pub diameter_um: f32,
+}
+
+/// The array as used by a culture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Layout {
+    pub electrodes: Vec<Electrode>,
+    /// Sensing and stimulation radius around each pad centre, µm.
+    pub radius_um: f32,
+    /// Index of the reference electrode (a flat channel), if any.
+    pub reference: Option<usize>,
+}
+
+/// Why a layout could not be made (bad input: exit code 2).
+#[derive(Debug, thiserror::Error)]
+pub enum LayoutError {
+    #[error("electrodes.file: cannot read {path}: {message}")]
+    File { path: String, message: String },
+    #[error("electrodes.reference: no electrode named `{0}` in the layout")]
+    Reference(String),
+    #[error("{key}: no electrode named `{name}` in the layout")]
+    UnknownPad { key: String, name: String },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LayoutFile {
+    electrode: Vec<LayoutFileEntry>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LayoutFileEntry {
+    name: String,
+    x_um: f64,
+    y_um: f64,
+    diameter_um: Option<f64>,
+}
+
+/// Names of the MCS 60MEA200/30 pads in name order.
+pub fn mcs60_names() -> Vec<String> {
+    let mut names = Vec::with_capacity(60);
+    for col in 1..=8 {
+        for row in 1..=8 {
+            let corner = (col == 1 || col == 8) && (row == 1 || row == 8);
+            if !corner {
+                names.push(format!("{col}{row}"));
+            }
+        }
+    }
+    names
+}
+
+impl Layout {
+    /// The layout a scene describes; `file` is `electrodes.file` resolved against the scene's
+    /// folder.
+    pub fn from_scene(
+        dish: &Dish,
+        e: &Electrodes,
+        file: Option<&Path>,
+    ) -> Result<Layout, LayoutError> {
+        let centre = dish.size_um / 2.0;
+        let electrodes = match (e.layout, file) {
+            (LayoutKind::Mcs60mea200, _) => mcs60_names()
+                .into_iter()
+                .map(|name| {
+                    let b = name.as_bytes();
+                    let col = (b[0] - b'0') as f64;
+                    let row = (b[1] - b'0') as f64;
+                    Electrode {
+                        x_um: (centre + (col - 4.5) * e.pitch_um) as f32,
+                        y_um: (centre + (row - 4.5) * e.pitch_um) as f32,
+                        diameter_um: e.diameter_um as f32,
+                        name,
+                    }
+                })
+                .collect(),
+            (LayoutKind::File, None) => {
+                return Err(LayoutError::File {
+                    path: "(none)".into(),
+                    message: "layout = \"file\" needs electrodes.file".into(),
+                });
+            }
+            (LayoutKind::File, Some(path)) => load_layout_file(path, dish, e)?,
+        };
+        let reference = if e.reference.is_empty() {
+            None
+        } else {
+            Some(
+                electrodes
+                    .iter()
+                    .position(|el| el.name == e.reference)
+                    .ok_or_else(|| LayoutError::Reference(e.reference.clone()))?,
+            )
+        };
+        Ok(Layout {
+            electrodes,
+            radius_um: e.radius_um as f32,
+            reference,
+        })
+    }
+
+    /// Index of the electrode with this name.
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.electrodes.iter().position(|e| e.name == name)
+    }
+
+    /// Horizontal centre of the array, µm.
+    fn centre_x(&self) -> f32 {
+        let (lo, hi) = self
+            .electrodes
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| {
+                (lo.min(e.x_um), hi.max(e.x_um))
+            });
+        (lo + hi) / 2.0
+    }
+
+    /// Indices of the pads in a pad set: `left` = pads left of the array's centre (columns 1–4 of
+    /// the MCS grid), `right` likewise, `all`, `none`, or named pads. The reference electrode is
+    /// never stimulated. `key` names the scene key in errors.
+    pub fn pads(&self, set: &PadSet, key: &str) -> Result<Vec<usize>, LayoutError> {
+        let cx = self.centre_x();
+        let keep = |i: usize| Some(i) != self.reference;
+        let idx: Vec<usize> = match set {
+            PadSet::Named(n) if n == "none" => Vec::new(),
+            PadSet::Named(n) if n == "all" => {
+                (0..self.electrodes.len()).filter(|&i| keep(i)).collect()
+            }
+            PadSet::Named(n) if n == "left" => (0..self.electrodes.len())
+                .filter(|&i| keep(i) && self.electrodes[i].x_um < cx)
+                .collect(),
+            PadSet::Named(n) if n == "right" => (0..self.electrodes.len())
+                .filter(|&i| keep(i) && self.electrodes[i].x_um > cx)
+                .collect(),
+            PadSet::Named(n) => {
+                return Err(LayoutError::UnknownPad {
+                    key: key.to_string(),
+                    name: n.clone(),
+                });
+            }
+            PadSet::List(names) => names
+                .iter()
+                .map(|n| {
+                    self.index_of(n).ok_or_else(|| LayoutError::UnknownPad {
+                        key: key.to_string(),
+                        name: n.clone(),
+                    })
+                })
+                .collect::<Result<_, _>>()?,
+        };
+        Ok(idx)
+    }
+}
+
+fn load_layout_file(
+    path: &Path,
+    dish: &Dish,
+    e: &Electrodes,
+) -> Result<Vec<Electrode>, LayoutError> {
+    let err = |message: String| LayoutError::File {
+        path: path.display().to_string(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|x| err(x.to_string()))?;
+    let file: LayoutFile = toml::from_str(&text).map_err(|x| err(x.to_string()))?;
+    if file.electrode.is_empty() {
+        return Err(err("no [[electrode]] entries".into()));
+    }
+    let centre = dish.size_um / 2.0;
+    let mut out: Vec<Electrode> = Vec::with_capacity(file.electrode.len());
+    for (i, el) in file.electrode.into_iter().enumerate() {
+        let d = el.diameter_um.unwrap_or(e.diameter_um);
+        if !(el.x_um.is_finite() && el.y_um.is_finite() && d.is_finite() && d > 0.0) {
+            return Err(err(format!(
+                "electrode {i} (`{}`): coordinates and diameter must be finite, diameter > 0",
+                el.name
+            )));
+        }
+        if el.name.is_empty() || !el.name.is_ascii() || el.name.contains(['\t', ',', '\r', '\n']) {
+            return Err(err(format!(
+                "electrode {i}: the name must be non-empty ASCII without tabs, commas or newlines"
+            )));
+        }
+        if out.iter().any(|o| o.name == el.name) {
+            return Err(err(format!("electrode name `{}` appears twice", el.name)));
+        }
+        let (x, y) = (centre + el.x_um, centre + el.y_um);
+        if !(0.0..=dish.size_um).contains(&x) || !(0.0..=dish.size_um).contains(&y) {
+            return Err(err(format!(
+                "electrode `{}` at ({}, {}) µm from the centre lies outside the dish",
+                el.name, el.x_um, el.y_um
+            )));
+        }
+        out.push(Electrode {
+            name: el.name,
+            x_um: x as f32,
+            y_um: y as f32,
+            diameter_um: d as f32,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mcs_layout_matches_the_reference_table() {
+        let l = Layout::from_scene(&Dish::default(), &Electrodes::default(), None).unwrap();
+        assert_eq!(l.electrodes.len(), 60);
+        assert_eq!(l.electrodes[0].name, "12");
+        assert_eq!(l.electrodes[59].name, "87");
+        // 23 = column 2, row 3: centred x = 200 - 700, y = 400 - 700.
+        let e = &l.electrodes[l.index_of("23").unwrap()];
+        assert_eq!((e.x_um - 1250.0, e.y_um - 1250.0), (-500.0, -300.0));
+        assert_eq!(l.reference, l.index_of("15"));
+        let left = l.pads(&PadSet::Named("left".into()), "k").unwrap();
+        let right = l.pads(&PadSet::Named("right".into()), "k").unwrap();
+        // 30 pads per half; the reference (15) is on the left and never stimulated.
+        assert_eq!((left.len(), right.len()), (29, 30));
+        assert!(
+            left.iter()
+                .all(|&i| l.electrodes[i].name.as_bytes()[0] <= b'4')
+        );
+        assert!(l.pads(&PadSet::List(vec!["99".into()]), "k").is_err());
+    }
+}

@@ -1,0 +1,145 @@
+//! The culture: where the cells sit on the dish, what type each is, how they are wired (CSR),
+//! and the electrode array under them — everything the engines start from.
+//!
+//! [`build`] runs plating then growth for a scene; [`file`] saves and loads the binary culture
+//! file; [`stats`] computes what `culturesim info` prints; [`map`] draws it.
+
+pub mod electrodes;
+pub mod file;
+pub mod growth;
+pub mod map;
+pub mod plating;
+pub mod spatial;
+pub mod stats;
+pub mod streams;
+
+use std::time::Instant;
+
+pub use electrodes::{Electrode, Layout, LayoutError};
+pub use growth::{Csr, GrowthError};
+pub use plating::{AdhesionMap, PlatingError};
+
+use crate::scene::{LoadedScene, PadSet};
+
+/// Excitatory or inhibitory (Dale's law: the sign of every outgoing weight).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum CellKind {
+    Excitatory = 0,
+    Inhibitory = 1,
+}
+
+/// The surviving cells, structure of arrays (the layout the GPU uses). Positions in µm.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Cells {
+    pub x_um: Vec<f32>,
+    pub y_um: Vec<f32>,
+    pub kind: Vec<CellKind>,
+}
+
+impl Cells {
+    pub fn len(&self) -> usize {
+        self.kind.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.kind.is_empty()
+    }
+
+    pub fn excitatory(&self) -> usize {
+        self.kind
+            .iter()
+            .filter(|&&k| k == CellKind::Excitatory)
+            .count()
+    }
+}
+
+/// A built culture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Culture {
+    /// The seed it was built with.
+    pub seed: u64,
+    /// The scene it was built from, every key written out (TOML).
+    pub scene_toml: String,
+    /// Dish side, µm.
+    pub dish_um: f32,
+    /// Site side, µm.
+    pub site_um: f32,
+    /// Cells plated before cell death.
+    pub cells_plated: u64,
+    pub cells: Cells,
+    pub synapses: Csr,
+    pub layout: Layout,
+}
+
+/// Why a culture could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Plating(#[from] PlatingError),
+    #[error(transparent)]
+    Growth(#[from] GrowthError),
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+}
+
+/// A culture with what was made on the way (the adhesion map, for `--map`) and timings.
+#[derive(Debug, Clone)]
+pub struct Built {
+    pub culture: Culture,
+    pub map: AdhesionMap,
+    pub plating_seconds: f64,
+    pub growth_seconds: f64,
+}
+
+/// Plate and grow the culture a scene describes (seed `scene.run.seed`).
+pub fn build(loaded: &LoadedScene) -> Result<Built, BuildError> {
+    let scene = &loaded.scene;
+    let seed = scene.run.seed;
+    let layout = Layout::from_scene(
+        &scene.dish,
+        &scene.electrodes,
+        scene
+            .electrodes
+            .file
+            .as_deref()
+            .map(|f| loaded.resolve(f))
+            .as_deref(),
+    )?;
+    // Pad sets must name pads of this layout.
+    for (i, e) in scene.stimulus.epochs.iter().enumerate() {
+        if let PadSet::List(_) = e.pads {
+            layout.pads(&e.pads, &format!("stimulus.epochs.{i}.pads"))?;
+        }
+    }
+    let t0 = Instant::now();
+    let image = scene.plating.image.as_deref().map(|f| loaded.resolve(f));
+    let map = plating::adhesion_map(&scene.dish, &scene.plating, image.as_deref(), seed)?;
+    let plated = plating::plate(
+        &scene.dish,
+        &scene.plating,
+        scene.neurons.excitatory_fraction,
+        &map,
+        seed,
+    )?;
+    let plating_seconds = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let dish_um = scene.dish.size_um as f32;
+    let synapses = growth::grow(&plated.cells, dish_um, &scene.growth, &scene.synapses, seed)?;
+    let growth_seconds = t1.elapsed().as_secs_f64();
+    Ok(Built {
+        culture: Culture {
+            seed,
+            scene_toml: loaded.to_toml(),
+            dish_um,
+            site_um: scene.dish.site_um as f32,
+            cells_plated: plated.cells_plated,
+            cells: plated.cells,
+            synapses,
+            layout,
+        },
+        map,
+        plating_seconds,
+        growth_seconds,
+    })
+}

@@ -1,0 +1,10 @@
+//! culturesim: a simulator of cultured neuronal networks on multi-electrode arrays (MEAs), for
+//! closed-loop experiments (Shultz et al. 2014).
+//!
+//! The modules follow the data flow: [`scene`] (the experiment, from TOML) → [`culture`]
+//! (plating, growth, electrodes, the culture file) → engines → backend → drivers (the later
+//! stages are not built yet; see the README's status section). [`cli`] is the command line.
+
+pub mod cli;
+pub mod culture;
+pub mod scene;

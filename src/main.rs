@@ -1,0 +1,5 @@
+//! The `culturesim` binary: everything lives in the library's `cli` module.
+
+fn main() -> std::process::ExitCode {
+    culturesim::cli::main()
+}

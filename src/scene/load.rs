@@ -1,0 +1,322 @@
+//! Loading a scene: read the TOML file, apply `--set KEY=VALUE` overrides and `--seed N` after
+//! it, deserialize into [`Scene`], validate. Errors name the key and, where the key came from
+//! the file, the file and line.
+
+use std::path::{Path, PathBuf};
+
+use super::Scene;
+use super::validate::{Invalid, validate};
+
+/// A scene as loaded, with where it came from (relative paths in it resolve against `base_dir`).
+#[derive(Debug, Clone)]
+pub struct LoadedScene {
+    pub scene: Scene,
+    /// The scene file, if the scene came from one.
+    pub path: Option<PathBuf>,
+    /// Directory that relative paths in the scene are resolved against.
+    pub base_dir: PathBuf,
+}
+
+impl LoadedScene {
+    /// A path from the scene (image, layout, recording), resolved against the scene's folder.
+    pub fn resolve(&self, rel: &str) -> PathBuf {
+        let p = Path::new(rel);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+
+    /// The scene as TOML with every key written out (what a culture file stores).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(&self.scene).unwrap_or_else(|e| format!("# scene not serialisable: {e}\n"))
+    }
+}
+
+/// Why a scene could not be loaded. All of these are bad input (exit code 2).
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("cannot read scene file {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{location}: {message}")]
+    Parse { location: String, message: String },
+    #[error("--set {arg}: {message}")]
+    BadSet { arg: String, message: String },
+    #[error("{}", format_invalid(.location, .errors))]
+    Invalid {
+        location: String,
+        errors: Vec<LocatedInvalid>,
+    },
+}
+
+/// A validation error with where the offending key was written.
+#[derive(Debug, Clone)]
+pub struct LocatedInvalid {
+    pub invalid: Invalid,
+    /// `file:line`, `--set ...` or `--seed`, when known.
+    pub origin: Option<String>,
+}
+
+fn format_invalid(location: &str, errors: &[LocatedInvalid]) -> String {
+    let mut out = format!("invalid scene {location}:");
+    for e in errors {
+        match &e.origin {
+            Some(origin) => out.push_str(&format!(
+                "\n  {}: {} ({origin})",
+                e.invalid.key, e.invalid.message
+            )),
+            None => out.push_str(&format!("\n  {}: {}", e.invalid.key, e.invalid.message)),
+        }
+    }
+    out
+}
+
+impl SceneError {
+    /// The keys named by a validation error (for tests and scripts).
+    pub fn invalid_keys(&self) -> Vec<&str> {
+        match self {
+            SceneError::Invalid { errors, .. } => {
+                errors.iter().map(|e| e.invalid.key.as_str()).collect()
+            }
+            _ => Vec::new(),
+        }
+    }
+}
+
+/// Load a scene file (or the built-in defaults when `path` is `None`), then apply `sets` in
+/// order and `seed`, then validate.
+pub fn load_scene(
+    path: Option<&Path>,
+    sets: &[String],
+    seed: Option<u64>,
+) -> Result<LoadedScene, SceneError> {
+    let (text, location, base_dir) = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|source| SceneError::Io {
+                path: p.to_path_buf(),
+                source,
+            })?;
+            let base = p
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_else(|| PathBuf::from("."));
+            (text, p.display().to_string(), base)
+        }
+        None => (
+            String::new(),
+            "(built-in defaults)".to_string(),
+            PathBuf::from("."),
+        ),
+    };
+    let scene = parse_scene_text(&text, &location, sets, seed)?;
+    Ok(LoadedScene {
+        scene,
+        path: path.map(Path::to_path_buf),
+        base_dir,
+    })
+}
+
+/// Parse scene text as if it came from `location`, apply overrides, validate.
+pub fn parse_scene_text(
+    text: &str,
+    location: &str,
+    sets: &[String],
+    seed: Option<u64>,
+) -> Result<Scene, SceneError> {
+    // First the file alone, straight from the text, so the parser can point at the line.
+    let file_scene: Scene = toml::from_str(text).map_err(|e| SceneError::Parse {
+        location: location.to_string(),
+        message: e.to_string().trim_end().to_string(),
+    })?;
+
+    let mut overridden: Vec<(String, String)> = Vec::new();
+    let scene = if sets.is_empty() && seed.is_none() {
+        file_scene
+    } else {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| SceneError::Parse {
+            location: location.to_string(),
+            message: e.to_string(),
+        })?;
+        for arg in sets {
+            let (key, value) = parse_set(arg)?;
+            set_path(&mut table, &key, value).map_err(|message| SceneError::BadSet {
+                arg: arg.clone(),
+                message,
+            })?;
+            overridden.push((key, format!("from --set {arg}")));
+        }
+        if let Some(seed) = seed {
+            let run = table
+                .entry("run")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            match run {
+                toml::Value::Table(t) => {
+                    t.insert("seed".into(), toml::Value::Integer(seed as i64));
+                }
+                _ => {
+                    return Err(SceneError::Parse {
+                        location: location.to_string(),
+                        message: "`run` must be a table".into(),
+                    });
+                }
+            }
+            overridden.push(("run.seed".into(), "from --seed".into()));
+        }
+        // The file parsed on its own, so an error here comes from an override.
+        let de = toml::Value::Table(table);
+        serde_path_to_error::deserialize::<_, Scene>(de).map_err(|e| {
+            let path = e.path().to_string();
+            let arg = overridden
+                .iter()
+                .rev()
+                .find(|(k, _)| path.starts_with(k.as_str()) || k.starts_with(path.as_str()))
+                .map(|(_, o)| o.trim_start_matches("from --set ").to_string())
+                .unwrap_or_else(|| sets.join(" "));
+            SceneError::BadSet {
+                arg,
+                message: format!("{path}: {}", e.inner().to_string().trim_end()),
+            }
+        })?
+    };
+
+    let errors = validate(&scene);
+    if errors.is_empty() {
+        return Ok(scene);
+    }
+    let doc = toml_edit::Document::parse(text).ok();
+    let errors = errors
+        .into_iter()
+        .map(|invalid| {
+            let origin = overridden
+                .iter()
+                .rev()
+                .find(|(k, _)| *k == invalid.key)
+                .map(|(_, o)| o.clone())
+                .or_else(|| {
+                    doc.as_ref()
+                        .and_then(|d| key_line(d, text, &invalid.key))
+                        .map(|line| format!("{location}:{line}"))
+                });
+            LocatedInvalid { invalid, origin }
+        })
+        .collect();
+    Err(SceneError::Invalid {
+        location: location.to_string(),
+        errors,
+    })
+}
+
+/// Split `KEY=VALUE` and read the value as TOML (a bare word that is not TOML is a string, so
+/// `growth.model=random_walk` needs no quotes).
+fn parse_set(arg: &str) -> Result<(String, toml::Value), SceneError> {
+    let bad = |message: &str| SceneError::BadSet {
+        arg: arg.to_string(),
+        message: message.to_string(),
+    };
+    let (key, value) = arg
+        .split_once('=')
+        .ok_or_else(|| bad("expected KEY=VALUE, e.g. plating.density_per_mm2=800"))?;
+    let key = key.trim();
+    if key.is_empty()
+        || key.split('.').any(|seg| {
+            seg.is_empty()
+                || !seg
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        })
+    {
+        return Err(bad("the key must be dotted words, e.g. plating.survival"));
+    }
+    let value = value.trim();
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    Ok((key.to_string(), parsed))
+}
+
+/// Put `value` at the dotted `key`, creating tables on the way; a numeric segment indexes an
+/// array (`stimulus.epochs.1.duration_s`).
+fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    let segs: Vec<&str> = key.split('.').collect();
+    let (last, parents) = segs.split_last().ok_or("empty key")?;
+    let mut cur: &mut toml::Value = table
+        .entry(segs[0])
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if parents.is_empty() {
+        *cur = value;
+        return Ok(());
+    }
+    let mut walked = segs[0].to_string();
+    for seg in parents[1..].iter().chain(std::iter::once(last)) {
+        cur = match cur {
+            toml::Value::Table(t) => t
+                .entry(*seg)
+                .or_insert_with(|| toml::Value::Table(toml::Table::new())),
+            toml::Value::Array(a) => {
+                let i: usize = seg
+                    .parse()
+                    .map_err(|_| format!("`{walked}` is a list: index it with a number"))?;
+                let len = a.len();
+                a.get_mut(i)
+                    .ok_or_else(|| format!("`{walked}` has {len} entries, no index {i}"))?
+            }
+            _ => return Err(format!("`{walked}` is a value, not a table")),
+        };
+        walked.push('.');
+        walked.push_str(seg);
+    }
+    *cur = value;
+    Ok(())
+}
+
+/// 1-based line where the dotted key is written in the file, if it is.
+fn key_line(doc: &toml_edit::Document<&str>, text: &str, key: &str) -> Option<usize> {
+    let mut item = doc.as_item();
+    for seg in key.split('.') {
+        item = match seg.parse::<usize>() {
+            Ok(i) if item.as_array_of_tables().is_some() || item.as_array().is_some() => {
+                item.get(i)?
+            }
+            _ => item.get(seg)?,
+        };
+    }
+    let span = item
+        .span()
+        .or_else(|| item.as_table().and_then(|t| t.span()))?;
+    Some(text[..span.start.min(text.len())].matches('\n').count() + 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_parses_numbers_words_and_lists() {
+        let (k, v) = parse_set("plating.density_per_mm2=800").unwrap();
+        assert_eq!(k, "plating.density_per_mm2");
+        assert_eq!(v, toml::Value::Integer(800));
+        let (_, v) = parse_set("growth.model=random_walk").unwrap();
+        assert_eq!(v, toml::Value::String("random_walk".into()));
+        let (_, v) = parse_set("stimulus.epochs.0.pads=[\"12\", \"13\"]").unwrap();
+        assert!(v.is_array());
+        assert!(parse_set("no_equals").is_err());
+        assert!(parse_set("a..b=1").is_err());
+    }
+
+    #[test]
+    fn key_line_finds_tables_and_arrays() {
+        let text = "[plating]\nsurvival = 2.0\n\n[[stimulus.epochs]]\nduration_s = 1\npads = \"none\"\n[[stimulus.epochs]]\nduration_s = -1\npads = \"left\"\n";
+        let doc = toml_edit::Document::parse(text).unwrap();
+        assert_eq!(key_line(&doc, text, "plating.survival"), Some(2));
+        assert_eq!(
+            key_line(&doc, text, "stimulus.epochs.1.duration_s"),
+            Some(8)
+        );
+        assert_eq!(key_line(&doc, text, "dish.size_um"), None);
+    }
+}

@@ -1,0 +1,304 @@
+//! Semantic checks of a scene: values that parse but cannot describe an experiment (negative
+//! sizes, probabilities outside [0, 1], a density the grid cannot hold, ...). Each error names the
+//! dotted key; the loader adds the file and line.
+
+use super::{AdhesionSource, LayoutKind, PadSet, Scene, StimulusSource};
+
+/// One invalid value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Invalid {
+    /// Dotted key, e.g. `plating.survival` or `stimulus.epochs.2.duration_s`.
+    pub key: String,
+    pub message: String,
+}
+
+struct Checker {
+    errors: Vec<Invalid>,
+}
+
+impl Checker {
+    fn fail(&mut self, key: &str, message: String) {
+        self.errors.push(Invalid {
+            key: key.to_string(),
+            message,
+        });
+    }
+
+    fn finite(&mut self, key: &str, v: f64) -> bool {
+        if v.is_finite() {
+            true
+        } else {
+            self.fail(key, format!("must be a finite number, got {v}"));
+            false
+        }
+    }
+
+    fn positive(&mut self, key: &str, v: f64) {
+        if self.finite(key, v) && v <= 0.0 {
+            self.fail(key, format!("must be greater than 0, got {v}"));
+        }
+    }
+
+    fn non_negative(&mut self, key: &str, v: f64) {
+        if self.finite(key, v) && v < 0.0 {
+            self.fail(key, format!("must not be negative, got {v}"));
+        }
+    }
+
+    fn within(&mut self, key: &str, v: f64, lo: f64, hi: f64) {
+        if self.finite(key, v) && !(lo..=hi).contains(&v) {
+            self.fail(key, format!("must be within [{lo}, {hi}], got {v}"));
+        }
+    }
+
+    fn probability(&mut self, key: &str, v: f64) {
+        self.within(key, v, 0.0, 1.0);
+    }
+}
+
+/// Every problem found in `scene` (empty when it is valid).
+pub fn validate(scene: &Scene) -> Vec<Invalid> {
+    let mut c = Checker { errors: Vec::new() };
+    let s = scene;
+
+    // Dish.
+    c.positive("dish.size_um", s.dish.size_um);
+    c.positive("dish.site_um", s.dish.site_um);
+    let dish_ok = c.errors.is_empty();
+    if dish_ok && s.dish.site_um > s.dish.size_um {
+        c.fail(
+            "dish.site_um",
+            format!(
+                "a site ({} µm) is larger than the dish ({} µm)",
+                s.dish.site_um, s.dish.size_um
+            ),
+        );
+    }
+    if dish_ok && s.dish.sites_per_side() > 65_536 {
+        c.fail(
+            "dish.size_um",
+            format!(
+                "{} sites per side is more than the 65536 supported",
+                s.dish.sites_per_side()
+            ),
+        );
+    }
+
+    // Plating.
+    c.positive("plating.density_per_mm2", s.plating.density_per_mm2);
+    if c.errors.is_empty() {
+        let max = s.dish.max_density_per_mm2();
+        if s.plating.density_per_mm2 > max {
+            c.fail(
+                "plating.density_per_mm2",
+                format!(
+                    "{} cells/mm² is more than the grid can hold: the maximum is {:.1} cells/mm² \
+                     ({n}×{n} sites of {} µm on a {} µm dish, one cell per site)",
+                    s.plating.density_per_mm2,
+                    max,
+                    s.dish.site_um,
+                    s.dish.size_um,
+                    n = s.dish.sites_per_side()
+                ),
+            );
+        }
+    }
+    c.probability("plating.survival", s.plating.survival);
+    if c.finite("plating.roughness", s.plating.roughness)
+        && !(s.plating.roughness > 0.0 && s.plating.roughness <= 1.0)
+    {
+        c.fail(
+            "plating.roughness",
+            format!("must be within (0, 1], got {}", s.plating.roughness),
+        );
+    }
+    if s.plating.adhesion == AdhesionSource::Image && s.plating.image.is_none() {
+        c.fail(
+            "plating.image",
+            "adhesion = \"image\" needs plating.image = \"FILE.png\"".into(),
+        );
+    }
+
+    // Growth.
+    c.within(
+        "growth.mean_out_degree",
+        s.growth.mean_out_degree,
+        0.0,
+        10_000.0,
+    );
+    c.non_negative("growth.peak_distance_um", s.growth.peak_distance_um);
+    c.positive("growth.sigma_um", s.growth.sigma_um);
+    c.probability("growth.peak_probability", s.growth.peak_probability);
+    c.within("growth.cutoff_sd", s.growth.cutoff_sd, 0.5, 10.0);
+    c.positive("growth.walk_step_um", s.growth.walk_step_um);
+    if s.growth.walk_max_steps == 0 {
+        c.fail("growth.walk_max_steps", "must be at least 1".into());
+    }
+    if s.growth.walk_max_walks == 0 {
+        c.fail("growth.walk_max_walks", "must be at least 1".into());
+    }
+    c.positive("growth.contact_radius_um", s.growth.contact_radius_um);
+
+    // Synapses.
+    c.non_negative("synapses.weight_exc", s.synapses.weight_exc);
+    c.non_negative("synapses.weight_inh", s.synapses.weight_inh);
+    c.probability("synapses.weight_jitter", s.synapses.weight_jitter);
+    c.positive(
+        "synapses.conduction_velocity_um_per_ms",
+        s.synapses.conduction_velocity_um_per_ms,
+    );
+
+    // Neurons.
+    c.probability("neurons.excitatory_fraction", s.neurons.excitatory_fraction);
+    c.non_negative("neurons.noise_exc", s.neurons.noise_exc);
+    c.non_negative("neurons.noise_inh", s.neurons.noise_inh);
+
+    // Electrodes.
+    c.positive("electrodes.pitch_um", s.electrodes.pitch_um);
+    c.positive("electrodes.diameter_um", s.electrodes.diameter_um);
+    c.positive("electrodes.radius_um", s.electrodes.radius_um);
+    match s.electrodes.layout {
+        LayoutKind::Mcs60mea200 => {
+            let span = 7.0 * s.electrodes.pitch_um + s.electrodes.diameter_um;
+            if span.is_finite() && dish_ok && span > s.dish.size_um {
+                c.fail(
+                    "electrodes.pitch_um",
+                    format!(
+                        "the 8×8 array spans {span} µm, more than the {} µm dish",
+                        s.dish.size_um
+                    ),
+                );
+            }
+        }
+        LayoutKind::File => {
+            if s.electrodes.file.is_none() {
+                c.fail(
+                    "electrodes.file",
+                    "layout = \"file\" needs electrodes.file = \"LAYOUT.toml\"".into(),
+                );
+            }
+        }
+    }
+
+    // Stimulus.
+    c.finite("stimulus.amplitude_mv", s.stimulus.amplitude_mv);
+    c.positive("stimulus.pulse_width_ms", s.stimulus.pulse_width_ms);
+    c.non_negative("stimulus.pulse_rate_hz", s.stimulus.pulse_rate_hz);
+    if s.stimulus.pulse_rate_hz > 0.0
+        && s.stimulus.pulse_width_ms * s.stimulus.pulse_rate_hz > 1000.0
+    {
+        c.fail(
+            "stimulus.pulse_width_ms",
+            format!(
+                "{} ms pulses at {} Hz overlap (width × rate must be at most 1 s)",
+                s.stimulus.pulse_width_ms, s.stimulus.pulse_rate_hz
+            ),
+        );
+    }
+    c.finite("stimulus.lvm_gain", s.stimulus.lvm_gain);
+    if s.stimulus.source == StimulusSource::Lvm {
+        if s.stimulus.lvm_file.is_none() {
+            c.fail(
+                "stimulus.lvm_file",
+                "source = \"lvm\" needs stimulus.lvm_file = \"FILE.lvm\"".into(),
+            );
+        }
+        if s.stimulus.lvm_channel.is_none() {
+            c.fail(
+                "stimulus.lvm_channel",
+                "source = \"lvm\" needs stimulus.lvm_channel = \"NAME\"".into(),
+            );
+        }
+    }
+    for (i, e) in s.stimulus.epochs.iter().enumerate() {
+        c.non_negative(&format!("stimulus.epochs.{i}.duration_s"), e.duration_s);
+        match &e.pads {
+            PadSet::Named(name) if !["none", "left", "right", "all"].contains(&name.as_str()) => c
+                .fail(
+                    &format!("stimulus.epochs.{i}.pads"),
+                    format!(
+                        "unknown pad set `{name}`: use none, left, right, all or a list of \
+                         electrode names"
+                    ),
+                ),
+            PadSet::List(names) if names.is_empty() => c.fail(
+                &format!("stimulus.epochs.{i}.pads"),
+                "an empty list: write \"none\" for no stimulation".into(),
+            ),
+            _ => {}
+        }
+    }
+
+    // Backend.
+    if ![0.0, 50.0, 60.0].contains(&s.backend.notch_hz) {
+        c.fail(
+            "backend.notch_hz",
+            format!("must be 0 (off), 50 or 60, got {}", s.backend.notch_hz),
+        );
+    }
+    if s.detector.window == 0 {
+        c.fail("detector.window", "must be at least 1 dish state".into());
+    }
+    c.positive("detector.threshold_sd", s.detector.threshold_sd);
+    c.non_negative("activation.beta_per_s", s.activation.beta_per_s);
+    c.positive("activation.delta", s.activation.delta);
+    c.positive("control.period_s", s.control.period_s);
+    c.non_negative("control.deadband", s.control.deadband);
+
+    // Arm and camera.
+    c.non_negative("arm.yaw_speed_deg_per_s", s.arm.yaw_speed_deg_per_s);
+    if c.finite("arm.yaw_min_deg", s.arm.yaw_min_deg)
+        && c.finite("arm.yaw_max_deg", s.arm.yaw_max_deg)
+        && s.arm.yaw_min_deg >= s.arm.yaw_max_deg
+    {
+        c.fail(
+            "arm.yaw_max_deg",
+            format!(
+                "must be greater than arm.yaw_min_deg ({})",
+                s.arm.yaw_min_deg
+            ),
+        );
+    }
+    if s.camera.width_px == 0 || s.camera.width_px > 8192 {
+        c.fail("camera.width_px", "must be within [1, 8192]".into());
+    }
+    if s.camera.height_px == 0 || s.camera.height_px > 8192 {
+        c.fail("camera.height_px", "must be within [1, 8192]".into());
+    }
+    c.positive("camera.fps", s.camera.fps);
+    if c.finite("camera.fov_deg", s.camera.fov_deg)
+        && !(s.camera.fov_deg > 0.0 && s.camera.fov_deg < 180.0)
+    {
+        c.fail(
+            "camera.fov_deg",
+            format!("must be within (0, 180), got {}", s.camera.fov_deg),
+        );
+    }
+    c.finite("camera.target_azimuth_deg", s.camera.target_azimuth_deg);
+
+    // Run.
+    if let Some(d) = s.run.duration_s {
+        c.positive("run.duration_s", d);
+    }
+    c.errors
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        assert_eq!(validate(&Scene::default()), vec![]);
+    }
+
+    #[test]
+    fn density_error_names_the_maximum() {
+        let mut s = Scene::default();
+        s.plating.density_per_mm2 = 5000.0;
+        let e = validate(&s);
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].key, "plating.density_per_mm2");
+        assert!(e[0].message.contains("1102.2"), "{}", e[0].message);
+    }
+}
