@@ -130,12 +130,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 }
                 file::load(&path)?
             } else {
-                let loaded = load(Some(&path), &scene_args).with_context(|| {
-                    format!(
-                        "{} is neither a culture file nor a valid scene",
-                        path.display()
-                    )
-                })?;
+                // Not a culture file: read it as a scene and build it in memory.
+                let loaded = load(Some(&path), &scene_args)?;
                 culture::build(&loaded)?.culture
             };
             let st = stats::stats(&culture);

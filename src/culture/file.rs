@@ -35,10 +35,10 @@ const HEADER_LEN: usize = 24;
 /// Why a culture file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum CultureFileError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: not a culture file (no culturesim magic number at the start)")]
     NotACulture { path: PathBuf },
@@ -167,9 +167,9 @@ fn write_u32s<W: Write>(w: &mut W, v: &[u32]) -> std::io::Result<()> {
 
 /// Write `culture` to `path` (atomically: a temporary file renamed into place).
 pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
-    let io = |source| CultureFileError::Io {
+    let io = |error| CultureFileError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let names_ok = culture
         .layout
@@ -222,9 +222,9 @@ pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
 
 /// Read a culture file.
 pub fn load(path: &Path) -> Result<Culture, CultureFileError> {
-    let bytes = std::fs::read(path).map_err(|source| CultureFileError::Io {
+    let bytes = std::fs::read(path).map_err(|error| CultureFileError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     parse(&bytes, path)
 }

@@ -15,7 +15,9 @@
 //!   sets the delay.
 //!
 //! Weights: magnitude `weight_exc`/`weight_inh` with the sign of the presynaptic type, spread by
-//! `weight_jitter`. Delays: length / conduction velocity, rounded to whole ms, at least 1 ms.
+//! `weight_jitter`. Delays: soma–soma distance / conduction velocity, rounded to whole ms, at
+//! least 1 ms, for both models (a random walk's path is the growth cone's exploration, tens of
+//! times the final axon's length; taking it as the axon would give delays of 100 ms).
 //! No self-connections, no duplicate pairs. Each row is sorted by target. Every neuron draws
 //! from its own random stream, so the result does not depend on the number of threads.
 
@@ -66,7 +68,7 @@ pub enum GrowthError {
     TooManySynapses(usize),
 }
 
-/// One outgoing connection before assembly: target and axon length (µm).
+/// One outgoing connection before assembly: target and soma–soma distance (µm).
 type Edge = (u32, f32);
 
 /// Grow the connectivity of `cells` on a dish of `dish_um`.
@@ -184,18 +186,13 @@ fn walk_row(
         WalkStop::OutDegree => 1,
         WalkStop::FirstContact => g.walk_max_walks,
     };
+    let (x0, y0) = (cells.x_um[i], cells.y_um[i]);
     'walks: for _ in 0..walks {
-        let (mut x, mut y) = (cells.x_um[i], cells.y_um[i]);
-        let mut length = 0.0f32;
+        let (mut x, mut y) = (x0, y0);
         for _ in 0..g.walk_max_steps {
             let (dx, dy) = DIRS[rng.random_range(0..8usize)];
             x += dx * step;
             y += dy * step;
-            length += if dx != 0.0 && dy != 0.0 {
-                step * std::f32::consts::SQRT_2
-            } else {
-                step
-            };
             if !(0.0..dish_um).contains(&x) || !(0.0..dish_um).contains(&y) {
                 // The axon left the dish surface: this walk ends.
                 continue 'walks;
@@ -203,7 +200,8 @@ fn walk_row(
             let mut contact = false;
             hash.for_each_within(x, y, radius, |j, _| {
                 if j as usize != i && out.len() < k && !out.iter().any(|&(t, _)| t == j) {
-                    out.push((j, length));
+                    let (ddx, ddy) = (cells.x_um[j as usize] - x0, cells.y_um[j as usize] - y0);
+                    out.push((j, (ddx * ddx + ddy * ddy).sqrt()));
                     contact = true;
                 }
             });

@@ -18,6 +18,15 @@ pub struct LoadedScene {
 }
 
 impl LoadedScene {
+    /// A scene built in code (relative paths resolve against the working directory).
+    pub fn from_scene(scene: Scene) -> LoadedScene {
+        LoadedScene {
+            scene,
+            path: None,
+            base_dir: PathBuf::from("."),
+        }
+    }
+
     /// A path from the scene (image, layout, recording), resolved against the scene's folder.
     pub fn resolve(&self, rel: &str) -> PathBuf {
         let p = Path::new(rel);
@@ -37,10 +46,10 @@ impl LoadedScene {
 /// Why a scene could not be loaded. All of these are bad input (exit code 2).
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("cannot read scene file {path}: {source}")]
+    #[error("cannot read scene file {path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{location}: {message}")]
     Parse { location: String, message: String },
@@ -96,9 +105,9 @@ pub fn load_scene(
 ) -> Result<LoadedScene, SceneError> {
     let (text, location, base_dir) = match path {
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|source| SceneError::Io {
+            let text = std::fs::read_to_string(p).map_err(|error| SceneError::Io {
                 path: p.to_path_buf(),
-                source,
+                error,
             })?;
             let base = p
                 .parent()
@@ -137,7 +146,9 @@ pub fn parse_scene_text(
     let scene = if sets.is_empty() && seed.is_none() {
         file_scene
     } else {
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| SceneError::Parse {
+        // Overrides apply to the whole scene, defaults included, so `--set` can reach a key
+        // (or a list entry) the file does not write.
+        let mut table = toml::Table::try_from(&file_scene).map_err(|e| SceneError::Parse {
             location: location.to_string(),
             message: e.to_string(),
         })?;
@@ -178,7 +189,7 @@ pub fn parse_scene_text(
                 .unwrap_or_else(|| sets.join(" "));
             SceneError::BadSet {
                 arg,
-                message: format!("{path}: {}", e.inner().to_string().trim_end()),
+                message: format!("{path}: {}", first_line(&e.inner().to_string())),
             }
         })?
     };
@@ -208,6 +219,11 @@ pub fn parse_scene_text(
         location: location.to_string(),
         errors,
     })
+}
+
+/// The first line of a serde message (toml appends "in `table`" on a line of its own).
+fn first_line(message: &str) -> &str {
+    message.lines().next().unwrap_or("").trim_end()
 }
 
 /// Split `KEY=VALUE` and read the value as TOML (a bare word that is not TOML is a string, so

@@ -1,0 +1,226 @@
+//! The binary's commands: build, info (text and JSON, of a culture file or a scene), scene,
+//! --map, and exit codes for bad input.
+
+use crate::common::*;
+
+#[test]
+fn build_then_info_json_has_the_contract_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("paper.culture");
+    let o = culturesim(&[
+        "build",
+        "scenes/paper_left_right.toml",
+        "-o",
+        path_str(&out),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let o = culturesim(&["info", path_str(&out), "--json"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    for key in [
+        "cells_plated",
+        "cells_alive",
+        "excitatory",
+        "inhibitory",
+        "synapses",
+        "mean_out_degree",
+        "mean_connection_length_um",
+        "electrodes",
+        "seed",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key} in {v}");
+    }
+    assert_eq!(v["electrodes"], 60);
+    assert_eq!(v["seed"], 1);
+    let alive = v["cells_alive"].as_u64().unwrap();
+    assert_eq!(
+        alive,
+        v["excitatory"].as_u64().unwrap() + v["inhibitory"].as_u64().unwrap()
+    );
+    let mean = v["mean_out_degree"].as_f64().unwrap();
+    let syn = v["synapses"].as_f64().unwrap();
+    assert!((mean - syn / alive as f64).abs() < 1e-9);
+    // Text output says the same numbers.
+    let o = culturesim(&["info", path_str(&out)]);
+    assert_eq!(code(&o), 0);
+    assert!(stdout(&o).contains(&format!("{alive}")));
+}
+
+#[test]
+fn info_of_a_scene_builds_it_in_memory_with_overrides() {
+    let o = culturesim(&[
+        "info",
+        "scenes/paper_left_right.toml",
+        "--json",
+        "--set",
+        "plating.density_per_mm2=500",
+        "--seed",
+        "3",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["seed"], 3);
+    let plated = v["cells_plated"].as_f64().unwrap();
+    assert!((plated - 3125.0).abs() < 300.0, "{plated}");
+}
+
+#[test]
+fn build_json_and_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m.culture");
+    let png = dir.path().join("m.png");
+    let o = culturesim(&[
+        "build",
+        "scenes/paper_left_right.toml",
+        "-o",
+        path_str(&out),
+        "--map",
+        path_str(&png),
+        "--json",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(v["synapses"].as_u64().unwrap() > 10_000);
+    let img = image::open(&png).expect("map is a PNG").to_rgb8();
+    assert_eq!(img.width(), 1024);
+    // Both cell colours and the white pads are drawn.
+    let has = |want: [u8; 3]| img.pixels().any(|p| p.0 == want);
+    assert!(has([235, 80, 60]) && has([70, 150, 255]) && has([255, 255, 255]));
+}
+
+#[test]
+fn bad_input_exits_2_with_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.culture");
+    let o = path_str(&out);
+    let s = "scenes/paper_left_right.toml";
+    assert_bad_input(
+        &culturesim(&["build", s, "-o", o, "--set", "plating.density_per_mm2=5000"]),
+        "1102.2",
+    );
+    assert_bad_input(
+        &culturesim(&["build", s, "-o", o, "--set", "plating.survival=1.5"]),
+        "plating.survival",
+    );
+    assert_bad_input(
+        &culturesim(&["build", s, "-o", o, "--set", "growth.model=spiral"]),
+        "growth.model",
+    );
+    assert_bad_input(
+        &culturesim(&["build", s, "-o", o, "--set", "nonsense"]),
+        "KEY=VALUE",
+    );
+    assert_bad_input(
+        &culturesim(&["build", "missing.toml", "-o", o]),
+        "missing.toml",
+    );
+    assert_bad_input(&culturesim(&["build", s, "-o", o, "--seed", "-4"]), "-4");
+    assert_bad_input(&culturesim(&["build", s]), "--output");
+    assert_bad_input(&culturesim(&["frobnicate"]), "frobnicate");
+    // A scene with a syntax error names the file and line.
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[plating]\nsurvival = 0.5\ndensity_per_mm2 = \n").unwrap();
+    assert_bad_input(&culturesim(&["build", path_str(&bad), "-o", o]), "line 3");
+    // A scene whose value is out of range names file:line.
+    std::fs::write(&bad, "[plating]\n\nsurvival = 1.5\n").unwrap();
+    assert_bad_input(
+        &culturesim(&["build", path_str(&bad), "-o", o]),
+        "bad.toml:3",
+    );
+    // Pads that the layout lacks.
+    assert_bad_input(
+        &culturesim(&[
+            "build",
+            s,
+            "-o",
+            o,
+            "--set",
+            "stimulus.epochs.1.pads=[\"12\", \"99\"]",
+        ]),
+        "no electrode named `99`",
+    );
+    // An image that is not an image.
+    let notpng = dir.path().join("fake.png");
+    std::fs::write(&notpng, b"not a png at all").unwrap();
+    assert_bad_input(
+        &culturesim(&[
+            "build",
+            s,
+            "-o",
+            o,
+            "--set",
+            "plating.adhesion=image",
+            "--set",
+            &format!("plating.image=\"{}\"", path_str(&notpng)),
+        ]),
+        "plating.image",
+    );
+    // --set on an already built culture.
+    let good = dir.path().join("good.culture");
+    assert_eq!(code(&culturesim(&["build", s, "-o", path_str(&good)])), 0);
+    assert_bad_input(
+        &culturesim(&["info", path_str(&good), "--set", "plating.survival=0.3"]),
+        "culture file",
+    );
+    assert!(!out.exists(), "a failed build wrote its output");
+}
+
+#[test]
+fn layout_file_loads_and_its_errors_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let layout = dir.path().join("layout.toml");
+    std::fs::write(
+        &layout,
+        "[[electrode]]\nname = \"A\"\nx_um = -100.0\ny_um = 0.0\n\n[[electrode]]\nname = \"B\"\nx_um = 100.0\ny_um = 0.0\n",
+    )
+    .unwrap();
+    let scene = dir.path().join("s.toml");
+    std::fs::write(
+        &scene,
+        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
+    )
+    .unwrap();
+    let o = culturesim(&["info", path_str(&scene), "--json"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["electrodes"], 2);
+    // Duplicate names, outside the dish, unknown reference.
+    std::fs::write(
+        &layout,
+        "[[electrode]]\nname = \"A\"\nx_um = 0.0\ny_um = 0.0\n[[electrode]]\nname = \"A\"\nx_um = 1.0\ny_um = 0.0\n",
+    )
+    .unwrap();
+    assert_bad_input(&culturesim(&["info", path_str(&scene)]), "twice");
+    std::fs::write(
+        &layout,
+        "[[electrode]]\nname = \"A\"\nx_um = 9000.0\ny_um = 0.0\n",
+    )
+    .unwrap();
+    assert_bad_input(&culturesim(&["info", path_str(&scene)]), "outside the dish");
+    std::fs::write(
+        &layout,
+        "[[electrode]]\nname = \"A\"\nx_um = 0.0\ny_um = 0.0\n",
+    )
+    .unwrap();
+    assert_bad_input(
+        &culturesim(&["info", path_str(&scene), "--set", "electrodes.reference=Z"]),
+        "electrodes.reference",
+    );
+    std::fs::write(&layout, "[[electrode]]\nnom = \"A\"\n").unwrap();
+    assert_bad_input(&culturesim(&["info", path_str(&scene)]), "layout.toml");
+}
+
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
+        .args(["scene", "scenes/paper_left_right.toml"])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+}

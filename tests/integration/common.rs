@@ -1,0 +1,64 @@
+//! Helpers shared by the test modules.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use culturesim::culture::{self, Built};
+use culturesim::scene::{LoadedScene, Scene, parse_scene_text};
+
+/// The repository root (scenes live under it).
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn default_scene_path() -> PathBuf {
+    root().join("scenes/paper_left_right.toml")
+}
+
+/// The default scene with overrides, as the CLI would load it.
+pub fn scene_with(sets: &[&str]) -> Scene {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let path = default_scene_path();
+    let text = std::fs::read_to_string(&path).expect("default scene");
+    parse_scene_text(&text, &path.display().to_string(), &sets, None).expect("valid scene")
+}
+
+pub fn build(scene: Scene) -> Built {
+    culture::build(&LoadedScene::from_scene(scene)).expect("culture builds")
+}
+
+/// Run the binary.
+pub fn culturesim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_culturesim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run culturesim")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Exit code, panicking with the output when the process was killed (a panic is a failure).
+pub fn code(o: &Output) -> i32 {
+    o.status
+        .code()
+        .unwrap_or_else(|| panic!("killed by a signal: {}", stderr(o)))
+}
+
+/// Assert a command failed as bad input (exit 2, no panic) and its message contains `needle`.
+pub fn assert_bad_input(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert_eq!(code(o), 2, "expected exit 2, stderr: {err}");
+    assert!(!err.contains("panicked"), "panicked: {err}");
+    assert!(err.contains(needle), "stderr lacks {needle:?}: {err}");
+}
+
+pub fn path_str(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}

@@ -1,0 +1,235 @@
+//! The culture file: round trip, byte-identical rebuilds, seed sensitivity, and every kind of bad
+//! file (truncated, corrupted, newer version, not a culture) as a clear error, never a panic.
+
+use std::path::Path;
+
+use culturesim::culture::file::{self, CultureFileError};
+
+use crate::common::*;
+
+fn built_bytes(dir: &Path, name: &str, extra: &[&str]) -> Vec<u8> {
+    let out = dir.join(name);
+    let mut args = vec![
+        "build",
+        "scenes/paper_left_right.toml",
+        "-o",
+        path_str(&out),
+    ];
+    args.extend_from_slice(extra);
+    let o = culturesim(&args);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    std::fs::read(&out).unwrap()
+}
+
+#[test]
+fn save_and_load_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let built = build(scene_with(&["synapses.weight_jitter=0.2"]));
+    let path = dir.path().join("c.culture");
+    file::save(&built.culture, &path).unwrap();
+    let back = file::load(&path).unwrap();
+    assert_eq!(back, built.culture);
+    assert!(file::looks_like_culture(&path));
+    // The scene inside is the full scene it was built from.
+    let scene = culturesim::scene::parse_scene_text(&back.scene_toml, "stored", &[], None).unwrap();
+    assert_eq!(scene.synapses.weight_jitter, 0.2);
+}
+
+#[test]
+fn same_seed_same_bytes_other_seed_other_culture() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = built_bytes(dir.path(), "a.culture", &["--seed", "11"]);
+    let b = built_bytes(dir.path(), "b.culture", &["--seed", "11"]);
+    let c = built_bytes(dir.path(), "c.culture", &["--seed", "12"]);
+    assert!(a == b, "same scene and seed gave different files");
+    assert_ne!(a, c);
+    let ca = file::parse(&a, Path::new("a")).unwrap();
+    let cc = file::parse(&c, Path::new("c")).unwrap();
+    assert_ne!(ca.cells.x_um, cc.cells.x_um);
+    assert_ne!(ca.synapses.target, cc.synapses.target);
+    // Random walk is deterministic too.
+    let w1 = built_bytes(
+        dir.path(),
+        "w1.culture",
+        &["--set", "growth.model=random_walk"],
+    );
+    let w2 = built_bytes(
+        dir.path(),
+        "w2.culture",
+        &["--set", "growth.model=random_walk"],
+    );
+    assert!(w1 == w2);
+}
+
+fn small_culture_bytes() -> Vec<u8> {
+    let built = build(scene_with(&["plating.density_per_mm2=200"]));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s.culture");
+    file::save(&built.culture, &path).unwrap();
+    std::fs::read(&path).unwrap()
+}
+
+#[test]
+fn truncated_files_are_errors() {
+    let bytes = small_culture_bytes();
+    for len in [0, 5, 8, 20, 24, 100, bytes.len() / 2, bytes.len() - 1] {
+        let e = file::parse(&bytes[..len], Path::new("t.culture")).unwrap_err();
+        match (len, &e) {
+            (0..=7, CultureFileError::NotACulture { .. }) => {}
+            (8.., CultureFileError::Truncated { .. }) => {}
+            _ => panic!("length {len}: unexpected error {e}"),
+        }
+        assert!(e.to_string().contains("t.culture"));
+    }
+}
+
+#[test]
+fn every_corrupted_byte_is_caught() {
+    let bytes = small_culture_bytes();
+    // Flip one byte at many places: always an error, never a panic.
+    let step = (bytes.len() / 300).max(1);
+    for pos in (0..bytes.len()).step_by(step) {
+        let mut b = bytes.clone();
+        b[pos] ^= 0x5a;
+        let r = file::parse(&b, Path::new("x"));
+        assert!(r.is_err(), "flipping byte {pos} went unnoticed");
+    }
+    let mut b = bytes.clone();
+    let mid = b.len() / 2;
+    b[mid] ^= 1;
+    assert!(matches!(
+        file::parse(&b, Path::new("x")),
+        Err(CultureFileError::Checksum { .. })
+    ));
+}
+
+/// Recompute the trailing checksum, so a test can reach the structural checks behind it.
+fn reseal(mut b: Vec<u8>) -> Vec<u8> {
+    let n = b.len() - 4;
+    let crc = crc32fast::hash(&b[..n]);
+    b[n..].copy_from_slice(&crc.to_le_bytes());
+    b
+}
+
+#[test]
+fn structurally_bad_files_with_valid_checksums_are_errors() {
+    let bytes = small_culture_bytes();
+    // Garbage in the payload (right after the header: the seed is any u64, so start later).
+    for pos in [
+        40usize,
+        44,
+        60,
+        bytes.len() / 3,
+        bytes.len() - 12,
+        bytes.len() - 6,
+    ] {
+        let mut b = bytes.clone();
+        for k in 0..4 {
+            b[pos + k] = 0xff;
+        }
+        // Whatever it hits, parsing must not panic; most hits are errors.
+        let _ = file::parse(&reseal(b), Path::new("x"));
+    }
+    // A payload length that lies.
+    let mut b = bytes.clone();
+    b[16..24].copy_from_slice(&u64::MAX.to_le_bytes());
+    assert!(file::parse(&reseal(b), Path::new("x")).is_err());
+    // A target outside the culture (the last synapse's target sits before the weights).
+    let c = file::parse(&bytes, Path::new("x")).unwrap();
+    let m = c.synapses.synapses();
+    let target_end = bytes.len() - 4 - m * 6;
+    let mut b = bytes.clone();
+    b[target_end - 4..target_end].copy_from_slice(&u32::MAX.to_le_bytes());
+    let e = file::parse(&reseal(b), Path::new("x"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("targets neuron"), "{e}");
+    // A zero delay.
+    let mut b = bytes.clone();
+    let last_delay = bytes.len() - 4 - 2;
+    b[last_delay..last_delay + 2].copy_from_slice(&0u16.to_le_bytes());
+    let e = file::parse(&reseal(b), Path::new("x"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("zero delay"), "{e}");
+}
+
+#[test]
+fn newer_version_is_a_clear_error() {
+    let mut b = small_culture_bytes();
+    b[8..12].copy_from_slice(&(file::VERSION + 1).to_le_bytes());
+    let e = file::parse(&b, Path::new("new.culture")).unwrap_err();
+    assert!(
+        matches!(e, CultureFileError::NewerVersion { found, .. } if found == file::VERSION + 1)
+    );
+    assert!(e.to_string().contains("newer"), "{e}");
+}
+
+#[test]
+fn cli_reports_bad_culture_files_with_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = small_culture_bytes();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        (
+            "trunc.culture",
+            bytes[..bytes.len() / 2].to_vec(),
+            "truncated",
+        ),
+        (
+            "flip.culture",
+            {
+                let mut b = bytes.clone();
+                let i = b.len() / 2;
+                b[i] ^= 0x10;
+                b
+            },
+            "checksum",
+        ),
+        (
+            "new.culture",
+            {
+                let mut b = bytes.clone();
+                b[8] = 9;
+                b
+            },
+            "newer",
+        ),
+    ];
+    for (name, content, needle) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, content).unwrap();
+        let o = culturesim(&["info", path_str(&p)]);
+        assert_bad_input(&o, needle);
+        assert_bad_input(&o, name);
+    }
+    // Not a culture and not a scene either.
+    let p = dir.path().join("noise.bin");
+    std::fs::write(&p, [0u8, 159, 146, 150, 1, 2, 3]).unwrap();
+    let o = culturesim(&["info", path_str(&p)]);
+    assert_eq!(code(&o), 2);
+    assert!(!stderr(&o).contains("panicked"));
+}
+
+#[test]
+fn failed_write_keeps_the_old_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("keep.culture");
+    let first = built_bytes(dir.path(), "keep.culture", &[]);
+    // A failing build (bad scene) must not touch the existing file.
+    let o = culturesim(&[
+        "build",
+        "scenes/paper_left_right.toml",
+        "-o",
+        path_str(&out),
+        "--set",
+        "plating.survival=7",
+    ]);
+    assert_bad_input(&o, "plating.survival");
+    assert_eq!(std::fs::read(&out).unwrap(), first);
+    // No temporary files left behind.
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+}

@@ -1,0 +1,11 @@
+//! The one integration-test binary, with modules by concern: `cli` (the binary's commands and
+//! exit codes), `scenes` (loading, overrides, validation), `culture` (plating and growth
+//! statistics against what the model promises), `formats` (the culture file), `regression`
+//! (golden values of a seeded scene).
+
+mod cli;
+mod common;
+mod culture;
+mod formats;
+mod regression;
+mod scenes;

@@ -1,0 +1,210 @@
+//! Scenes: defaults, `--set`/`--seed` overrides, and validation errors that name the key, the
+//! file and the line.
+
+use culturesim::scene::{Scene, SceneError, load_scene, parse_scene_text};
+
+use crate::common::*;
+
+fn parse(text: &str, sets: &[&str]) -> Result<Scene, SceneError> {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    parse_scene_text(text, "test.toml", &sets, None)
+}
+
+#[test]
+fn default_scene_file_is_the_paper_run() {
+    let s = load_scene(Some(&default_scene_path()), &[], None)
+        .unwrap()
+        .scene;
+    let epochs: Vec<(f64, String)> = s
+        .stimulus
+        .epochs
+        .iter()
+        .map(|e| (e.duration_s, format!("{:?}", e.pads)))
+        .collect();
+    assert_eq!(epochs.len(), 5);
+    assert_eq!(
+        epochs.iter().map(|e| e.0).collect::<Vec<_>>(),
+        vec![5.0, 20.0, 10.0, 20.0, 5.0]
+    );
+    assert!(epochs[1].1.contains("left") && epochs[3].1.contains("right"));
+    assert_eq!(s.dish.size_um, 2500.0);
+    assert_eq!(s.dish.site_um, 30.0);
+    assert_eq!(s.growth.mean_out_degree, 22.0);
+    assert_eq!(s.neurons.excitatory_fraction, 0.8);
+    // The file restates the built-in defaults.
+    assert_eq!(
+        Scene {
+            description: s.description.clone(),
+            ..Scene::default()
+        },
+        s
+    );
+}
+
+#[test]
+fn set_and_seed_apply_after_the_file() {
+    let sets: Vec<String> = [
+        "plating.density_per_mm2=800",
+        "plating.survival=0.5",
+        "neurons.excitatory_fraction=0.7",
+        "growth.model=random_walk",
+        "growth.mean_out_degree=10",
+        "stimulus.epochs.1.pads=[\"12\", \"13\"]",
+        "run.seed=5",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let s = load_scene(Some(&default_scene_path()), &sets, Some(9))
+        .unwrap()
+        .scene;
+    assert_eq!(s.plating.density_per_mm2, 800.0);
+    assert_eq!(s.plating.survival, 0.5);
+    assert_eq!(s.neurons.excitatory_fraction, 0.7);
+    assert_eq!(s.growth.model, culturesim::scene::GrowthModel::RandomWalk);
+    assert_eq!(s.growth.mean_out_degree, 10.0);
+    assert_eq!(
+        s.stimulus.epochs[1].pads,
+        culturesim::scene::PadSet::List(vec!["12".into(), "13".into()])
+    );
+    // --seed comes last.
+    assert_eq!(s.run.seed, 9);
+}
+
+#[test]
+fn later_sets_win() {
+    let s = parse("", &["plating.survival=0.2", "plating.survival=0.3"]).unwrap();
+    assert_eq!(s.plating.survival, 0.3);
+}
+
+#[test]
+fn unknown_keys_are_errors_that_name_them() {
+    let e = parse("[plating]\ndensty_per_mm2 = 3\n", &[])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("densty_per_mm2") && e.contains("line 2"), "{e}");
+    let e = parse("", &["plating.densty=3"]).unwrap_err().to_string();
+    assert!(
+        e.contains("plating.densty") && e.contains("unknown field"),
+        "{e}"
+    );
+    let e = parse("", &["platin.density_per_mm2=3"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("platin"), "{e}");
+}
+
+#[test]
+fn bad_set_syntax_is_an_error() {
+    for (arg, needle) in [
+        ("plating.survival", "KEY=VALUE"),
+        ("=3", "dotted words"),
+        ("plating..survival=1", "dotted words"),
+        ("plating.survival.x=1", "is a value"),
+        ("stimulus.epochs.0=3", "stimulus.epochs"),
+        ("stimulus.epochs.7.duration_s=1", "no index 7"),
+        ("stimulus.epochs.x.duration_s=1", "index it with a number"),
+        ("plating.survival=abc", "plating.survival"),
+    ] {
+        let e = parse("", &[arg]).unwrap_err().to_string();
+        assert!(e.contains(needle), "--set {arg}: {e}");
+    }
+}
+
+#[test]
+fn validation_names_key_file_and_line() {
+    let text = "[dish]\nsize_um = 2500.0\n\n[plating]\nsurvival = 1.5\n";
+    let e = parse(text, &[]).unwrap_err();
+    assert_eq!(e.invalid_keys(), vec!["plating.survival"]);
+    let msg = e.to_string();
+    assert!(msg.contains("test.toml:5"), "{msg}");
+    assert!(msg.contains("[0, 1]"), "{msg}");
+    // From --set, the origin is the override.
+    let e = parse("", &["plating.survival=-0.1"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("from --set plating.survival=-0.1"), "{e}");
+}
+
+#[test]
+fn density_the_grid_cannot_hold_names_the_maximum() {
+    let e = parse("", &["plating.density_per_mm2=2000"]).unwrap_err();
+    assert_eq!(e.invalid_keys(), vec!["plating.density_per_mm2"]);
+    let msg = e.to_string();
+    // 83 × 83 sites of 30 µm on 6.25 mm².
+    assert!(msg.contains("1102.2"), "{msg}");
+    // Larger sites hold fewer cells.
+    let msg = parse("", &["dish.site_um=50", "plating.density_per_mm2=1000"])
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("maximum is 400.0"), "{msg}");
+}
+
+#[test]
+fn impossible_values_are_rejected() {
+    for (set, key) in [
+        ("dish.size_um=-1", "dish.size_um"),
+        ("dish.site_um=0", "dish.site_um"),
+        ("dish.site_um=3000", "dish.site_um"),
+        ("plating.density_per_mm2=-5", "plating.density_per_mm2"),
+        ("plating.survival=1.01", "plating.survival"),
+        ("plating.roughness=0", "plating.roughness"),
+        ("plating.adhesion=image", "plating.image"),
+        (
+            "neurons.excitatory_fraction=-0.2",
+            "neurons.excitatory_fraction",
+        ),
+        ("growth.mean_out_degree=-1", "growth.mean_out_degree"),
+        ("growth.peak_probability=2", "growth.peak_probability"),
+        ("growth.sigma_um=0", "growth.sigma_um"),
+        ("growth.walk_max_steps=0", "growth.walk_max_steps"),
+        ("growth.contact_radius_um=-20", "growth.contact_radius_um"),
+        ("synapses.weight_exc=-6", "synapses.weight_exc"),
+        ("synapses.weight_jitter=1.5", "synapses.weight_jitter"),
+        (
+            "synapses.conduction_velocity_um_per_ms=0",
+            "synapses.conduction_velocity_um_per_ms",
+        ),
+        ("electrodes.radius_um=-50", "electrodes.radius_um"),
+        ("electrodes.pitch_um=400", "electrodes.pitch_um"),
+        ("electrodes.layout=file", "electrodes.file"),
+        (
+            "stimulus.epochs.0.duration_s=-5",
+            "stimulus.epochs.0.duration_s",
+        ),
+        ("stimulus.epochs.2.pads=middle", "stimulus.epochs.2.pads"),
+        ("stimulus.pulse_width_ms=200", "stimulus.pulse_width_ms"),
+        ("stimulus.source=lvm", "stimulus.lvm_file"),
+        ("backend.notch_hz=55", "backend.notch_hz"),
+        ("detector.window=0", "detector.window"),
+        ("control.period_s=0", "control.period_s"),
+        ("arm.yaw_max_deg=-100", "arm.yaw_max_deg"),
+        ("camera.fov_deg=180", "camera.fov_deg"),
+        ("run.duration_s=0", "run.duration_s"),
+        ("dish.size_um=nan", "dish.size_um"),
+    ] {
+        let e = parse("", &[set]).unwrap_err();
+        let keys = e.invalid_keys();
+        assert!(keys.contains(&key), "--set {set}: expected {key}, got {e}");
+    }
+}
+
+#[test]
+fn every_shipped_scene_loads() {
+    for entry in std::fs::read_dir(root().join("scenes")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            load_scene(Some(&path), &[], None)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        }
+    }
+}
+
+#[test]
+fn printed_scene_round_trips() {
+    let o = culturesim(&["scene", "scenes/paper_left_right.toml", "--seed", "4"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let printed = stdout(&o);
+    let again = parse(&printed, &[]).unwrap();
+    assert_eq!(again, scene_with(&["run.seed=4"]));
+}
