@@ -73,7 +73,11 @@ pub fn plasma_map(n: usize, roughness: f64, rng: &mut impl Rng) -> AdhesionMap {
         }
         // Square: edge midpoints from their (up to four) neighbours.
         for r in (0..m).step_by(half) {
-            let start = if (r / half).is_multiple_of(2) { half } else { 0 };
+            let start = if (r / half).is_multiple_of(2) {
+                half
+            } else {
+                0
+            };
             for c in (start..m).step_by(step) {
                 let mut sum = 0.0;
                 let mut count = 0.0;
