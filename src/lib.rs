@@ -7,4 +7,5 @@
 
 pub mod cli;
 pub mod culture;
+pub mod engine;
 pub mod scene;

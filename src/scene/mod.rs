@@ -582,6 +582,17 @@ pub enum EngineChoice {
     Cpu,
 }
 
+/// How the GPU engine compiles float arithmetic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GpuFloat {
+    /// SPIR-V with `NoContraction` on every float operation (Vulkan passthrough): bit-identical
+    /// to the CPU engine.
+    Strict,
+    /// The WGSL as the driver compiles it: may fuse multiply-adds; not bit-identical.
+    Relaxed,
+}
+
 /// The run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -591,6 +602,12 @@ pub struct Run {
     /// Length of the run, s; absent = the length of the stimulus schedule.
     pub duration_s: Option<f64>,
     pub engine: EngineChoice,
+    /// Steps per engine batch (one GPU submission and read-back per batch).
+    pub batch_steps: u32,
+    /// GPU float mode.
+    pub gpu_float: GpuFloat,
+    /// Most spikes kept per batch for the raster (counts stay exact beyond it).
+    pub raster_capacity: u32,
 }
 
 impl Default for Run {
@@ -599,6 +616,9 @@ impl Default for Run {
             seed: 1,
             duration_s: None,
             engine: EngineChoice::Auto,
+            batch_steps: 100,
+            gpu_float: GpuFloat::Strict,
+            raster_capacity: 1 << 20,
         }
     }
 }

@@ -280,6 +280,26 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     if let Some(d) = s.run.duration_s {
         c.positive("run.duration_s", d);
     }
+    if !(1..=10_000).contains(&s.run.batch_steps) {
+        c.fail(
+            "run.batch_steps",
+            format!("must be within [1, 10000], got {}", s.run.batch_steps),
+        );
+    }
+    if s.run.raster_capacity == 0 || s.run.raster_capacity > 1 << 26 {
+        c.fail("run.raster_capacity", "must be within [1, 67108864]".into());
+    }
+    if s.neurons.heterogeneity
+        && (s.neurons.excitatory_class != super::NeuronClass::Rs
+            || s.neurons.inhibitory_class != super::NeuronClass::Fs)
+    {
+        c.fail(
+            "neurons.heterogeneity",
+            "Izhikevich 2003 heterogeneity spreads RS and FS parameters: it needs \
+             excitatory_class = \"rs\" and inhibitory_class = \"fs\""
+                .into(),
+        );
+    }
     c.errors
 }
 

@@ -7,5 +7,6 @@ mod cli;
 mod common;
 mod culture;
 mod formats;
+mod parity;
 mod regression;
 mod scenes;

@@ -1,0 +1,436 @@
+//! The CPU engine: the four stages as plain Rust functions, mirroring `shaders/<stage>.wgsl`
+//! function by function, arguments in binding order (the neuron parameters are held as a
+//! structure of arrays, the CPU's layout of the shader's `array<NeuronParams>`).
+//!
+//! `integrate` runs over chunks of neurons in parallel (rayon) and is written so the compiler
+//! vectorises it; it never reorders float operations (Rust has no fast-math), so the vectorised,
+//! threaded and scalar forms give the same bits, and so does the `strict` GPU engine. `deliver`
+//! adds integer weights, so its order (and thread count) does not matter either.
+
+use std::sync::atomic::{AtomicI32, Ordering};
+
+use rayon::prelude::*;
+
+use super::rng;
+use super::{
+    BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, Engine, EngineError,
+    EngineKind, MODEL_LIF, Network, READOUT_SCALE, ReadoutEntry, SimParams, SimState, StepParams,
+    StimEntry, V_PEAK,
+};
+
+/// Izhikevich constants of v' = K2·v² + K1·v + K0 − u + I (shared with WGSL by the prelude).
+pub const IZH_K2: f32 = 0.04;
+pub const IZH_K1: f32 = 5.0;
+pub const IZH_K0: f32 = 140.0;
+/// A state beyond this magnitude (or NaN) is a fault: the neuron is reset.
+pub const STATE_LIMIT: f32 = 1e30;
+/// Neurons per parallel chunk of `integrate`.
+const CHUNK: usize = 8192;
+
+/// Neuron parameters as a structure of arrays.
+#[derive(Debug, Clone, Default)]
+pub struct NeuronSoa {
+    pub a: Vec<f32>,
+    pub b: Vec<f32>,
+    pub c: Vec<f32>,
+    pub d: Vec<f32>,
+    pub noise_scale: Vec<f32>,
+}
+
+impl NeuronSoa {
+    pub fn from_network(net: &Network) -> Self {
+        let p = &net.neurons;
+        Self {
+            a: p.iter().map(|x| x.a).collect(),
+            b: p.iter().map(|x| x.b).collect(),
+            c: p.iter().map(|x| x.c).collect(),
+            d: p.iter().map(|x| x.d).collect(),
+            noise_scale: p.iter().map(|x| x.noise_scale).collect(),
+        }
+    }
+}
+
+/// Stage 1: stimulation into this step's ring slot. GPU twin: `shaders/inject.wgsl`.
+pub fn inject(
+    sim: &SimParams,
+    step: &StepParams,
+    stim_amp: &[f32],
+    stim_entries: &[StimEntry],
+    ring: &mut [i32],
+) {
+    let n = sim.n_neurons as usize;
+    let slot = (step.step % sim.ring_slots) as usize;
+    let amps = &stim_amp[step.batch_step as usize * sim.n_pads as usize..];
+    for e in stim_entries {
+        let amp = amps[e.pad as usize];
+        if amp != 0.0 {
+            let add = (amp * e.weight * CURRENT_SCALE) as i32;
+            let cell = &mut ring[slot * n + e.neuron as usize];
+            *cell = cell.wrapping_add(add);
+        }
+    }
+}
+
+/// One Izhikevich 2003 step of one neuron: returns (v, u, v_out, flags) with flags bit 0 =
+/// spiked, bit 1 = fault (state left the finite range; the neuron is reset to v = c, u = b·c).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn izhikevich(
+    v: f32,
+    u: f32,
+    a: f32,
+    b: f32,
+    c: f32,
+    d: f32,
+    current: f32,
+) -> (f32, f32, f32, u32) {
+    let mut v = v;
+    let mut u = u;
+    v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current);
+    v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current);
+    u = u + a * (b * v - u);
+    let fault = !(v.abs() < STATE_LIMIT && u.abs() < STATE_LIMIT);
+    let spiked = v >= V_PEAK && !fault;
+    let v_out = if spiked { V_PEAK } else { v };
+    if fault {
+        (c, b * c, c, 2)
+    } else if spiked {
+        (c, u + d, v_out, 1)
+    } else {
+        (v, u, v_out, 0)
+    }
+}
+
+/// Stage 2: integrate every neuron one step. GPU twin: `shaders/integrate.wgsl`.
+/// `flags` is workspace (one byte per neuron: bit 0 spiked, bit 1 fault).
+#[allow(clippy::too_many_arguments)]
+pub fn integrate(
+    sim: &SimParams,
+    step: &StepParams,
+    neurons: &NeuronSoa,
+    state: &mut [f32],
+    ring: &mut [i32],
+    counters: &mut [u32],
+    spikes: &mut [u32],
+    raster: &mut [u32],
+    flags: &mut [u8],
+) {
+    let n = sim.n_neurons as usize;
+    let slot = (step.step % sim.ring_slots) as usize;
+    let (v, rest) = state.split_at_mut(n);
+    let (u, v_out) = rest.split_at_mut(n);
+    let ring_slot = &mut ring[slot * n..(slot + 1) * n];
+    let key = (sim.key0, sim.key1);
+    let t = step.step;
+    let work = |first: usize,
+                v: &mut [f32],
+                u: &mut [f32],
+                v_out: &mut [f32],
+                ring_slot: &mut [i32],
+                flags: &mut [u8]| {
+        let len = v.len();
+        let (a, b, c, d, ns) = (
+            &neurons.a[first..first + len],
+            &neurons.b[first..first + len],
+            &neurons.c[first..first + len],
+            &neurons.d[first..first + len],
+            &neurons.noise_scale[first..first + len],
+        );
+        if sim.model == MODEL_LIF {
+            for k in 0..len {
+                let current = input_current(ring_slot, k, ns[k], key, (first + k) as u32, t);
+                let (nv, nu, vo, f) = lif(sim, v[k], u[k], current);
+                v[k] = nv;
+                u[k] = nu;
+                v_out[k] = vo;
+                flags[k] = f as u8;
+            }
+        } else {
+            for k in 0..len {
+                let current = input_current(ring_slot, k, ns[k], key, (first + k) as u32, t);
+                let (nv, nu, vo, f) = izhikevich(v[k], u[k], a[k], b[k], c[k], d[k], current);
+                v[k] = nv;
+                u[k] = nu;
+                v_out[k] = vo;
+                flags[k] = f as u8;
+            }
+        }
+    };
+    if n <= CHUNK {
+        work(0, v, u, v_out, ring_slot, flags);
+    } else {
+        v.par_chunks_mut(CHUNK)
+            .zip(u.par_chunks_mut(CHUNK))
+            .zip(v_out.par_chunks_mut(CHUNK))
+            .zip(ring_slot.par_chunks_mut(CHUNK))
+            .zip(flags.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(ci, ((((v, u), vo), r), f))| work(ci * CHUNK, v, u, vo, r, f));
+    }
+    // Compaction: this step's spike list (for delivery) and the batch raster.
+    let s = step.batch_step as usize;
+    let mut count = 0usize;
+    let mut faults = 0u32;
+    for (i, &f) in flags[..n].iter().enumerate() {
+        if f == 0 {
+            continue;
+        }
+        if f & 2 != 0 {
+            faults += 1;
+            continue;
+        }
+        spikes[count] = i as u32;
+        count += 1;
+        let r = counters[COUNTER_RASTER] as usize;
+        if r < sim.raster_capacity as usize {
+            raster[2 * r] = step.batch_step;
+            raster[2 * r + 1] = i as u32;
+        }
+        counters[COUNTER_RASTER] = counters[COUNTER_RASTER].saturating_add(1);
+    }
+    counters[COUNTER_FAULTS] += faults;
+    counters[COUNTER_STEPS + s] = count as u32;
+}
+
+/// Input current of neuron `k` of a chunk: its ring slot (read and cleared) plus noise.
+#[inline(always)]
+fn input_current(
+    ring_slot: &mut [i32],
+    k: usize,
+    noise_scale: f32,
+    key: (u32, u32),
+    i: u32,
+    t: u32,
+) -> f32 {
+    let syn = ring_slot[k];
+    ring_slot[k] = 0;
+    let mut current = syn as f32 * (1.0 / CURRENT_SCALE);
+    if noise_scale != 0.0 {
+        current = current + noise_scale * rng::normal(key, i, t);
+    }
+    current
+}
+
+/// One LIF step; `u` holds the refractory steps left. Returns (v, u, v_out, flags).
+#[inline(always)]
+fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, f32, u32) {
+    if u > 0.0 {
+        return (sim.lif_v_reset, u - 1.0, sim.lif_v_reset, 0);
+    }
+    let nv = sim.lif_v_rest + (v - sim.lif_v_rest) * sim.lif_decay + current * sim.lif_gain;
+    if !(nv.abs() < STATE_LIMIT) {
+        return (sim.lif_v_reset, 0.0, sim.lif_v_reset, 2);
+    }
+    if nv >= sim.lif_v_threshold {
+        (sim.lif_v_reset, sim.lif_refractory as f32, V_PEAK, 1)
+    } else {
+        (nv, 0.0, nv, 0)
+    }
+}
+
+/// Stage 3: deliver this step's spikes through the CSR synapses into the ring.
+/// GPU twin: `shaders/deliver.wgsl`.
+#[allow(clippy::too_many_arguments)]
+pub fn deliver(
+    sim: &SimParams,
+    step: &StepParams,
+    counters: &[u32],
+    spikes: &[u32],
+    row_ptr: &[u32],
+    syn: &[u32],
+    weights: &[i32],
+    ring: &mut [i32],
+) {
+    let n = sim.n_neurons as usize;
+    let count = counters[COUNTER_STEPS + step.batch_step as usize] as usize;
+    let spikes = &spikes[..count];
+    let events: usize = spikes
+        .iter()
+        .map(|&j| (row_ptr[j as usize + 1] - row_ptr[j as usize]) as usize)
+        .sum();
+    let slots = sim.ring_slots;
+    let t = step.step;
+    if events < 50_000 {
+        for &j in spikes {
+            for k in row_ptr[j as usize] as usize..row_ptr[j as usize + 1] as usize {
+                let (target, delay) = (syn[k] & 0x00ff_ffff, syn[k] >> 24);
+                let slot = (t.wrapping_add(delay) % slots) as usize;
+                let cell = &mut ring[slot * n + target as usize];
+                *cell = cell.wrapping_add(weights[k]);
+            }
+        }
+    } else {
+        // SAFETY: AtomicI32 has the size and alignment of i32, and `ring` is borrowed mutably,
+        // so nothing else accesses it while these atomics exist.
+        let atomic: &[AtomicI32] = unsafe {
+            std::slice::from_raw_parts(ring.as_mut_ptr() as *const AtomicI32, ring.len())
+        };
+        spikes.par_iter().for_each(|&j| {
+            for k in row_ptr[j as usize] as usize..row_ptr[j as usize + 1] as usize {
+                let (target, delay) = (syn[k] & 0x00ff_ffff, syn[k] >> 24);
+                let slot = (t.wrapping_add(delay) % slots) as usize;
+                atomic[slot * n + target as usize].fetch_add(weights[k], Ordering::Relaxed);
+            }
+        });
+    }
+}
+
+/// Stage 4: pad voltages. GPU twin: `shaders/readout.wgsl`.
+pub fn readout(
+    sim: &SimParams,
+    step: &StepParams,
+    state: &[f32],
+    readout_ptr: &[u32],
+    readout_entries: &[ReadoutEntry],
+    out: &mut [i32],
+) {
+    let n = sim.n_neurons as usize;
+    let v_out = &state[2 * n..3 * n];
+    let base = step.batch_step as usize * sim.n_pads as usize;
+    for p in 0..sim.n_pads as usize {
+        let mut acc = 0i32;
+        for e in &readout_entries[readout_ptr[p] as usize..readout_ptr[p + 1] as usize] {
+            acc = acc.wrapping_add((v_out[e.neuron as usize] * e.weight * READOUT_SCALE) as i32);
+        }
+        out[base + p] = acc;
+    }
+}
+
+/// The CPU engine: state and workspace built once, stepped in batches.
+pub struct CpuEngine {
+    net: Network,
+    sim: SimParams,
+    soa: NeuronSoa,
+    state: Vec<f32>,
+    ring: Vec<i32>,
+    counters: Vec<u32>,
+    spikes: Vec<u32>,
+    raster: Vec<u32>,
+    flags: Vec<u8>,
+    step: u64,
+}
+
+impl CpuEngine {
+    /// Upload `net`; `raster_capacity` bounds the spikes kept per batch.
+    pub fn new(net: Network, raster_capacity: u32) -> CpuEngine {
+        let n = net.neurons();
+        let sim = net.sim_params(raster_capacity);
+        CpuEngine {
+            soa: NeuronSoa::from_network(&net),
+            state: net.initial_state(),
+            ring: vec![0; net.ring_slots as usize * n],
+            counters: Vec::new(),
+            spikes: vec![0; n],
+            raster: vec![0; 2 * raster_capacity as usize],
+            flags: vec![0; n],
+            step: 0,
+            sim,
+            net,
+        }
+    }
+}
+
+impl Engine for CpuEngine {
+    fn kind(&self) -> EngineKind {
+        EngineKind::Cpu
+    }
+
+    fn adapter(&self) -> String {
+        format!("CPU, {} threads", rayon::current_num_threads())
+    }
+
+    fn network(&self) -> &Network {
+        &self.net
+    }
+
+    fn step(&self) -> u64 {
+        self.step
+    }
+
+    fn step_batch(
+        &mut self,
+        stim: &[f32],
+        steps: usize,
+        out: &mut BatchOutput,
+    ) -> Result<(), EngineError> {
+        let pads = self.net.pads();
+        if stim.len() < steps * pads {
+            return Err(EngineError::Invalid(format!(
+                "stimulation for {steps} steps × {pads} pads needs {} values, got {}",
+                steps * pads,
+                stim.len()
+            )));
+        }
+        self.counters.clear();
+        self.counters.resize(COUNTER_STEPS + steps, 0);
+        out.first_step = self.step;
+        out.steps = steps;
+        out.pads = pads;
+        out.readout.clear();
+        out.readout.resize(steps * pads, 0);
+        for s in 0..steps {
+            let sp = StepParams::new(self.step as u32, s as u32);
+            let amps = &stim[s * pads..(s + 1) * pads];
+            if amps.iter().any(|&a| a != 0.0) {
+                inject(&self.sim, &sp, stim, &self.net.stim_entries, &mut self.ring);
+            }
+            integrate(
+                &self.sim,
+                &sp,
+                &self.soa,
+                &mut self.state,
+                &mut self.ring,
+                &mut self.counters,
+                &mut self.spikes,
+                &mut self.raster,
+                &mut self.flags,
+            );
+            deliver(
+                &self.sim,
+                &sp,
+                &self.counters,
+                &self.spikes,
+                &self.net.row_ptr,
+                &self.net.syn,
+                &self.net.weights,
+                &mut self.ring,
+            );
+            readout(
+                &self.sim,
+                &sp,
+                &self.state,
+                &self.net.readout_ptr,
+                &self.net.readout_entries,
+                &mut out.readout,
+            );
+            self.step += 1;
+        }
+        let entries =
+            (self.counters[COUNTER_RASTER] as usize).min(self.sim.raster_capacity as usize);
+        out.spikes = super::sorted_spikes(&self.raster, entries);
+        out.raster_dropped = (self.counters[COUNTER_RASTER] as u64).saturating_sub(entries as u64);
+        out.faults = self.counters[COUNTER_FAULTS] as u64;
+        out.spike_counts = self.counters[COUNTER_STEPS..COUNTER_STEPS + steps].to_vec();
+        Ok(())
+    }
+
+    fn save_state(&mut self) -> Result<SimState, EngineError> {
+        Ok(SimState {
+            step: self.step,
+            state: self.state.clone(),
+            ring: self.ring.clone(),
+        })
+    }
+
+    fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError> {
+        if state.state.len() != self.state.len() || state.ring.len() != self.ring.len() {
+            return Err(EngineError::Invalid(
+                "the saved state belongs to another network".into(),
+            ));
+        }
+        self.state.copy_from_slice(&state.state);
+        self.ring.copy_from_slice(&state.ring);
+        self.step = state.step;
+        Ok(())
+    }
+}
