@@ -8,4 +8,6 @@
 pub mod cli;
 pub mod culture;
 pub mod engine;
+pub mod lvm;
+pub mod plot;
 pub mod scene;

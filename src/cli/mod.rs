@@ -11,6 +11,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
 use crate::culture::{self, file, map, stats};
+use crate::engine::single;
 use crate::scene::{self, LoadedScene};
 
 /// culturesim: cultured neuronal networks on multi-electrode arrays, simulated for closed-loop
@@ -56,6 +57,37 @@ pub enum Command {
         /// Culture file (from `build`) or scene file (TOML; built in memory, --set/--seed apply).
         file: PathBuf,
         /// JSON on stdout instead of text.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        scene_args: SceneArgs,
+    },
+    /// Run one isolated, noise-free neuron under constant current and print its spike times.
+    Neuron {
+        /// Neuron type: rs, fs, ib, ch, lts, tc, rz (Izhikevich) or lif.
+        #[arg(long = "type", value_name = "TYPE")]
+        neuron_type: String,
+        /// Constant input current (model units; Izhikevich's I).
+        #[arg(long, allow_negative_numbers = true)]
+        current: f32,
+        /// Duration, ms (= steps).
+        #[arg(long = "duration-ms", value_name = "T")]
+        duration_ms: u64,
+        /// Engine: cpu or gpu.
+        #[arg(long, default_value = "cpu")]
+        engine: String,
+        /// {"spike_times_ms": [...]} on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Plot the membrane voltage to a PNG.
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
+        #[command(flatten)]
+        scene_args: SceneArgs,
+    },
+    /// List the GPU adapters wgpu sees.
+    Devices {
+        /// JSON on stdout.
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -142,12 +174,111 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Neuron {
+            neuron_type,
+            current,
+            duration_ms,
+            engine,
+            json,
+            plot,
+            scene_args,
+        } => {
+            no_scene_args("neuron", &scene_args)?;
+            let t: single::SingleType = neuron_type.parse().map_err(anyhow::Error::msg)?;
+            let engine = parse_engine(&engine)?;
+            if !current.is_finite() {
+                bail!("--current must be a finite number");
+            }
+            if duration_ms == 0 || duration_ms > 100_000_000 {
+                bail!("--duration-ms must be within [1, 100000000]");
+            }
+            let r = single::run_single(t, current, duration_ms, engine)?;
+            if json {
+                let v = serde_json::json!({ "spike_times_ms": r.spike_times_ms });
+                stdout(&format!("{v}\n"))?;
+            } else {
+                let times: Vec<String> = r.spike_times_ms.iter().map(|t| t.to_string()).collect();
+                stdout(&format!(
+                    "{} spikes in {duration_ms} ms ({}): {}\n",
+                    r.spike_times_ms.len(),
+                    r.adapter,
+                    times.join(" ")
+                ))?;
+            }
+            if let Some(png) = plot {
+                let mut p = crate::plot::LinePlot::new(
+                    &format!("{neuron_type} neuron, I = {current}"),
+                    "time (ms)",
+                    "v (mV)",
+                );
+                p.add(
+                    "v",
+                    r.trace_mv
+                        .iter()
+                        .enumerate()
+                        .map(|(k, &v)| ((k + 1) as f64, v))
+                        .collect(),
+                );
+                p.marks = r.spike_times_ms.iter().map(|&t| t as f64).collect();
+                p.save(&png).map_err(anyhow::Error::msg)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Devices { json, scene_args } => {
+            no_scene_args("devices", &scene_args)?;
+            let list = crate::engine::gpu::list_adapters();
+            if json {
+                stdout(&format!("{}\n", serde_json::to_string_pretty(&list)?))?;
+            } else if list.is_empty() {
+                stdout(
+                    "no GPU adapters (on Linux without a GPU, install mesa-vulkan-drivers for llvmpipe)\n",
+                )?;
+            } else {
+                let mut text = String::new();
+                for (i, a) in list.iter().enumerate() {
+                    text.push_str(&format!(
+                        "{i}: {} [{} {}] driver {} {}\n   shader_int64 {}, passthrough_shaders {} (strict float: {}), max storage binding {} MiB, max buffer {} MiB\n",
+                        a.name,
+                        a.backend,
+                        a.device_type,
+                        a.driver,
+                        a.driver_info,
+                        a.shader_int64,
+                        a.passthrough_shaders,
+                        if a.passthrough_shaders && a.backend == "Vulkan" { "yes" } else { "no" },
+                        a.max_storage_buffer_binding_size >> 20,
+                        a.max_buffer_size >> 20
+                    ));
+                }
+                stdout(&text)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Scene { scene, scene_args } => {
             let loaded = load(scene.as_deref(), &scene_args)?;
             stdout(&loaded.to_toml())?;
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `--set`/`--seed` have no scene to apply to in this command: say so instead of ignoring them.
+fn no_scene_args(command: &str, args: &SceneArgs) -> Result<()> {
+    if !args.set.is_empty() || args.seed.is_some() {
+        bail!("`{command}` reads no scene: --set and --seed do not apply to it");
+    }
+    Ok(())
+}
+
+/// `cpu`, `gpu` or `auto`.
+pub fn parse_engine(s: &str) -> Result<crate::scene::EngineChoice> {
+    use crate::scene::EngineChoice;
+    Ok(match s {
+        "cpu" => EngineChoice::Cpu,
+        "gpu" => EngineChoice::Gpu,
+        "auto" => EngineChoice::Auto,
+        other => bail!("--engine {other}: use auto, gpu or cpu"),
+    })
 }
 
 /// Load and validate a scene with the command line's overrides.

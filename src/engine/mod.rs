@@ -28,6 +28,7 @@ pub mod model;
 pub mod network;
 pub mod rng;
 pub mod shader;
+pub mod single;
 
 pub use network::{Network, NetworkError};
 

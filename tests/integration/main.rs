@@ -7,6 +7,7 @@ mod cli;
 mod common;
 mod culture;
 mod formats;
+mod models;
 mod parity;
 mod regression;
 mod scenes;

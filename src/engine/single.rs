@@ -1,0 +1,110 @@
+//! One isolated, noise-free neuron under constant current (`culturesim neuron`): the model
+//! checks against Izhikevich's published firing patterns and the LIF's analytic rate run here,
+//! on either engine.
+
+use super::model::{self, LifParams};
+use super::{BatchOutput, Engine, EngineError, EngineOptions, Network, open};
+use crate::scene::{EngineChoice, NeuronClass, NeuronModel};
+
+/// Which single neuron.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SingleType {
+    Izhikevich(NeuronClass),
+    Lif,
+}
+
+impl std::str::FromStr for SingleType {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "rs" => SingleType::Izhikevich(NeuronClass::Rs),
+            "fs" => SingleType::Izhikevich(NeuronClass::Fs),
+            "ib" => SingleType::Izhikevich(NeuronClass::Ib),
+            "ch" => SingleType::Izhikevich(NeuronClass::Ch),
+            "lts" => SingleType::Izhikevich(NeuronClass::Lts),
+            "tc" => SingleType::Izhikevich(NeuronClass::Tc),
+            "rz" => SingleType::Izhikevich(NeuronClass::Rz),
+            "lif" => SingleType::Lif,
+            other => {
+                return Err(format!(
+                    "unknown neuron type `{other}`: use rs, fs, ib, ch, lts, tc, rz or lif"
+                ));
+            }
+        })
+    }
+}
+
+/// What a single-neuron run produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SingleRun {
+    /// Spike times, ms: a spike produced by step n (0-based) is at n + 1 ms.
+    pub spike_times_ms: Vec<u64>,
+    /// Membrane voltage after each step (the spike peak on spike steps), mV.
+    pub trace_mv: Vec<f64>,
+    pub adapter: String,
+}
+
+/// The network of one neuron of this type.
+pub fn single_network(t: SingleType) -> Network {
+    match t {
+        SingleType::Izhikevich(class) => Network::single(
+            NeuronModel::Izhikevich,
+            model::preset(class),
+            LifParams::default(),
+        ),
+        SingleType::Lif => Network::single(
+            NeuronModel::Lif,
+            model::preset(NeuronClass::Rs),
+            LifParams::default(),
+        ),
+    }
+}
+
+/// Run one neuron of type `t` under constant `current` for `duration_ms` steps.
+pub fn run_single(
+    t: SingleType,
+    current: f32,
+    duration_ms: u64,
+    engine: EngineChoice,
+) -> Result<SingleRun, EngineError> {
+    let net = single_network(t);
+    let batch = 1000usize;
+    let opts = EngineOptions {
+        choice: engine,
+        gpu_float: super::gpu::FloatMode::Strict,
+        batch_steps: batch,
+        raster_capacity: batch as u32,
+    };
+    let (mut e, _) = open(net, &opts)?;
+    run_on(e.as_mut(), current, duration_ms, batch)
+}
+
+/// Run a single-neuron network already open on an engine.
+pub fn run_on(
+    e: &mut dyn Engine,
+    current: f32,
+    duration_ms: u64,
+    batch: usize,
+) -> Result<SingleRun, EngineError> {
+    let mut spikes = Vec::new();
+    let mut trace = Vec::with_capacity(duration_ms as usize);
+    let mut left = duration_ms;
+    let stim = vec![current; batch];
+    let mut out = BatchOutput::default();
+    while left > 0 {
+        let steps = (left as usize).min(batch);
+        e.step_batch(&stim[..steps], steps, &mut out)?;
+        for &(s, _) in &out.spikes {
+            spikes.push(out.first_step + s as u64 + 1);
+        }
+        for s in 0..steps {
+            trace.push(out.pad_mv(s, 0));
+        }
+        left -= steps as u64;
+    }
+    Ok(SingleRun {
+        spike_times_ms: spikes,
+        trace_mv: trace,
+        adapter: e.adapter(),
+    })
+}

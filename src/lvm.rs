@@ -1,0 +1,1 @@
+//! LabVIEW Measurement (.lvm) files: writer and reader (being written).

@@ -1,0 +1,252 @@
+//! Neuron models against answers known independently of the engine code: Izhikevich's
+//! published firing patterns (2003, Fig. 2; 2004) for RS, FS, IB, CH and LTS under I = 10, an
+//! f64 re-implementation of the 2003 scheme (first spike times), and the LIF's analytic rate.
+//! Both engines give the same spike times for every type.
+
+use culturesim::engine::cpu::CpuEngine;
+use culturesim::engine::gpu::FloatMode;
+use culturesim::engine::model::{self, LifParams};
+use culturesim::engine::single::{SingleType, run_on, single_network};
+use culturesim::scene::NeuronClass;
+
+use crate::common::*;
+use crate::parity::gpu_engine;
+
+fn spikes(t: SingleType, current: f32, ms: u64) -> Vec<u64> {
+    let mut e = CpuEngine::new(single_network(t), 1000);
+    run_on(&mut e, current, ms, 1000).unwrap().spike_times_ms
+}
+
+fn isis(s: &[u64]) -> Vec<u64> {
+    s.windows(2).map(|w| w[1] - w[0]).collect()
+}
+
+fn izh(c: NeuronClass) -> SingleType {
+    SingleType::Izhikevich(c)
+}
+
+#[test]
+fn regular_spiking_adapts() {
+    let s = spikes(izh(NeuronClass::Rs), 10.0, 1000);
+    let i = isis(&s);
+    assert!((10..=40).contains(&s.len()), "RS rate {} Hz", s.len());
+    assert!(i[1] > i[0], "no adaptation: {i:?}");
+    assert!(i.iter().skip(1).all(|&x| x >= 10), "RS bursts: {i:?}");
+}
+
+#[test]
+fn fast_spiking_fires_fast_without_adaptation() {
+    let fs = spikes(izh(NeuronClass::Fs), 10.0, 1000);
+    let rs = spikes(izh(NeuronClass::Rs), 10.0, 1000);
+    assert!(
+        fs.len() > 2 * rs.len(),
+        "FS {} vs RS {}",
+        fs.len(),
+        rs.len()
+    );
+    let i = isis(&fs);
+    let early: f64 = i[..5].iter().sum::<u64>() as f64 / 5.0;
+    let late: f64 = i[i.len() - 5..].iter().sum::<u64>() as f64 / 5.0;
+    assert!(late < 1.5 * early, "FS adapts: {i:?}");
+}
+
+#[test]
+fn intrinsically_bursting_starts_with_a_burst_then_spikes_tonically() {
+    let s = spikes(izh(NeuronClass::Ib), 10.0, 1000);
+    let i = isis(&s);
+    assert!(i[0] <= 6, "no initial burst: {i:?}");
+    assert!(
+        i[1..].iter().all(|&x| x >= 20),
+        "not tonic after the burst: {i:?}"
+    );
+}
+
+#[test]
+fn chattering_fires_repeated_bursts() {
+    let s = spikes(izh(NeuronClass::Ch), 10.0, 1000);
+    let i = isis(&s);
+    let short = i.iter().filter(|&&x| x < 8).count();
+    let long = i.iter().filter(|&&x| x > 30).count();
+    assert!(short >= 8 && long >= 8, "not bursting: {i:?}");
+}
+
+#[test]
+fn low_threshold_spiking_adapts_at_a_higher_rate_than_rs() {
+    let lts = spikes(izh(NeuronClass::Lts), 10.0, 1000);
+    let rs = spikes(izh(NeuronClass::Rs), 10.0, 1000);
+    assert!(lts.len() > rs.len(), "LTS {} vs RS {}", lts.len(), rs.len());
+    let i = isis(&lts);
+    assert!(
+        i[0] < i[2..].iter().sum::<u64>() / (i.len() as u64 - 2),
+        "{i:?}"
+    );
+}
+
+#[test]
+fn quiet_below_rheobase() {
+    assert!(spikes(izh(NeuronClass::Rs), 3.0, 1000).is_empty());
+    assert!(spikes(SingleType::Lif, 14.0, 1000).is_empty());
+}
+
+/// The 2003 scheme in f64, written from the paper independently of the engine.
+fn reference_f64(p: model::IzhParams, current: f64, ms: u64) -> Vec<u64> {
+    let (a, b, c, d) = (p.a as f64, p.b as f64, p.c as f64, p.d as f64);
+    let (mut v, mut u) = (-65.0f64, b * -65.0);
+    let mut out = Vec::new();
+    for n in 0..ms {
+        v += 0.5 * (0.04 * v * v + 5.0 * v + 140.0 - u + current);
+        v += 0.5 * (0.04 * v * v + 5.0 * v + 140.0 - u + current);
+        u += a * (b * v - u);
+        if v >= 30.0 {
+            out.push(n + 1);
+            v = c;
+            u += d;
+        }
+    }
+    out
+}
+
+#[test]
+fn f32_engine_follows_the_f64_scheme() {
+    for class in [
+        NeuronClass::Rs,
+        NeuronClass::Fs,
+        NeuronClass::Ib,
+        NeuronClass::Ch,
+        NeuronClass::Lts,
+    ] {
+        let got = spikes(izh(class), 10.0, 1000);
+        let want = reference_f64(model::preset(class), 10.0, 1000);
+        let agree = got.iter().zip(&want).take_while(|(a, b)| a == b).count();
+        eprintln!(
+            "{class:?}: first {agree} of {} spikes identical to the f64 scheme",
+            want.len()
+        );
+        assert!(agree >= 5, "{class:?}: f32 {got:?} vs f64 {want:?}");
+        assert!((got.len() as i64 - want.len() as i64).abs() <= want.len() as i64 / 5 + 1);
+    }
+}
+
+#[test]
+fn lif_rate_matches_the_analytic_rate() {
+    let lif = LifParams::default();
+    for current in [16.0f32, 20.0, 30.0, 60.0] {
+        let s = spikes(SingleType::Lif, current, 10_000);
+        let i = isis(&s);
+        let mean_isi = i.iter().sum::<u64>() as f64 / i.len() as f64;
+        let t_cont = 1000.0 / lif.analytic_rate_hz(current as f64);
+        // A 1 ms step makes each interval a whole number of steps in [T, T + 1).
+        assert!(
+            mean_isi >= t_cont - 1e-3 && mean_isi < t_cont + 1.0,
+            "I = {current}: mean ISI {mean_isi} ms, analytic {t_cont} ms"
+        );
+    }
+}
+
+#[test]
+fn both_engines_give_identical_spike_times() {
+    let mut types: Vec<SingleType> = [
+        NeuronClass::Rs,
+        NeuronClass::Fs,
+        NeuronClass::Ib,
+        NeuronClass::Ch,
+        NeuronClass::Lts,
+        NeuronClass::Tc,
+        NeuronClass::Rz,
+    ]
+    .into_iter()
+    .map(SingleType::Izhikevich)
+    .collect();
+    types.push(SingleType::Lif);
+    for t in types {
+        let current = if t == SingleType::Lif { 20.0 } else { 10.0 };
+        let Some(mut g) = gpu_engine(single_network(t), FloatMode::Strict, 1000) else {
+            return;
+        };
+        let gpu = run_on(&mut g, current, 2000, 1000).unwrap();
+        let cpu = spikes(t, current, 2000);
+        assert_eq!(gpu.spike_times_ms, cpu, "{t:?}");
+        let mut c = CpuEngine::new(single_network(t), 1000);
+        let cpu_trace = run_on(&mut c, current, 2000, 1000).unwrap().trace_mv;
+        assert_eq!(gpu.trace_mv, cpu_trace, "{t:?} traces");
+    }
+}
+
+#[test]
+fn neuron_command_json_reports_step_plus_one() {
+    let o = culturesim(&[
+        "neuron",
+        "--type",
+        "rs",
+        "--current",
+        "10",
+        "--duration-ms",
+        "200",
+        "--json",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let times: Vec<u64> = v["spike_times_ms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        times,
+        reference_f64(model::preset(NeuronClass::Rs), 10.0, 200)
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("v.png");
+    let o = culturesim(&[
+        "neuron",
+        "--type",
+        "lif",
+        "--current",
+        "20",
+        "--duration-ms",
+        "100",
+        "--plot",
+        path_str(&png),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert!(image::open(&png).is_ok());
+    assert_bad_input(
+        &culturesim(&[
+            "neuron",
+            "--type",
+            "xx",
+            "--current",
+            "1",
+            "--duration-ms",
+            "5",
+        ]),
+        "unknown neuron type",
+    );
+    assert_bad_input(
+        &culturesim(&[
+            "neuron",
+            "--type",
+            "rs",
+            "--current",
+            "1",
+            "--duration-ms",
+            "0",
+        ]),
+        "--duration-ms",
+    );
+    assert_bad_input(
+        &culturesim(&[
+            "neuron",
+            "--type",
+            "rs",
+            "--current",
+            "1",
+            "--duration-ms",
+            "5",
+            "--seed",
+            "3",
+        ]),
+        "do not apply",
+    );
+}
