@@ -87,10 +87,9 @@ fn ln_poly(x: f32) -> f32 {
     let bits = bitcast<u32>(x);
     var e = i32((bits >> 23u) & 0xffu) - 127;
     var m = bitcast<f32>((bits & 0x007fffffu) | 0x3f800000u);
-    if (m > 2.0 * SQRT_HALF) {
-        m = m * 0.5;
-        e = e + 1;
-    }
+    let big = m > 2.0 * SQRT_HALF;
+    m = select(m, m * 0.5, big);
+    e = e + select(0, 1, big);
     let z = m - 1.0;
     let zz = z * z;
     var p = LOG_P0;
@@ -112,15 +111,13 @@ fn ln_poly(x: f32) -> f32 {
 
 // sqrt x for finite x >= 0. Rust twin: rng::sqrt_newton.
 fn sqrt_newton(x: f32) -> f32 {
-    if (x <= 0.0) {
-        return 0.0;
-    }
+    let positive = x > 0.0;
     var y = bitcast<f32>(0x5f375a86u - (bitcast<u32>(x) >> 1u));
     let h = 0.5 * x;
     y = y * (1.5 - h * y * y);
     y = y * (1.5 - h * y * y);
     y = y * (1.5 - h * y * y);
-    return x * y;
+    return select(0.0, x * y, positive);
 }
 
 // (sin t, cos t) for t in [0, pi/2]. Rust twin: rng::sincos_quarter.
@@ -142,26 +139,25 @@ fn sincos_quarter(t: f32) -> vec2<f32> {
     return vec2<f32>(sn, cs);
 }
 
-// Box-Muller, cosine branch. Rust twin: rng::normal_from_words.
-fn normal_from_words(w0: u32, w1: u32) -> f32 {
+// Box-Muller pair (cosine branch = even step, sine branch = odd step).
+// Rust twin: rng::normal_pair_from_words.
+fn normal_pair_from_words(w0: u32, w1: u32) -> vec2<f32> {
     let u1 = f32((w0 >> 8u) + 1u) * INV_2_24;
     let r = sqrt_newton(-2.0 * ln_poly(u1));
     let quadrant = w1 >> 30u;
     let theta = f32((w1 >> 8u) & 0x003fffffu) * QUARTER_STEP;
     let sc = sincos_quarter(theta);
-    var v = sc.y;
-    if (quadrant == 1u) {
-        v = -sc.x;
-    } else if (quadrant == 2u) {
-        v = -sc.y;
-    } else if (quadrant == 3u) {
-        v = sc.x;
-    }
-    return r * v;
+    let odd = (quadrant & 1u) != 0u;
+    let cm = select(sc.y, sc.x, odd);
+    let sm = select(sc.x, sc.y, odd);
+    let c = select(cm, -cm, quadrant == 1u || quadrant == 2u);
+    let s = select(sm, -sm, quadrant >= 2u);
+    return vec2<f32>(r * c, r * s);
 }
 
 // N(0, 1) for (key, neuron, step). Rust twin: rng::normal.
 fn rng_normal(k0: u32, k1: u32, neuron: u32, step: u32) -> f32 {
-    let w = threefry2x32(k0, k1, neuron, step);
-    return normal_from_words(w.x, w.y);
+    let w = threefry2x32(k0, k1, neuron, step >> 1u);
+    let z = normal_pair_from_words(w.x, w.y);
+    return select(z.x, z.y, (step & 1u) != 0u);
 }

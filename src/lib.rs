@@ -5,9 +5,12 @@
 //! (plating, growth, electrodes, the culture file) → engines → backend → drivers (the later
 //! stages are not built yet; see the README's status section). [`cli`] is the command line.
 
+pub mod bench;
 pub mod cli;
 pub mod culture;
 pub mod engine;
 pub mod lvm;
 pub mod plot;
+pub mod run;
 pub mod scene;
+pub mod stimulus;

@@ -62,6 +62,28 @@ pub enum Command {
         #[command(flatten)]
         scene_args: SceneArgs,
     },
+    /// Run a scene headless, as fast as possible: pad voltages to an LVM file, a summary.
+    Run {
+        /// Scene file (TOML).
+        scene: PathBuf,
+        /// Use this culture file instead of building the scene's culture.
+        #[arg(long, value_name = "FILE")]
+        culture: Option<PathBuf>,
+        /// Biological time to simulate, s (default: the scene's schedule).
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
+        /// Engine: auto, gpu or cpu (same as --set run.engine=...).
+        #[arg(long)]
+        engine: Option<String>,
+        /// Write the 60 pad voltages to this LVM file (1 ms per row, volts).
+        #[arg(long, value_name = "FILE.lvm")]
+        lvm: Option<PathBuf>,
+        /// Write the summary JSON to this file.
+        #[arg(long, value_name = "FILE")]
+        summary: Option<PathBuf>,
+        #[command(flatten)]
+        scene_args: SceneArgs,
+    },
     /// Run one isolated, noise-free neuron under constant current and print its spike times.
     Neuron {
         /// Neuron type: rs, fs, ib, ch, lts, tc, rz (Izhikevich) or lif.
@@ -82,6 +104,31 @@ pub enum Command {
         /// Plot the membrane voltage to a PNG.
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        #[command(flatten)]
+        scene_args: SceneArgs,
+    },
+    /// Benchmark the engines over culture sizes (same density, larger dish).
+    Bench {
+        /// Scene whose culture is scaled (default: the paper scene).
+        #[arg(long, value_name = "SCENE")]
+        scene: Option<PathBuf>,
+        /// Neuron counts, comma-separated.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "1000,10000,100000,1000000"
+        )]
+        neurons: Vec<usize>,
+        /// Engines, comma-separated: cpu, gpu (default: cpu, and gpu where a hardware adapter
+        /// exists).
+        #[arg(long, value_delimiter = ',')]
+        engine: Vec<String>,
+        /// Biological seconds simulated per measurement.
+        #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+        duration: f64,
+        /// JSON list on stdout.
+        #[arg(long)]
+        json: bool,
         #[command(flatten)]
         scene_args: SceneArgs,
     },
@@ -174,6 +221,60 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Run {
+            scene,
+            culture,
+            duration,
+            engine,
+            lvm,
+            summary,
+            scene_args,
+        } => {
+            let mut args = scene_args.clone();
+            if let Some(e) = engine {
+                parse_engine(&e)?;
+                args.set.push(format!("run.engine={e}"));
+            }
+            if let Some(d) = duration
+                && !(d > 0.0 && d.is_finite() && d <= 1e7)
+            {
+                bail!("--duration {d}: must be a positive number of seconds");
+            }
+            let loaded = load(Some(&scene), &args)?;
+            let opts = crate::run::RunOptions {
+                culture,
+                duration_s: duration,
+                lvm,
+                progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            };
+            let s = crate::run::run(&loaded, &opts, &mut |line| note(line))?;
+            note(&format!(
+                "ran {:.1} s of culture ({} neurons, {} synapses) in {:.2} s: {:.1}x real time, \
+                 {} spikes, {:.2} Hz mean",
+                s.bio_seconds,
+                s.neurons,
+                s.synapses,
+                s.wall_seconds,
+                s.realtime_factor,
+                s.spikes_total,
+                s.mean_rate_hz
+            ));
+            let json = serde_json::to_string_pretty(&s)?;
+            match summary {
+                Some(path) => std::fs::write(&path, json + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?,
+                None => stdout(&(json + "\n"))?,
+            }
+            Ok(if s.faults > 0 {
+                note(&format!(
+                    "{} neuron faults (state left the finite range and was reset)",
+                    s.faults
+                ));
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
         Command::Neuron {
             neuron_type,
             current,
@@ -221,6 +322,75 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 );
                 p.marks = r.spike_times_ms.iter().map(|&t| t as f64).collect();
                 p.save(&png).map_err(anyhow::Error::msg)?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench {
+            scene,
+            neurons,
+            engine,
+            duration,
+            json,
+            scene_args,
+        } => {
+            if !(duration > 0.0 && duration <= 1e5) {
+                bail!("--duration {duration}: must be within (0, 100000] seconds");
+            }
+            if neurons.is_empty()
+                || neurons
+                    .iter()
+                    .any(|&n| n == 0 || n > crate::engine::MAX_NEURONS)
+            {
+                bail!(
+                    "--neurons: each count must be within [1, {}]",
+                    crate::engine::MAX_NEURONS
+                );
+            }
+            let kinds: Vec<crate::engine::EngineKind> = if engine.is_empty() {
+                let mut k = vec![crate::engine::EngineKind::Cpu];
+                if crate::engine::gpu::hardware_adapter().is_some() {
+                    k.push(crate::engine::EngineKind::Gpu);
+                }
+                k
+            } else {
+                engine
+                    .iter()
+                    .map(|e| match e.as_str() {
+                        "cpu" => Ok(crate::engine::EngineKind::Cpu),
+                        "gpu" => Ok(crate::engine::EngineKind::Gpu),
+                        other => Err(anyhow::anyhow!("--engine {other}: use cpu and/or gpu")),
+                    })
+                    .collect::<Result<_>>()?
+            };
+            let path = scene.unwrap_or_else(|| PathBuf::from(crate::scene::DEFAULT_SCENE_PATH));
+            let loaded = load(Some(&path), &scene_args)?;
+            let rows = crate::bench::bench(&loaded, &neurons, &kinds, duration, &mut |l| note(l))?;
+            if json {
+                stdout(&format!("{}\n", serde_json::to_string_pretty(&rows)?))?;
+            } else {
+                let mut t = String::from(
+                    "engine   neurons    synapses  build s   steps/s   x real time  syn events/s  rate Hz\n",
+                );
+                for r in &rows {
+                    t.push_str(&format!(
+                        "{:<6} {:>9} {:>11} {:>8.2} {:>9.0} {:>12.2} {:>13.3e} {:>8.2}\n",
+                        r.engine,
+                        r.neurons,
+                        r.synapses,
+                        r.build_seconds,
+                        r.steps_per_s,
+                        r.realtime_factor,
+                        r.synaptic_events_per_s,
+                        r.mean_rate_hz
+                    ));
+                    if let Some(s) = &r.stage_seconds_per_bio_s {
+                        t.push_str(&format!(
+                            "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, readout {:.4} s\n",
+                            s.inject, s.integrate, s.deliver, s.readout
+                        ));
+                    }
+                }
+                stdout(&t)?;
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -25,7 +25,7 @@ pub const IZH_K0: f32 = 140.0;
 /// A state beyond this magnitude (or NaN) is a fault: the neuron is reset.
 pub const STATE_LIMIT: f32 = 1e30;
 /// Neurons per parallel chunk of `integrate`.
-const CHUNK: usize = 8192;
+const CHUNK: usize = 16384;
 
 /// Neuron parameters as a structure of arrays.
 #[derive(Debug, Clone, Default)]
@@ -73,6 +73,7 @@ pub fn inject(
 
 /// One Izhikevich 2003 step of one neuron: returns (v, u, v_out, flags) with flags bit 0 =
 /// spiked, bit 1 = fault (state left the finite range; the neuron is reset to v = c, u = b·c).
+/// Written with selects only, so loops over it vectorise.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn izhikevich(
@@ -91,18 +92,30 @@ fn izhikevich(
     u = u + a * (b * v - u);
     let fault = !(v.abs() < STATE_LIMIT && u.abs() < STATE_LIMIT);
     let spiked = v >= V_PEAK && !fault;
-    let v_out = if spiked { V_PEAK } else { v };
-    if fault {
-        (c, b * c, c, 2)
+    let reset = fault | spiked;
+    let v_out = if fault {
+        c
     } else if spiked {
-        (c, u + d, v_out, 1)
+        V_PEAK
     } else {
-        (v, u, v_out, 0)
-    }
+        v
+    };
+    let u_spiked = u + d;
+    let u_fault = b * c;
+    let nu = if fault {
+        u_fault
+    } else if spiked {
+        u_spiked
+    } else {
+        u
+    };
+    let nv = if reset { c } else { v };
+    (nv, nu, v_out, spiked as u32 | ((fault as u32) << 1))
 }
 
 /// Stage 2: integrate every neuron one step. GPU twin: `shaders/integrate.wgsl`.
-/// `flags` is workspace (one byte per neuron: bit 0 spiked, bit 1 fault).
+/// Workspace: `flags` (one byte per neuron: bit 0 spiked, bit 1 fault) and `noise` (the odd
+/// step's half of each neuron's noise pair, valid for the pair in `noise.pair`).
 #[allow(clippy::too_many_arguments)]
 pub fn integrate(
     sim: &SimParams,
@@ -114,6 +127,7 @@ pub fn integrate(
     spikes: &mut [u32],
     raster: &mut [u32],
     flags: &mut [u8],
+    noise: &mut NoiseCache,
 ) {
     let n = sim.n_neurons as usize;
     let slot = (step.step % sim.ring_slots) as usize;
@@ -122,110 +136,301 @@ pub fn integrate(
     let ring_slot = &mut ring[slot * n..(slot + 1) * n];
     let key = (sim.key0, sim.key1);
     let t = step.step;
+    let mode = if t & 1 == 0 {
+        NoiseMode::Even
+    } else if noise.pair == Some(t >> 1) {
+        NoiseMode::OddCached
+    } else {
+        NoiseMode::OddFresh
+    };
+    noise.odd.resize(n, 0.0);
     let work = |first: usize,
                 v: &mut [f32],
                 u: &mut [f32],
                 v_out: &mut [f32],
                 ring_slot: &mut [i32],
-                flags: &mut [u8]| {
-        let len = v.len();
-        let (a, b, c, d, ns) = (
-            &neurons.a[first..first + len],
-            &neurons.b[first..first + len],
-            &neurons.c[first..first + len],
-            &neurons.d[first..first + len],
-            &neurons.noise_scale[first..first + len],
-        );
-        if sim.model == MODEL_LIF {
-            for k in 0..len {
-                let current = input_current(ring_slot, k, ns[k], key, (first + k) as u32, t);
-                let (nv, nu, vo, f) = lif(sim, v[k], u[k], current);
-                v[k] = nv;
-                u[k] = nu;
-                v_out[k] = vo;
-                flags[k] = f as u8;
-            }
-        } else {
-            for k in 0..len {
-                let current = input_current(ring_slot, k, ns[k], key, (first + k) as u32, t);
-                let (nv, nu, vo, f) = izhikevich(v[k], u[k], a[k], b[k], c[k], d[k], current);
-                v[k] = nv;
-                u[k] = nu;
-                v_out[k] = vo;
-                flags[k] = f as u8;
-            }
-        }
+                flags: &mut [u8],
+                odd: &mut [f32]| {
+        integrate_chunk(
+            sim, neurons, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
+        )
     };
     if n <= CHUNK {
-        work(0, v, u, v_out, ring_slot, flags);
+        work(0, v, u, v_out, ring_slot, flags, &mut noise.odd);
     } else {
         v.par_chunks_mut(CHUNK)
             .zip(u.par_chunks_mut(CHUNK))
             .zip(v_out.par_chunks_mut(CHUNK))
             .zip(ring_slot.par_chunks_mut(CHUNK))
             .zip(flags.par_chunks_mut(CHUNK))
+            .zip(noise.odd.par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(ci, ((((v, u), vo), r), f))| work(ci * CHUNK, v, u, vo, r, f));
+            .for_each(|(ci, (((((v, u), vo), r), f), o))| work(ci * CHUNK, v, u, vo, r, f, o));
     }
+    noise.pair = if mode == NoiseMode::Even {
+        Some(t >> 1)
+    } else {
+        None
+    };
     // Compaction: this step's spike list (for delivery) and the batch raster.
     let s = step.batch_step as usize;
     let mut count = 0usize;
     let mut faults = 0u32;
-    for (i, &f) in flags[..n].iter().enumerate() {
-        if f == 0 {
+    for (block, fl) in flags[..n].chunks(8).enumerate() {
+        // Skip eight quiet neurons at a time.
+        if fl.len() == 8 && u64::from_ne_bytes(fl.try_into().unwrap_or([1; 8])) == 0 {
             continue;
         }
-        if f & 2 != 0 {
-            faults += 1;
-            continue;
+        for (k, &f) in fl.iter().enumerate() {
+            let i = block * 8 + k;
+            if f & 2 != 0 {
+                faults += 1;
+            } else if f & 1 != 0 {
+                spikes[count] = i as u32;
+                count += 1;
+                let r = counters[COUNTER_RASTER] as usize;
+                if r < sim.raster_capacity as usize {
+                    raster[2 * r] = step.batch_step;
+                    raster[2 * r + 1] = i as u32;
+                }
+                counters[COUNTER_RASTER] = counters[COUNTER_RASTER].saturating_add(1);
+            }
         }
-        spikes[count] = i as u32;
-        count += 1;
-        let r = counters[COUNTER_RASTER] as usize;
-        if r < sim.raster_capacity as usize {
-            raster[2 * r] = step.batch_step;
-            raster[2 * r + 1] = i as u32;
-        }
-        counters[COUNTER_RASTER] = counters[COUNTER_RASTER].saturating_add(1);
     }
     counters[COUNTER_FAULTS] += faults;
     counters[COUNTER_STEPS + s] = count as u32;
 }
 
-/// Input current of neuron `k` of a chunk: its ring slot (read and cleared) plus noise.
-#[inline(always)]
-fn input_current(
-    ring_slot: &mut [i32],
-    k: usize,
-    noise_scale: f32,
-    key: (u32, u32),
-    i: u32,
-    t: u32,
-) -> f32 {
-    let syn = ring_slot[k];
-    ring_slot[k] = 0;
-    let mut current = syn as f32 * (1.0 / CURRENT_SCALE);
-    if noise_scale != 0.0 {
-        current = current + noise_scale * rng::normal(key, i, t);
-    }
-    current
+/// The odd halves of the noise pairs drawn at the last even step (CPU workspace).
+#[derive(Debug, Clone, Default)]
+pub struct NoiseCache {
+    pub odd: Vec<f32>,
+    /// The step pair `odd` belongs to.
+    pub pair: Option<u32>,
 }
 
-/// One LIF step; `u` holds the refractory steps left. Returns (v, u, v_out, flags).
+/// How a step gets its noise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum NoiseMode {
+    /// Draw the pair, use the even half, keep the odd half.
+    Even,
+    /// Use the odd half kept at the previous step.
+    OddCached,
+    /// Draw the pair and use the odd half (after a restore at an odd step).
+    OddFresh,
+}
+
+/// Neurons per block of the noise pass (kept on the stack, in L1).
+const BLOCK: usize = 256;
+
+/// Integrate one chunk of neurons (`first` is the chunk's first neuron). Dispatches to a copy
+/// compiled for the widest vector unit the CPU has; every copy performs the same IEEE operations
+/// in the same order (no fused multiply-add), so all give the same bits.
+#[allow(clippy::too_many_arguments)]
+fn integrate_chunk(
+    sim: &SimParams,
+    p: &NeuronSoa,
+    key: (u32, u32),
+    t: u32,
+    mode: NoiseMode,
+    first: usize,
+    v: &mut [f32],
+    u: &mut [f32],
+    v_out: &mut [f32],
+    ring_slot: &mut [i32],
+    flags: &mut [u8],
+    odd: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512bw")
+            && std::is_x86_feature_detected!("avx512vl")
+            && std::is_x86_feature_detected!("avx512dq")
+        {
+            // SAFETY: the features were just detected.
+            return unsafe {
+                chunk_avx512(
+                    sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
+                )
+            };
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the feature was just detected.
+            return unsafe {
+                chunk_avx2(
+                    sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
+                )
+            };
+        }
+    }
+    chunk_generic(
+        sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
+    )
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
+#[allow(clippy::too_many_arguments)]
+fn chunk_avx512(
+    sim: &SimParams,
+    p: &NeuronSoa,
+    key: (u32, u32),
+    t: u32,
+    mode: NoiseMode,
+    first: usize,
+    v: &mut [f32],
+    u: &mut [f32],
+    v_out: &mut [f32],
+    ring_slot: &mut [i32],
+    flags: &mut [u8],
+    odd: &mut [f32],
+) {
+    chunk_generic(
+        sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
+    )
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn chunk_avx2(
+    sim: &SimParams,
+    p: &NeuronSoa,
+    key: (u32, u32),
+    t: u32,
+    mode: NoiseMode,
+    first: usize,
+    v: &mut [f32],
+    u: &mut [f32],
+    v_out: &mut [f32],
+    ring_slot: &mut [i32],
+    flags: &mut [u8],
+    odd: &mut [f32],
+) {
+    chunk_generic(
+        sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
+    )
+}
+
+/// The chunk loop: a noise pass (Threefry + Box–Muller per neuron, branch-free), then the
+/// neuron update; both vectorise.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn chunk_generic(
+    sim: &SimParams,
+    p: &NeuronSoa,
+    key: (u32, u32),
+    t: u32,
+    mode: NoiseMode,
+    first: usize,
+    v: &mut [f32],
+    u: &mut [f32],
+    v_out: &mut [f32],
+    ring_slot: &mut [i32],
+    flags: &mut [u8],
+    odd: &mut [f32],
+) {
+    let len = v.len();
+    let mut noise = [0f32; BLOCK];
+    let mut start = 0;
+    while start < len {
+        let m = BLOCK.min(len - start);
+        let g = first + start;
+        let ns = &p.noise_scale[g..g + m];
+        let odd = &mut odd[start..start + m];
+        // ns·z; with ns = 0 this adds +0 to a synaptic input that is never −0, which is what
+        // the shader's `if (noise_scale != 0)` leaves too.
+        match mode {
+            NoiseMode::Even => {
+                // Two independent streams per iteration: the Threefry rounds are a chain of
+                // dependent operations, and interleaving two chains keeps the vector units busy.
+                let h = m / 2;
+                let (n0, n1) = noise[..2 * h].split_at_mut(h);
+                let (o0, o1) = odd[..2 * h].split_at_mut(h);
+                let (s0, s1) = ns[..2 * h].split_at(h);
+                for k in 0..h {
+                    let (e, o) = rng::normal_pair(key, (g + k) as u32, t >> 1);
+                    let (e2, o2) = rng::normal_pair(key, (g + h + k) as u32, t >> 1);
+                    n0[k] = s0[k] * e;
+                    o0[k] = s0[k] * o;
+                    n1[k] = s1[k] * e2;
+                    o1[k] = s1[k] * o2;
+                }
+                if m % 2 == 1 {
+                    let i = m - 1;
+                    let (e, o) = rng::normal_pair(key, (g + i) as u32, t >> 1);
+                    noise[i] = ns[i] * e;
+                    odd[i] = ns[i] * o;
+                }
+            }
+            NoiseMode::OddCached => noise[..m].copy_from_slice(odd),
+            NoiseMode::OddFresh => {
+                for k in 0..m {
+                    let (_, o) = rng::normal_pair(key, (g + k) as u32, t >> 1);
+                    noise[k] = ns[k] * o;
+                }
+            }
+        }
+        let (v, u, vo) = (
+            &mut v[start..start + m],
+            &mut u[start..start + m],
+            &mut v_out[start..start + m],
+        );
+        let (r, f) = (
+            &mut ring_slot[start..start + m],
+            &mut flags[start..start + m],
+        );
+        if sim.model == MODEL_LIF {
+            for k in 0..m {
+                let current = r[k] as f32 * (1.0 / CURRENT_SCALE) + noise[k];
+                r[k] = 0;
+                let (nv, nu, o, fl) = lif(sim, v[k], u[k], current);
+                v[k] = nv;
+                u[k] = nu;
+                vo[k] = o;
+                f[k] = fl as u8;
+            }
+        } else {
+            let (a, b, c, d) = (
+                &p.a[g..g + m],
+                &p.b[g..g + m],
+                &p.c[g..g + m],
+                &p.d[g..g + m],
+            );
+            for k in 0..m {
+                let current = r[k] as f32 * (1.0 / CURRENT_SCALE) + noise[k];
+                r[k] = 0;
+                let (nv, nu, o, fl) = izhikevich(v[k], u[k], a[k], b[k], c[k], d[k], current);
+                v[k] = nv;
+                u[k] = nu;
+                vo[k] = o;
+                f[k] = fl as u8;
+            }
+        }
+        start += m;
+    }
+}
+
+/// One LIF step; `u` holds the refractory steps left. Returns (v, u, v_out, flags); selects
+/// only, so loops over it vectorise.
 #[inline(always)]
 fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, f32, u32) {
-    if u > 0.0 {
-        return (sim.lif_v_reset, u - 1.0, sim.lif_v_reset, 0);
-    }
+    let refractory = u > 0.0;
     let nv = sim.lif_v_rest + (v - sim.lif_v_rest) * sim.lif_decay + current * sim.lif_gain;
-    if !(nv.abs() < STATE_LIMIT) {
-        return (sim.lif_v_reset, 0.0, sim.lif_v_reset, 2);
-    }
-    if nv >= sim.lif_v_threshold {
-        (sim.lif_v_reset, sim.lif_refractory as f32, V_PEAK, 1)
+    let fault = !refractory && !(nv.abs() < STATE_LIMIT);
+    let spiked = !refractory && !fault && nv >= sim.lif_v_threshold;
+    let quiet = refractory | fault | spiked;
+    let out_v = if quiet { sim.lif_v_reset } else { nv };
+    let out_u = if refractory {
+        u - 1.0
+    } else if spiked {
+        sim.lif_refractory as f32
     } else {
-        (nv, 0.0, nv, 0)
-    }
+        0.0
+    };
+    let v_out = if spiked { V_PEAK } else { out_v };
+    (out_v, out_u, v_out, spiked as u32 | ((fault as u32) << 1))
 }
 
 /// Stage 3: deliver this step's spikes through the CSR synapses into the ring.
@@ -307,7 +512,11 @@ pub struct CpuEngine {
     spikes: Vec<u32>,
     raster: Vec<u32>,
     flags: Vec<u8>,
+    noise: NoiseCache,
     step: u64,
+    /// Accumulated seconds per stage (inject, integrate, deliver, readout) when `timing` is on.
+    pub stage_seconds: [f64; 4],
+    pub timing: bool,
 }
 
 impl CpuEngine {
@@ -323,7 +532,10 @@ impl CpuEngine {
             spikes: vec![0; n],
             raster: vec![0; 2 * raster_capacity as usize],
             flags: vec![0; n],
+            noise: NoiseCache::default(),
             step: 0,
+            stage_seconds: [0.0; 4],
+            timing: false,
             sim,
             net,
         }
@@ -368,12 +580,23 @@ impl Engine for CpuEngine {
         out.pads = pads;
         out.readout.clear();
         out.readout.resize(steps * pads, 0);
+        let timing = self.timing;
+        let mut clock = std::time::Instant::now();
+        let mut acc = self.stage_seconds;
+        let mut lap = |k: usize, acc: &mut [f64; 4]| {
+            if timing {
+                let now = std::time::Instant::now();
+                acc[k] += (now - clock).as_secs_f64();
+                clock = now;
+            }
+        };
         for s in 0..steps {
             let sp = StepParams::new(self.step as u32, s as u32);
             let amps = &stim[s * pads..(s + 1) * pads];
             if amps.iter().any(|&a| a != 0.0) {
                 inject(&self.sim, &sp, stim, &self.net.stim_entries, &mut self.ring);
             }
+            lap(0, &mut acc);
             integrate(
                 &self.sim,
                 &sp,
@@ -384,7 +607,9 @@ impl Engine for CpuEngine {
                 &mut self.spikes,
                 &mut self.raster,
                 &mut self.flags,
+                &mut self.noise,
             );
+            lap(1, &mut acc);
             deliver(
                 &self.sim,
                 &sp,
@@ -395,6 +620,7 @@ impl Engine for CpuEngine {
                 &self.net.weights,
                 &mut self.ring,
             );
+            lap(2, &mut acc);
             readout(
                 &self.sim,
                 &sp,
@@ -403,8 +629,10 @@ impl Engine for CpuEngine {
                 &self.net.readout_entries,
                 &mut out.readout,
             );
+            lap(3, &mut acc);
             self.step += 1;
         }
+        self.stage_seconds = acc;
         let entries =
             (self.counters[COUNTER_RASTER] as usize).min(self.sim.raster_capacity as usize);
         out.spikes = super::sorted_spikes(&self.raster, entries);
@@ -412,6 +640,10 @@ impl Engine for CpuEngine {
         out.faults = self.counters[COUNTER_FAULTS] as u64;
         out.spike_counts = self.counters[COUNTER_STEPS..COUNTER_STEPS + steps].to_vec();
         Ok(())
+    }
+
+    fn stage_seconds(&self) -> Option<[f64; 4]> {
+        self.timing.then_some(self.stage_seconds)
     }
 
     fn save_state(&mut self) -> Result<SimState, EngineError> {
@@ -431,6 +663,7 @@ impl Engine for CpuEngine {
         self.state.copy_from_slice(&state.state);
         self.ring.copy_from_slice(&state.ring);
         self.step = state.step;
+        self.noise.pair = None;
         Ok(())
     }
 }

@@ -233,6 +233,11 @@ pub trait Engine {
     ) -> Result<(), EngineError>;
     fn save_state(&mut self) -> Result<SimState, EngineError>;
     fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError>;
+    /// Accumulated seconds per stage (inject, integrate, deliver, readout), where the engine
+    /// measures them.
+    fn stage_seconds(&self) -> Option<[f64; 4]> {
+        None
+    }
 }
 
 /// Sort a raster and split the packed GPU/CPU representation.
@@ -266,6 +271,16 @@ impl EngineOptions {
             raster_capacity: scene.run.raster_capacity,
         }
     }
+
+    /// The raster capacity for `net` (the automatic value when 0).
+    pub fn raster_for(&self, net: &Network) -> u32 {
+        if self.raster_capacity > 0 {
+            self.raster_capacity
+        } else {
+            let expected = net.neurons() as u64 * self.batch_steps as u64 / 50;
+            expected.clamp(65_536, 1 << 24) as u32
+        }
+    }
 }
 
 /// Open the engine the options ask for. `auto` takes a hardware GPU when wgpu sees one and the
@@ -273,8 +288,9 @@ impl EngineOptions {
 /// engine and a one-line notice saying which and why.
 pub fn open(net: Network, opts: &EngineOptions) -> Result<(Box<dyn Engine>, String), EngineError> {
     use crate::scene::EngineChoice;
+    let raster = opts.raster_for(&net);
     let cpu = |net: Network, why: String| -> (Box<dyn Engine>, String) {
-        let e = cpu::CpuEngine::new(net, opts.raster_capacity);
+        let e = cpu::CpuEngine::new(net, raster);
         let line = format!("engine: cpu ({}), {why}", e.adapter());
         (Box::new(e), line)
     };
@@ -293,12 +309,7 @@ pub fn open(net: Network, opts: &EngineOptions) -> Result<(Box<dyn Engine>, Stri
                     .into(),
             )),
             Some(a) => {
-                match gpu::GpuEngine::new(
-                    net.clone(),
-                    opts.gpu_float,
-                    opts.batch_steps,
-                    opts.raster_capacity,
-                ) {
+                match gpu::GpuEngine::new(net.clone(), opts.gpu_float, opts.batch_steps, raster) {
                     Ok(e) => {
                         let line =
                             format!("engine: gpu on {}, the hardware adapter found", e.adapter());

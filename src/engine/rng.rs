@@ -18,24 +18,51 @@ pub const STREAM_READOUT_NOISE: u32 = 3;
 const ROT: [u32; 8] = [13, 15, 26, 6, 17, 29, 16, 24];
 const KS_PARITY: u32 = 0x1BD1_1BDA;
 
-/// Threefry-2x32-20 of counter `(c0, c1)` under key `(k0, k1)`.
+/// Threefry-2x32-20 of counter `(c0, c1)` under key `(k0, k1)`. Written out round by round
+/// (constant rotations), so loops over neurons vectorise.
 #[inline(always)]
 pub fn threefry2x32(k0: u32, k1: u32, c0: u32, c1: u32) -> (u32, u32) {
     let ks = [k0, k1, KS_PARITY ^ k0 ^ k1];
     let mut x0 = c0.wrapping_add(ks[0]);
     let mut x1 = c1.wrapping_add(ks[1]);
-    // Five groups of four rounds, each followed by a key injection.
-    let mut s = 0u32;
-    for group in 0..5u32 {
-        for r in 0..4usize {
+    macro_rules! round {
+        ($r:expr) => {
             x0 = x0.wrapping_add(x1);
-            x1 = x1.rotate_left(ROT[(group as usize % 2) * 4 + r]);
+            x1 = x1.rotate_left($r);
             x1 ^= x0;
-        }
-        s += 1;
-        x0 = x0.wrapping_add(ks[(s % 3) as usize]);
-        x1 = x1.wrapping_add(ks[((s + 1) % 3) as usize]).wrapping_add(s);
+        };
     }
+    macro_rules! inject {
+        ($s:expr) => {
+            x0 = x0.wrapping_add(ks[$s % 3]);
+            x1 = x1.wrapping_add(ks[($s + 1) % 3]).wrapping_add($s as u32);
+        };
+    }
+    round!(ROT[0]);
+    round!(ROT[1]);
+    round!(ROT[2]);
+    round!(ROT[3]);
+    inject!(1);
+    round!(ROT[4]);
+    round!(ROT[5]);
+    round!(ROT[6]);
+    round!(ROT[7]);
+    inject!(2);
+    round!(ROT[0]);
+    round!(ROT[1]);
+    round!(ROT[2]);
+    round!(ROT[3]);
+    inject!(3);
+    round!(ROT[4]);
+    round!(ROT[5]);
+    round!(ROT[6]);
+    round!(ROT[7]);
+    inject!(4);
+    round!(ROT[0]);
+    round!(ROT[1]);
+    round!(ROT[2]);
+    round!(ROT[3]);
+    inject!(5);
     (x0, x1)
 }
 
@@ -95,12 +122,11 @@ use consts::*;
 pub fn ln_poly(x: f32) -> f32 {
     let bits = x.to_bits();
     let mut e = ((bits >> 23) & 0xff) as i32 - 127;
-    let mut m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
-    // m in [1, 2) → [√½, √2).
-    if m > 2.0 * SQRT_HALF {
-        m *= 0.5;
-        e += 1;
-    }
+    let mut m: f32 = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    // m in [1, 2) → [√½, √2) (written as selects so loops over it vectorise).
+    let big = m > 2.0 * SQRT_HALF;
+    m = if big { m * 0.5 } else { m };
+    e += big as i32;
     let z = m - 1.0;
     let zz = z * z;
     let mut p = LOG_P[0];
@@ -123,15 +149,14 @@ pub fn ln_poly(x: f32) -> f32 {
 /// √x for finite x ≥ 0: the bit-level inverse-square-root guess and three Newton steps.
 #[inline(always)]
 pub fn sqrt_newton(x: f32) -> f32 {
-    if x <= 0.0 {
-        return 0.0;
-    }
+    let positive = x > 0.0;
     let mut y = f32::from_bits(0x5f37_5a86u32.wrapping_sub(x.to_bits() >> 1));
     let h = 0.5 * x;
+    // Three Newton steps take the guess's error to f32's resolution (two leave 5e-6).
     y = y * (1.5 - h * y * y);
     y = y * (1.5 - h * y * y);
     y = y * (1.5 - h * y * y);
-    x * y
+    if positive { x * y } else { 0.0 }
 }
 
 /// (sin θ, cos θ) for θ in [0, π/2].
@@ -154,30 +179,41 @@ pub fn sincos_quarter(t: f32) -> (f32, f32) {
     (sin, cos)
 }
 
-/// A standard normal deviate from two random words (Box–Muller, cosine branch):
-/// u₁ = (w₀ >> 8 + 1)·2⁻²⁴ ∈ (0, 1], angle = w₁ as a fraction of a turn.
+/// A pair of standard normal deviates from two random words (Box–Muller):
+/// u₁ = (w₀ >> 8 + 1)·2⁻²⁴ ∈ (0, 1], angle θ = w₁ as a fraction of a turn; returns
+/// (r·cos θ, r·sin θ) with r = √(−2 ln u₁).
 #[inline(always)]
-pub fn normal_from_words(w0: u32, w1: u32) -> f32 {
+pub fn normal_pair_from_words(w0: u32, w1: u32) -> (f32, f32) {
     let u1 = ((w0 >> 8) + 1) as f32 * INV_2_24;
     let r = sqrt_newton(-2.0 * ln_poly(u1));
     let quadrant = w1 >> 30;
     let theta = ((w1 >> 8) & 0x003f_ffff) as f32 * QUARTER_STEP;
     let (s, c) = sincos_quarter(theta);
-    // cos(θ + q·π/2) = cos θ, −sin θ, −cos θ, sin θ.
-    let v = match quadrant {
-        0 => c,
-        1 => -s,
-        2 => -c,
-        _ => s,
+    // cos(θ + q·π/2) = cos, −sin, −cos, sin; sin(θ + q·π/2) = sin, cos, −sin, −cos
+    // (selects, so loops vectorise).
+    let odd = quadrant & 1 != 0;
+    let (cm, sm) = if odd { (s, c) } else { (c, s) };
+    let cos = if quadrant == 1 || quadrant == 2 {
+        -cm
+    } else {
+        cm
     };
-    r * v
+    let sin = if quadrant >= 2 { -sm } else { sm };
+    (r * cos, r * sin)
+}
+
+/// The noise pair of (key, neuron, step pair `p`): steps 2p and 2p + 1.
+#[inline(always)]
+pub fn normal_pair(key: (u32, u32), neuron: u32, pair: u32) -> (f32, f32) {
+    let (w0, w1) = threefry2x32(key.0, key.1, neuron, pair);
+    normal_pair_from_words(w0, w1)
 }
 
 /// N(0, 1) for (key, neuron, step).
 #[inline(always)]
 pub fn normal(key: (u32, u32), neuron: u32, step: u32) -> f32 {
-    let (w0, w1) = threefry2x32(key.0, key.1, neuron, step);
-    normal_from_words(w0, w1)
+    let (even, odd) = normal_pair(key, neuron, step >> 1);
+    if step & 1 == 0 { even } else { odd }
 }
 
 /// U[0, 1) with 24 bits for (key, neuron, step).
@@ -238,6 +274,15 @@ mod tests {
     fn normal_has_the_right_moments_and_tails() {
         let key = stream_key(42, STREAM_NOISE);
         let n = 400_000u32;
+        // Even and odd steps (the two branches of a pair) are uncorrelated.
+        let (mut se, mut so, mut seo) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..100_000u32 {
+            let (e, o) = (normal(key, i, 10) as f64, normal(key, i, 11) as f64);
+            se += e * e;
+            so += o * o;
+            seo += e * o;
+        }
+        assert!((seo / (se * so).sqrt()).abs() < 0.01, "pair correlation");
         let (mut s1, mut s2, mut s4, mut tail) = (0.0f64, 0.0f64, 0.0f64, 0u32);
         for i in 0..n {
             let z = normal(key, i % 1000, i / 1000) as f64;

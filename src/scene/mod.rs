@@ -30,6 +30,7 @@ pub struct Scene {
     pub neurons: Neurons,
     pub electrodes: Electrodes,
     pub stimulus: Stimulus,
+    pub readout: Readout,
     pub backend: Backend,
     pub detector: Detector,
     pub activation: Activation,
@@ -418,6 +419,32 @@ impl Stimulus {
     }
 }
 
+/// Pad readout: the scale of the recorded signal and an optional noise model (added by the
+/// host to both engines' output alike; the reference electrode stays flat).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Readout {
+    /// Volts written per mV of the distance-weighted voltage sum (1e-3: the sum in volts).
+    pub gain_v_per_mv: f64,
+    /// White noise added to every pad, RMS, in mV of the voltage sum.
+    pub noise_mv_rms: f64,
+    /// Mains hum: 0 (off), 50 or 60 Hz.
+    pub mains_hz: f64,
+    /// Mains hum amplitude, mV of the voltage sum.
+    pub mains_mv: f64,
+}
+
+impl Default for Readout {
+    fn default() -> Self {
+        Self {
+            gain_v_per_mv: 1e-3,
+            noise_mv_rms: 0.0,
+            mains_hz: 0.0,
+            mains_mv: 0.0,
+        }
+    }
+}
+
 /// Acquisition front end.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -606,7 +633,8 @@ pub struct Run {
     pub batch_steps: u32,
     /// GPU float mode.
     pub gpu_float: GpuFloat,
-    /// Most spikes kept per batch for the raster (counts stay exact beyond it).
+    /// Most spikes kept per batch for the raster (counts stay exact beyond it); 0 = enough for
+    /// a mean rate of 20 Hz (at least 65536).
     pub raster_capacity: u32,
 }
 
@@ -618,7 +646,7 @@ impl Default for Run {
             engine: EngineChoice::Auto,
             batch_steps: 100,
             gpu_float: GpuFloat::Strict,
-            raster_capacity: 1 << 20,
+            raster_capacity: 0,
         }
     }
 }

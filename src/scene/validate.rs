@@ -229,6 +229,17 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         }
     }
 
+    // Readout.
+    c.positive("readout.gain_v_per_mv", s.readout.gain_v_per_mv);
+    c.non_negative("readout.noise_mv_rms", s.readout.noise_mv_rms);
+    c.non_negative("readout.mains_mv", s.readout.mains_mv);
+    if ![0.0, 50.0, 60.0].contains(&s.readout.mains_hz) {
+        c.fail(
+            "readout.mains_hz",
+            format!("must be 0 (off), 50 or 60, got {}", s.readout.mains_hz),
+        );
+    }
+
     // Backend.
     if ![0.0, 50.0, 60.0].contains(&s.backend.notch_hz) {
         c.fail(
@@ -286,8 +297,11 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
             format!("must be within [1, 10000], got {}", s.run.batch_steps),
         );
     }
-    if s.run.raster_capacity == 0 || s.run.raster_capacity > 1 << 26 {
-        c.fail("run.raster_capacity", "must be within [1, 67108864]".into());
+    if s.run.raster_capacity > 1 << 26 {
+        c.fail(
+            "run.raster_capacity",
+            "must be at most 67108864 (0 = automatic)".into(),
+        );
     }
     if s.neurons.heterogeneity
         && (s.neurons.excitatory_class != super::NeuronClass::Rs

@@ -6,6 +6,7 @@
 mod cli;
 mod common;
 mod culture;
+mod engines;
 mod formats;
 mod models;
 mod parity;

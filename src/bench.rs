@@ -1,0 +1,147 @@
+//! `culturesim bench`: cultures of several sizes (the scene's density on a larger dish), each run
+//! unstimulated on each engine; reports steps/s, the real-time factor, synaptic events/s and the
+//! time per stage of the simulation loop alone (building the culture is timed apart).
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::culture;
+use crate::engine::cpu::CpuEngine;
+use crate::engine::gpu::GpuEngine;
+use crate::engine::{BatchOutput, Engine, EngineKind, EngineOptions, Network};
+use crate::scene::LoadedScene;
+
+/// One (engine, size) measurement. JSON key names are a contract (see the README).
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    pub engine: String,
+    pub adapter: String,
+    pub neurons: usize,
+    pub synapses: usize,
+    pub build_seconds: f64,
+    pub bio_seconds: f64,
+    pub wall_seconds: f64,
+    pub steps_per_s: f64,
+    pub realtime_factor: f64,
+    pub synaptic_events_per_s: f64,
+    pub mean_rate_hz: f64,
+    /// Seconds per simulated second in each stage (CPU engine only; the GPU engine records all
+    /// stages of a batch in one submission and has no per-stage clock).
+    pub stage_seconds_per_bio_s: Option<StageTimes>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StageTimes {
+    pub inject: f64,
+    pub integrate: f64,
+    pub deliver: f64,
+    pub readout: f64,
+}
+
+/// Measure `engines` at every size in `neurons`.
+pub fn bench(
+    base: &LoadedScene,
+    neurons: &[usize],
+    engines: &[EngineKind],
+    duration_s: f64,
+    notice: &mut dyn FnMut(&str),
+) -> anyhow::Result<Vec<BenchRow>> {
+    let mut rows = Vec::new();
+    for &n in neurons {
+        let mut loaded = base.clone();
+        loaded.scene = base.scene.scaled_to_neurons(n);
+        let t = Instant::now();
+        let c = culture::build(&loaded)?.culture;
+        let build_seconds = t.elapsed().as_secs_f64();
+        let net = Network::from_culture(&c, &loaded.scene)?;
+        let opts = EngineOptions::from_scene(&loaded.scene);
+        for &kind in engines {
+            let raster = opts.raster_for(&net);
+            let mut engine: Box<dyn Engine> = match kind {
+                EngineKind::Cpu => {
+                    let mut e = CpuEngine::new(net.clone(), raster);
+                    e.timing = true;
+                    Box::new(e)
+                }
+                EngineKind::Gpu => {
+                    match GpuEngine::new(net.clone(), opts.gpu_float, opts.batch_steps, raster) {
+                        Ok(e) => Box::new(e),
+                        Err(e) => {
+                            notice(&format!("bench: skipping gpu at {n} neurons: {e}"));
+                            continue;
+                        }
+                    }
+                }
+            };
+            let row = measure(
+                engine.as_mut(),
+                &net,
+                duration_s,
+                opts.batch_steps,
+                build_seconds,
+            )?;
+            notice(&format!(
+                "bench: {} {:>9} neurons: {:>8.1}x real time, {:.3e} synaptic events/s",
+                row.engine, row.neurons, row.realtime_factor, row.synaptic_events_per_s
+            ));
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+fn measure(
+    engine: &mut dyn Engine,
+    net: &Network,
+    duration_s: f64,
+    batch: usize,
+    build_seconds: f64,
+) -> anyhow::Result<BenchRow> {
+    let pads = net.pads();
+    let total = (duration_s * 1000.0).round().max(1.0) as u64;
+    let stim = vec![0f32; batch * pads];
+    let mut out = BatchOutput::default();
+    // Warm-up batch (pipelines, caches), not timed.
+    engine.step_batch(&stim, batch.min(total as usize), &mut out)?;
+    let base_stage = stage_times(engine);
+    let degree = |i: u32| (net.row_ptr[i as usize + 1] - net.row_ptr[i as usize]) as u64;
+    let (mut spikes, mut events, mut done) = (0u64, 0u64, 0u64);
+    let t = Instant::now();
+    while done < total {
+        let steps = (total - done).min(batch as u64) as usize;
+        engine.step_batch(&stim[..steps * pads], steps, &mut out)?;
+        spikes += out.spikes_total();
+        events += out.spikes.iter().map(|&(_, i)| degree(i)).sum::<u64>();
+        done += steps as u64;
+    }
+    let wall = t.elapsed().as_secs_f64();
+    let bio = total as f64 / 1000.0;
+    let stage = stage_times(engine).map(|s| {
+        let b = base_stage.unwrap_or([0.0; 4]);
+        StageTimes {
+            inject: (s[0] - b[0]) / bio,
+            integrate: (s[1] - b[1]) / bio,
+            deliver: (s[2] - b[2]) / bio,
+            readout: (s[3] - b[3]) / bio,
+        }
+    });
+    Ok(BenchRow {
+        engine: engine.kind().to_string(),
+        adapter: engine.adapter(),
+        neurons: net.neurons(),
+        synapses: net.synapses(),
+        build_seconds,
+        bio_seconds: bio,
+        wall_seconds: wall,
+        steps_per_s: total as f64 / wall,
+        realtime_factor: bio / wall,
+        synaptic_events_per_s: events as f64 / wall,
+        mean_rate_hz: spikes as f64 / (net.neurons() as f64 * bio),
+        stage_seconds_per_bio_s: stage,
+    })
+}
+
+fn stage_times(engine: &dyn Engine) -> Option<[f64; 4]> {
+    engine.stage_seconds()
+}

@@ -1,0 +1,311 @@
+//! `culturesim run`: build (or load) the culture, open an engine, run the scene's schedule
+//! headless as fast as possible, stream the 60 pad voltages to an LVM file (1 ms per row, volts,
+//! one column per electrode named by its label), and summarise. Memory stays bounded: each
+//! batch's output is written and dropped.
+
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::culture::{self, Culture, file};
+use crate::engine::{self, BatchOutput, EngineOptions, Network, rng};
+use crate::lvm::{LvmWriteOptions, LvmWriter};
+use crate::scene::LoadedScene;
+use crate::stimulus::Stimulus;
+
+/// What to run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Use this culture file instead of building the scene's culture.
+    pub culture: Option<PathBuf>,
+    /// Override the duration, s.
+    pub duration_s: Option<f64>,
+    /// Write pad voltages here.
+    pub lvm: Option<PathBuf>,
+    /// Show a progress bar (on a terminal).
+    pub progress: bool,
+}
+
+/// Activity during one epoch of the schedule.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpochReport {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub pads: String,
+    /// Mean rate of all neurons, Hz.
+    pub rate_hz: f64,
+    /// Mean rate of the neurons within half a pad radius of the left-half / right-half pads, Hz.
+    pub rate_near_left_hz: f64,
+    pub rate_near_right_hz: f64,
+}
+
+/// The summary JSON of a run (key names are a contract, see the README).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    pub engine: String,
+    pub adapter: String,
+    pub neurons: usize,
+    pub synapses: usize,
+    pub seed: u64,
+    pub steps: u64,
+    pub bio_seconds: f64,
+    pub wall_seconds: f64,
+    pub realtime_factor: f64,
+    pub build_seconds: f64,
+    pub spikes_total: u64,
+    pub mean_rate_hz: f64,
+    pub rate_exc_hz: f64,
+    pub rate_inh_hz: f64,
+    pub faults: u64,
+    pub raster_dropped: u64,
+    pub epochs: Vec<EpochReport>,
+    pub lvm: Option<String>,
+}
+
+/// The culture a run uses: from `--culture`, or built from the scene.
+pub fn culture_for(loaded: &LoadedScene, opts: &RunOptions) -> anyhow::Result<(Culture, f64)> {
+    let t = Instant::now();
+    let c = match &opts.culture {
+        Some(path) => file::load(path)?,
+        None => culture::build(loaded)?.culture,
+    };
+    Ok((c, t.elapsed().as_secs_f64()))
+}
+
+/// LVM header date and time (`YYYY/MM/DD`, `HH:MM:SS.ffffff`) of now, UTC.
+pub fn lvm_now() -> (String, String) {
+    let stamp = humantime::format_rfc3339_micros(std::time::SystemTime::now()).to_string();
+    // 2026-12-13T09:53:29.123456Z
+    let date = stamp.get(0..10).unwrap_or("1904-01-01").replace('-', "/");
+    let time = stamp.get(11..26).unwrap_or("00:00:00.000000").to_string();
+    (date, time)
+}
+
+/// Host-side readout noise (white + mains), identical for every engine.
+pub struct ReadoutNoise {
+    key: (u32, u32),
+    white_mv: f32,
+    mains_hz: f64,
+    mains_mv: f64,
+}
+
+impl ReadoutNoise {
+    pub fn new(loaded: &LoadedScene, seed: u64) -> Self {
+        let r = &loaded.scene.readout;
+        Self {
+            key: rng::stream_key(seed, rng::STREAM_READOUT_NOISE),
+            white_mv: r.noise_mv_rms as f32,
+            mains_hz: r.mains_hz,
+            mains_mv: r.mains_mv,
+        }
+    }
+
+    /// Noise of pad `p` at global step `t`, mV.
+    pub fn at(&self, p: usize, t: u64) -> f64 {
+        let mut v = 0.0;
+        if self.white_mv > 0.0 {
+            v += (self.white_mv * rng::normal(self.key, p as u32, t as u32)) as f64;
+        }
+        if self.mains_mv > 0.0 {
+            let phase = std::f64::consts::TAU * self.mains_hz * t as f64 / 1000.0;
+            v += self.mains_mv * phase.sin();
+        }
+        v
+    }
+}
+
+/// Run a scene.
+pub fn run(
+    loaded: &LoadedScene,
+    opts: &RunOptions,
+    notice: &mut dyn FnMut(&str),
+) -> anyhow::Result<RunSummary> {
+    let scene = &loaded.scene;
+    let (culture, build_seconds) = culture_for(loaded, opts)?;
+    let stimulus = Stimulus::from_scene(loaded, &culture.layout)?;
+    let duration_s = opts
+        .duration_s
+        .or(scene.run.duration_s)
+        .unwrap_or_else(|| scene.stimulus.schedule_s());
+    if !(duration_s > 0.0 && duration_s.is_finite()) {
+        anyhow::bail!("the run has no length: give --duration SECONDS or stimulus epochs");
+    }
+    let total_steps = (duration_s * 1000.0).round() as u64;
+    let net = Network::from_culture(&culture, scene)?;
+    let near = near_sets(&net, &culture);
+    let (mut engine, line) = engine::open(net, &EngineOptions::from_scene(scene))?;
+    notice(&line);
+    let net = engine.network().clone();
+    let pads = net.pads();
+    let noise = ReadoutNoise::new(loaded, culture.seed);
+    let gain = scene.readout.gain_v_per_mv;
+    let reference = culture.layout.reference;
+
+    let mut writer = match &opts.lvm {
+        Some(path) => {
+            let (date, time) = lvm_now();
+            let o = LvmWriteOptions {
+                date,
+                time,
+                description: Some(format!(
+                    "culturesim {}: {} neurons, seed {}",
+                    env!("CARGO_PKG_VERSION"),
+                    net.neurons(),
+                    culture.seed
+                )),
+                ..Default::default()
+            };
+            let f = std::fs::File::create(path)
+                .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", path.display()))?;
+            Some(LvmWriter::new(
+                BufWriter::with_capacity(1 << 20, f),
+                &net.pad_names,
+                0.001,
+                total_steps,
+                &o,
+            )?)
+        }
+        None => None,
+    };
+
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new(total_steps);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} ms  {per_sec}  eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+
+    let batch = scene.run.batch_steps as usize;
+    let mut amps = Vec::new();
+    let mut out = BatchOutput::default();
+    let mut row = vec![0f64; pads];
+    let (mut spikes, mut spikes_exc, mut faults, mut dropped) = (0u64, 0u64, 0u64, 0u64);
+    let mut epoch_counts = vec![(0u64, 0u64, 0u64); stimulus.epochs.len()];
+    let t0 = Instant::now();
+    let mut done = 0u64;
+    while done < total_steps {
+        let steps = (total_steps - done).min(batch as u64) as usize;
+        stimulus.fill(done, steps, &mut amps);
+        engine.step_batch(&amps, steps, &mut out)?;
+        spikes += out.spikes_total();
+        faults += out.faults;
+        dropped += out.raster_dropped;
+        for &(s, i) in &out.spikes {
+            let t = out.first_step + s as u64;
+            if net.excitatory[i as usize] {
+                spikes_exc += 1;
+            }
+            if let Some(k) = stimulus
+                .epochs
+                .iter()
+                .position(|e| e.start <= t && t < e.end)
+            {
+                let c = &mut epoch_counts[k];
+                c.0 += 1;
+                c.1 += near.0[i as usize] as u64;
+                c.2 += near.1[i as usize] as u64;
+            }
+        }
+        if let Some(w) = writer.as_mut() {
+            for s in 0..steps {
+                let t = out.first_step + s as u64;
+                for (p, v) in row.iter_mut().enumerate() {
+                    *v = if Some(p) == reference {
+                        0.0
+                    } else {
+                        (out.pad_mv(s, p) + noise.at(p, t)) * gain
+                    };
+                }
+                w.write_row(&row)?;
+            }
+        }
+        done += steps as u64;
+        bar.set_position(done);
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    if let Some(w) = writer {
+        use std::io::Write;
+        let mut inner = w.finish()?;
+        inner.flush()?;
+    }
+    let n = net.neurons() as f64;
+    let n_exc = net.excitatory.iter().filter(|&&e| e).count() as f64;
+    let bio = total_steps as f64 / 1000.0;
+    let (n_left, n_right) = (
+        near.0.iter().filter(|&&b| b).count().max(1) as f64,
+        near.1.iter().filter(|&&b| b).count().max(1) as f64,
+    );
+    let epochs = stimulus
+        .epochs
+        .iter()
+        .zip(&epoch_counts)
+        .filter(|(e, _)| e.start < total_steps)
+        .map(|(e, c)| {
+            let secs = (e.end.min(total_steps) - e.start) as f64 / 1000.0;
+            EpochReport {
+                start_s: e.start as f64 / 1000.0,
+                end_s: e.end.min(total_steps) as f64 / 1000.0,
+                pads: e.label.clone(),
+                rate_hz: c.0 as f64 / (n * secs),
+                rate_near_left_hz: c.1 as f64 / (n_left * secs),
+                rate_near_right_hz: c.2 as f64 / (n_right * secs),
+            }
+        })
+        .collect();
+    Ok(RunSummary {
+        engine: engine.kind().to_string(),
+        adapter: engine.adapter(),
+        neurons: net.neurons(),
+        synapses: net.synapses(),
+        seed: culture.seed,
+        steps: total_steps,
+        bio_seconds: bio,
+        wall_seconds: wall,
+        realtime_factor: if wall > 0.0 {
+            bio / wall
+        } else {
+            f64::INFINITY
+        },
+        build_seconds,
+        spikes_total: spikes,
+        mean_rate_hz: spikes as f64 / (n * bio),
+        rate_exc_hz: spikes_exc as f64 / (n_exc.max(1.0) * bio),
+        rate_inh_hz: (spikes - spikes_exc) as f64 / ((n - n_exc).max(1.0) * bio),
+        faults,
+        raster_dropped: dropped,
+        epochs,
+        lvm: opts.lvm.as_ref().map(|p| p.display().to_string()),
+    })
+}
+
+/// Neurons within half a pad radius (stimulation weight ≥ 0.5) of the left-half and right-half
+/// pads: the cells a pad stimulates and senses most.
+fn near_sets(net: &Network, culture: &Culture) -> (Vec<bool>, Vec<bool>) {
+    let n = net.neurons();
+    let (mut left, mut right) = (vec![false; n], vec![false; n]);
+    let set = |name: &str| {
+        culture
+            .layout
+            .pads(&crate::scene::PadSet::Named(name.into()), "pads")
+            .unwrap_or_default()
+    };
+    let (l, r) = (set("left"), set("right"));
+    for e in net.stim_entries.iter().filter(|e| e.weight >= 0.5) {
+        if l.contains(&(e.pad as usize)) {
+            left[e.neuron as usize] = true;
+        }
+        if r.contains(&(e.pad as usize)) {
+            right[e.neuron as usize] = true;
+        }
+    }
+    (left, right)
+}

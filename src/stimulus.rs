@@ -1,0 +1,210 @@
+//! Stimulation: a waveform (a generated pulse train, or a channel of an LVM recording played at
+//! 1 sample per 1 ms step) and a schedule of epochs saying which pads receive it when. The
+//! engines take, for each step, one amplitude per pad (mV-equivalent input current at the pad
+//! centre; see `engine::network` for the fall-off with distance).
+//!
+//! Each epoch starts its waveform afresh: a pulse train starts with a pulse, a recording from its
+//! first sample (looping if the epoch is longer than the recording).
+
+use crate::culture::{Layout, LayoutError};
+use crate::lvm;
+use crate::scene::{LoadedScene, Scene, StimulusSource};
+
+/// Why a stimulus could not be set up (bad input).
+#[derive(Debug, thiserror::Error)]
+pub enum StimulusError {
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    #[error("stimulus.lvm_file: {0}")]
+    Lvm(#[from] lvm::LvmError),
+    #[error("stimulus.lvm_channel: the recording has no channel `{name}` (it has: {have})")]
+    NoChannel { name: String, have: String },
+    #[error("stimulus.lvm_file: {0}")]
+    Recording(String),
+}
+
+/// The waveform.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Waveform {
+    /// `amplitude` for `width` steps every `period` steps (period 0 = never).
+    Pulses {
+        amplitude: f32,
+        width: u64,
+        period: u64,
+    },
+    /// One amplitude per step, looped.
+    Recording { samples: Vec<f32> },
+}
+
+impl Waveform {
+    /// Amplitude `k` steps into an epoch.
+    pub fn at(&self, k: u64) -> f32 {
+        match self {
+            Waveform::Pulses {
+                amplitude,
+                width,
+                period,
+            } => {
+                if *period > 0 && k % period < *width {
+                    *amplitude
+                } else {
+                    0.0
+                }
+            }
+            Waveform::Recording { samples } => {
+                if samples.is_empty() {
+                    0.0
+                } else {
+                    samples[(k % samples.len() as u64) as usize]
+                }
+            }
+        }
+    }
+}
+
+/// One scheduled epoch in steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScheduledEpoch {
+    pub start: u64,
+    pub end: u64,
+    /// Pad indices stimulated.
+    pub pads: Vec<usize>,
+    /// The epoch's pad set as written (`left`, `none`, a list), for reports.
+    pub label: String,
+}
+
+/// Waveform and schedule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stimulus {
+    pub waveform: Waveform,
+    pub epochs: Vec<ScheduledEpoch>,
+    pub pads: usize,
+}
+
+impl Stimulus {
+    /// The stimulus a scene describes, on a culture's electrode layout.
+    pub fn from_scene(loaded: &LoadedScene, layout: &Layout) -> Result<Stimulus, StimulusError> {
+        let s = &loaded.scene.stimulus;
+        let waveform = match s.source {
+            StimulusSource::Pulses => {
+                let period = if s.pulse_rate_hz > 0.0 {
+                    (1000.0 / s.pulse_rate_hz).round().max(1.0) as u64
+                } else {
+                    0
+                };
+                Waveform::Pulses {
+                    amplitude: s.amplitude_mv as f32,
+                    width: s.pulse_width_ms.round().max(1.0) as u64,
+                    period,
+                }
+            }
+            StimulusSource::Lvm => {
+                let file = s.lvm_file.as_deref().unwrap_or_default();
+                let data = lvm::read_lvm(&loaded.resolve(file))?;
+                let name = s.lvm_channel.as_deref().unwrap_or_default();
+                let col = data.channel(name).ok_or_else(|| StimulusError::NoChannel {
+                    name: name.to_string(),
+                    have: data.channels.join(", "),
+                })?;
+                if (data.delta_x - 0.001).abs() > 1e-9 {
+                    return Err(StimulusError::Recording(format!(
+                        "the recording's Delta_X is {} s; a stimulus needs 1 sample per 1 ms step \
+                         (0.001 s)",
+                        data.delta_x
+                    )));
+                }
+                let sign = if s.lvm_invert { -1.0 } else { 1.0 };
+                let samples: Vec<f32> = col
+                    .iter()
+                    .map(|&v| {
+                        if v.is_finite() {
+                            (sign * v * s.lvm_gain) as f32
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect();
+                if samples.is_empty() {
+                    return Err(StimulusError::Recording(
+                        "the channel has no samples".into(),
+                    ));
+                }
+                Waveform::Recording { samples }
+            }
+        };
+        Ok(Stimulus {
+            waveform,
+            epochs: schedule(&loaded.scene, layout)?,
+            pads: layout.electrodes.len(),
+        })
+    }
+
+    /// Fill `out` with `steps × pads` amplitudes from global step `first`.
+    pub fn fill(&self, first: u64, steps: usize, out: &mut Vec<f32>) {
+        out.clear();
+        out.resize(steps * self.pads, 0.0);
+        for e in &self.epochs {
+            if e.pads.is_empty() || e.end <= first || e.start >= first + steps as u64 {
+                continue;
+            }
+            let lo = e.start.max(first);
+            let hi = e.end.min(first + steps as u64);
+            for t in lo..hi {
+                let a = self.waveform.at(t - e.start);
+                if a != 0.0 {
+                    let row = (t - first) as usize * self.pads;
+                    for &p in &e.pads {
+                        out[row + p] = a;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The epoch containing step `t`, if any.
+    pub fn epoch_at(&self, t: u64) -> Option<&ScheduledEpoch> {
+        self.epochs.iter().find(|e| e.start <= t && t < e.end)
+    }
+}
+
+/// The scene's epochs in steps, pad sets resolved on the layout.
+pub fn schedule(scene: &Scene, layout: &Layout) -> Result<Vec<ScheduledEpoch>, LayoutError> {
+    let mut t = 0u64;
+    let mut out = Vec::new();
+    for (i, e) in scene.stimulus.epochs.iter().enumerate() {
+        let len = (e.duration_s * 1000.0).round() as u64;
+        let pads = layout.pads(&e.pads, &format!("stimulus.epochs.{i}.pads"))?;
+        let label = match &e.pads {
+            crate::scene::PadSet::Named(n) => n.clone(),
+            crate::scene::PadSet::List(l) => l.join(","),
+        };
+        out.push(ScheduledEpoch {
+            start: t,
+            end: t + len,
+            pads,
+            label,
+        });
+        t += len;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pulses_start_each_epoch() {
+        let w = Waveform::Pulses {
+            amplitude: 30.0,
+            width: 2,
+            period: 100,
+        };
+        let on: Vec<u64> = (0..250).filter(|&k| w.at(k) != 0.0).collect();
+        assert_eq!(on, vec![0, 1, 100, 101, 200, 201]);
+        let r = Waveform::Recording {
+            samples: vec![1.0, 2.0, 3.0],
+        };
+        assert_eq!((r.at(0), r.at(4)), (1.0, 2.0));
+    }
+}
