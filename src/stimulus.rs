@@ -114,11 +114,18 @@ impl Stimulus {
                     )));
                 }
                 let sign = if s.lvm_invert { -1.0 } else { 1.0 };
+                let finite: Vec<f64> = col.iter().copied().filter(|v| v.is_finite()).collect();
+                let mean = if s.lvm_ac_couple && !finite.is_empty() {
+                    finite.iter().sum::<f64>() / finite.len() as f64
+                } else {
+                    0.0
+                };
+                // Missing samples (empty cells) play as silence.
                 let samples: Vec<f32> = col
                     .iter()
                     .map(|&v| {
                         if v.is_finite() {
-                            (sign * v * s.lvm_gain) as f32
+                            (sign * (v - mean) * s.lvm_gain) as f32
                         } else {
                             0.0
                         }

@@ -90,7 +90,8 @@ fn izhikevich(
     v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current);
     v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current);
     u = u + a * (b * v - u);
-    let fault = !(v.abs() < STATE_LIMIT && u.abs() < STATE_LIMIT);
+    let finite = v.abs() < STATE_LIMIT && u.abs() < STATE_LIMIT;
+    let fault = !finite;
     let spiked = v >= V_PEAK && !fault;
     let reset = fault | spiked;
     let v_out = if fault {
@@ -418,7 +419,8 @@ fn chunk_generic(
 fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, f32, u32) {
     let refractory = u > 0.0;
     let nv = sim.lif_v_rest + (v - sim.lif_v_rest) * sim.lif_decay + current * sim.lif_gain;
-    let fault = !refractory && !(nv.abs() < STATE_LIMIT);
+    let finite = nv.abs() < STATE_LIMIT;
+    let fault = !refractory && !finite;
     let spiked = !refractory && !fault && nv >= sim.lif_v_threshold;
     let quiet = refractory | fault | spiked;
     let out_v = if quiet { sim.lif_v_reset } else { nv };

@@ -161,6 +161,76 @@ const RO: wgpu::BufferBindingType = wgpu::BufferBindingType::Storage { read_only
 const RW: wgpu::BufferBindingType = wgpu::BufferBindingType::Storage { read_only: false };
 const UNI: wgpu::BufferBindingType = wgpu::BufferBindingType::Uniform;
 
+/// How a stage binds a buffer (group 0, binding = index).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Binding {
+    Uniform,
+    /// Uniform with a dynamic offset (the per-step parameters).
+    UniformDynamic,
+    StorageRead,
+    StorageReadWrite,
+}
+
+/// The bind group layout of each stage, binding 0 upwards; the shader tests hold the WGSL
+/// declarations to these.
+pub fn stage_bindings(stage: &str) -> &'static [Binding] {
+    use Binding::*;
+    match stage {
+        "inject" => &[
+            Uniform,
+            UniformDynamic,
+            StorageRead,
+            StorageRead,
+            StorageReadWrite,
+        ],
+        "integrate" => &[
+            Uniform,
+            UniformDynamic,
+            StorageRead,
+            StorageReadWrite,
+            StorageReadWrite,
+            StorageReadWrite,
+            StorageReadWrite,
+            StorageReadWrite,
+        ],
+        "deliver" => &[
+            Uniform,
+            UniformDynamic,
+            StorageRead,
+            StorageRead,
+            StorageRead,
+            StorageRead,
+            StorageRead,
+            StorageReadWrite,
+        ],
+        "readout" => &[
+            Uniform,
+            UniformDynamic,
+            StorageRead,
+            StorageRead,
+            StorageRead,
+            StorageReadWrite,
+        ],
+        _ => &[],
+    }
+}
+
+fn layout_entries(stage: &str) -> Vec<wgpu::BindGroupLayoutEntry> {
+    stage_bindings(stage)
+        .iter()
+        .enumerate()
+        .map(|(k, b)| {
+            let (ty, dynamic) = match b {
+                Binding::Uniform => (UNI, false),
+                Binding::UniformDynamic => (UNI, true),
+                Binding::StorageRead => (RO, false),
+                Binding::StorageReadWrite => (RW, false),
+            };
+            entry(k as u32, ty, dynamic)
+        })
+        .collect()
+}
+
 impl GpuEngine {
     /// Upload `net` to the preferred adapter. `max_batch` is the most steps per batch;
     /// `raster_capacity` bounds the spikes kept per batch.
@@ -384,36 +454,25 @@ impl GpuEngine {
                 bind_group,
             })
         };
-        let head = [entry(0, UNI, false), entry(1, UNI, true)];
-        let with = |rest: &[wgpu::BufferBindingType]| -> Vec<wgpu::BindGroupLayoutEntry> {
-            head.iter()
-                .cloned()
-                .chain(
-                    rest.iter()
-                        .enumerate()
-                        .map(|(k, &t)| entry(2 + k as u32, t, false)),
-                )
-                .collect()
-        };
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let inject = make(
             "inject",
-            &with(&[RO, RO, RW]),
+            &layout_entries("inject"),
             &[&stim_amp, &stim_entries, &ring],
         )?;
         let integrate = make(
             "integrate",
-            &with(&[RO, RW, RW, RW, RW, RW]),
+            &layout_entries("integrate"),
             &[&neurons, &state, &ring, &counters, &spikes, &raster],
         )?;
         let deliver = make(
             "deliver",
-            &with(&[RO, RO, RO, RO, RO, RW]),
+            &layout_entries("deliver"),
             &[&counters, &spikes, &row_ptr, &syn, &weights, &ring],
         )?;
         let readout = make(
             "readout",
-            &with(&[RO, RO, RO, RW]),
+            &layout_entries("readout"),
             &[&state, &readout_ptr, &readout_entries, &pad_out],
         )?;
         if let Some(e) = pollster::block_on(scope.pop()) {

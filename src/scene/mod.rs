@@ -381,6 +381,9 @@ pub struct Stimulus {
     pub lvm_invert: bool,
     /// Gain from recorded volts to mV on the membrane (a recording in µV needs a large gain).
     pub lvm_gain: f64,
+    /// Subtract the channel's mean before playing it (an MEA amplifier is AC-coupled; a DC
+    /// offset would otherwise become a constant input current).
+    pub lvm_ac_couple: bool,
     /// Epochs in order; the run lasts their total unless `run.duration_s` says otherwise.
     pub epochs: Vec<Epoch>,
 }
@@ -401,6 +404,7 @@ impl Default for Stimulus {
             lvm_channel: None,
             lvm_invert: false,
             lvm_gain: 1000.0,
+            lvm_ac_couple: true,
             epochs: vec![
                 epoch(5.0, "none"),
                 epoch(20.0, "left"),

@@ -136,7 +136,7 @@ fn stimulating_the_left_pads_evokes_spikes_near_them() {
     let (near_left, near_right) = (near(&left), near(&right));
     let left_mask: Vec<bool> = (0..net.pads()).map(|p| left.contains(&p)).collect();
     let stim = move |t: u64, p: usize| {
-        if t >= 1000 && t % 100 == 0 && left_mask[p] {
+        if t >= 1000 && t.is_multiple_of(100) && left_mask[p] {
             30.0
         } else {
             0.0

@@ -12,3 +12,4 @@ mod models;
 mod parity;
 mod regression;
 mod scenes;
+mod shaders;

@@ -67,7 +67,7 @@ fn left_pulses(net: &Network) -> impl Fn(u64, usize) -> f32 + use<> {
         .map(|n| n.as_bytes()[0] <= b'4' && n != "15")
         .collect();
     move |t, p| {
-        if t >= 200 && t % 100 == 0 && left[p] {
+        if t >= 200 && t.is_multiple_of(100) && left[p] {
             30.0
         } else {
             0.0

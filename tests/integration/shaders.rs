@@ -1,0 +1,228 @@
+//! Shaders, checked without a GPU: every WGSL stage parses and validates with naga; the structs
+//! shared with Rust have the Rust side's size and member offsets; each stage's bindings are the
+//! bind group layout the GPU engine creates; the generated constants are exactly the Rust
+//! constants; the strict SPIR-V carries NoContraction on its float arithmetic.
+
+use std::mem::{offset_of, size_of};
+
+use culturesim::engine::gpu::{Binding, stage_bindings};
+use culturesim::engine::shader::{self, STAGES};
+use culturesim::engine::{NeuronParams, ReadoutEntry, SimParams, StepParams, StimEntry};
+
+#[test]
+fn every_stage_parses_and_validates() {
+    for stage in STAGES {
+        if let Err(e) = shader::validate(stage) {
+            panic!("{e}");
+        }
+    }
+}
+
+fn struct_layout(module: &naga::Module, name: &str) -> Option<(u32, Vec<(String, u32)>)> {
+    module.types.iter().find_map(|(_, ty)| match &ty.inner {
+        naga::TypeInner::Struct { members, span } if ty.name.as_deref() == Some(name) => Some((
+            *span,
+            members
+                .iter()
+                .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+                .collect(),
+        )),
+        _ => None,
+    })
+}
+
+#[test]
+fn shared_structs_match_the_rust_side() {
+    let (module, _) = shader::validate("integrate").unwrap();
+    let check = |name: &str, size: usize, offsets: &[(&str, usize)]| {
+        let (span, members) =
+            struct_layout(&module, name).unwrap_or_else(|| panic!("no struct {name} in WGSL"));
+        assert_eq!(span as usize, size, "{name}: WGSL size {span}, Rust {size}");
+        for &(field, off) in offsets {
+            let wgsl = members
+                .iter()
+                .find(|(m, _)| m == field)
+                .unwrap_or_else(|| panic!("{name}.{field} missing in WGSL"));
+            assert_eq!(wgsl.1 as usize, off, "{name}.{field}");
+        }
+    };
+    check(
+        "SimParams",
+        size_of::<SimParams>(),
+        &[
+            ("n_neurons", offset_of!(SimParams, n_neurons)),
+            ("n_pads", offset_of!(SimParams, n_pads)),
+            ("ring_slots", offset_of!(SimParams, ring_slots)),
+            ("model", offset_of!(SimParams, model)),
+            ("key0", offset_of!(SimParams, key0)),
+            ("key1", offset_of!(SimParams, key1)),
+            ("n_stim_entries", offset_of!(SimParams, n_stim_entries)),
+            ("raster_capacity", offset_of!(SimParams, raster_capacity)),
+            ("lif_v_rest", offset_of!(SimParams, lif_v_rest)),
+            ("lif_v_reset", offset_of!(SimParams, lif_v_reset)),
+            ("lif_v_threshold", offset_of!(SimParams, lif_v_threshold)),
+            ("lif_decay", offset_of!(SimParams, lif_decay)),
+            ("lif_gain", offset_of!(SimParams, lif_gain)),
+            ("lif_refractory", offset_of!(SimParams, lif_refractory)),
+        ],
+    );
+    check(
+        "StepParams",
+        size_of::<StepParams>(),
+        &[
+            ("step", offset_of!(StepParams, step)),
+            ("batch_step", offset_of!(StepParams, batch_step)),
+        ],
+    );
+    check(
+        "NeuronParams",
+        size_of::<NeuronParams>(),
+        &[
+            ("a", offset_of!(NeuronParams, a)),
+            ("b", offset_of!(NeuronParams, b)),
+            ("c", offset_of!(NeuronParams, c)),
+            ("d", offset_of!(NeuronParams, d)),
+            ("noise_scale", offset_of!(NeuronParams, noise_scale)),
+        ],
+    );
+    check(
+        "StimEntry",
+        size_of::<StimEntry>(),
+        &[
+            ("neuron", offset_of!(StimEntry, neuron)),
+            ("pad", offset_of!(StimEntry, pad)),
+            ("weight", offset_of!(StimEntry, weight)),
+        ],
+    );
+    check(
+        "ReadoutEntry",
+        size_of::<ReadoutEntry>(),
+        &[
+            ("neuron", offset_of!(ReadoutEntry, neuron)),
+            ("weight", offset_of!(ReadoutEntry, weight)),
+        ],
+    );
+}
+
+#[test]
+fn bindings_match_the_bind_group_layouts() {
+    for stage in STAGES {
+        let (module, _) = shader::validate(stage).unwrap();
+        let mut found: Vec<(u32, Binding)> = module
+            .global_variables
+            .iter()
+            .filter_map(|(_, g)| {
+                let b = g.binding.as_ref()?;
+                assert_eq!(b.group, 0, "{stage}: group {}", b.group);
+                let kind = match g.space {
+                    naga::AddressSpace::Uniform => {
+                        if b.binding == 1 {
+                            Binding::UniformDynamic
+                        } else {
+                            Binding::Uniform
+                        }
+                    }
+                    naga::AddressSpace::Storage { access } => {
+                        if access.contains(naga::StorageAccess::STORE) {
+                            Binding::StorageReadWrite
+                        } else {
+                            Binding::StorageRead
+                        }
+                    }
+                    other => panic!("{stage}: unexpected address space {other:?}"),
+                };
+                Some((b.binding, kind))
+            })
+            .collect();
+        found.sort_by_key(|&(b, _)| b);
+        let want: Vec<(u32, Binding)> = stage_bindings(stage)
+            .iter()
+            .enumerate()
+            .map(|(k, &b)| (k as u32, b))
+            .collect();
+        assert_eq!(found, want, "{stage}: WGSL bindings vs the host layout");
+    }
+}
+
+#[test]
+fn generated_constants_are_the_rust_constants_exactly() {
+    let (module, _) = shader::validate("integrate").unwrap();
+    let value = |name: &str| -> f32 {
+        let (_, c) = module
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("no constant {name}"));
+        match module.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::F32(v)) => v,
+            ref other => panic!("{name}: {other:?}"),
+        }
+    };
+    use culturesim::engine::rng::consts as rc;
+    let mut pairs = vec![
+        ("IZH_K2", culturesim::engine::cpu::IZH_K2),
+        ("IZH_K1", culturesim::engine::cpu::IZH_K1),
+        ("IZH_K0", culturesim::engine::cpu::IZH_K0),
+        ("INV_2_24", rc::INV_2_24),
+        ("LN2_HI", rc::LN2_HI),
+        ("LN2_LO", rc::LN2_LO),
+        ("SQRT_HALF", rc::SQRT_HALF),
+        ("QUARTER_STEP", rc::QUARTER_STEP),
+        ("CURRENT_SCALE", culturesim::engine::CURRENT_SCALE),
+        ("READOUT_SCALE", culturesim::engine::READOUT_SCALE),
+        ("V_PEAK", culturesim::engine::V_PEAK),
+    ];
+    let names: Vec<String> = (0..9).map(|i| format!("LOG_P{i}")).collect();
+    for (i, n) in names.iter().enumerate() {
+        pairs.push((n.as_str(), rc::LOG_P[i]));
+    }
+    for (name, want) in pairs {
+        assert_eq!(value(name).to_bits(), want.to_bits(), "{name}");
+    }
+    assert_eq!(shader::wgsl_f32(0.04), "0x1.47ae14p-5f");
+    assert_eq!(shader::wgsl_f32(-2.5), "-0x1.400000p1f");
+}
+
+#[test]
+fn strict_spirv_decorates_float_arithmetic() {
+    for stage in STAGES {
+        let (words, decorated) = shader::strict_spirv(stage).unwrap();
+        assert_eq!(words[0], 0x0723_0203, "SPIR-V magic");
+        let module = rspirv::dr::load_words(&words).unwrap();
+        let no_contraction = module
+            .annotations
+            .iter()
+            .filter(|i| {
+                i.operands.iter().any(|o| {
+                    matches!(
+                        o,
+                        rspirv::dr::Operand::Decoration(rspirv::spirv::Decoration::NoContraction)
+                    )
+                })
+            })
+            .count();
+        assert_eq!(no_contraction, decorated, "{stage}");
+        // Every float add/sub/mul in the module is decorated.
+        let mut float_ops = 0;
+        for f in &module.functions {
+            for b in &f.blocks {
+                for i in &b.instructions {
+                    use rspirv::spirv::Op;
+                    if matches!(i.class.opcode, Op::FAdd | Op::FSub | Op::FMul | Op::FNegate) {
+                        float_ops += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            decorated >= float_ops,
+            "{stage}: {decorated} decorated of {float_ops}"
+        );
+        if stage == "integrate" {
+            assert!(
+                decorated > 100,
+                "integrate has only {decorated} float operations?"
+            );
+        }
+    }
+}
