@@ -250,3 +250,31 @@ fn neuron_command_json_reports_step_plus_one() {
         "do not apply",
     );
 }
+
+#[test]
+fn heterogeneity_spreads_parameters_as_izhikevich_2003() {
+    let scene = scene_with(&["neurons.heterogeneity=true"]);
+    let c = build(scene.clone()).culture;
+    let net = culturesim::engine::Network::from_culture(&c, &scene).unwrap();
+    let mut cs = std::collections::BTreeSet::new();
+    for (p, &exc) in net.neurons.iter().zip(&net.excitatory) {
+        if exc {
+            assert_eq!((p.a, p.b), (0.02, 0.2));
+            assert!(
+                (-65.0..=-50.0).contains(&p.c) && (2.0..=8.0).contains(&p.d),
+                "{p:?}"
+            );
+            // c and d come from the same r: d = 8 − 6r², c = −65 + 15r².
+            let r2 = (p.c + 65.0) / 15.0;
+            assert!((p.d - (8.0 - 6.0 * r2)).abs() < 1e-4);
+            cs.insert(p.c.to_bits());
+        } else {
+            assert!(
+                (0.02..=0.1).contains(&p.a) && (0.2..=0.25).contains(&p.b),
+                "{p:?}"
+            );
+            assert_eq!((p.c, p.d), (-65.0, 2.0));
+        }
+    }
+    assert!(cs.len() > 1000, "too little spread");
+}

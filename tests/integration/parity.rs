@@ -147,3 +147,62 @@ fn relaxed_gpu_is_reported() {
     // Statistics still agree.
     assert!((sa as f64 - sb as f64).abs() < 0.1 * sa as f64);
 }
+
+/// Is the GPU engine available here (or promised)?
+fn gpu_available() -> bool {
+    gpu_engine(
+        culturesim::engine::single::single_network(culturesim::engine::single::SingleType::Lif),
+        FloatMode::Strict,
+        10,
+    )
+    .is_some()
+}
+
+#[test]
+fn run_on_gpu_writes_the_same_lvm_as_on_cpu() {
+    if !gpu_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut data = Vec::new();
+    for engine in ["cpu", "gpu"] {
+        let lvm = dir.path().join(format!("{engine}.lvm"));
+        let o = culturesim(&[
+            "run",
+            "scenes/paper_left_right.toml",
+            "--engine",
+            engine,
+            "--duration",
+            "6",
+            "--lvm",
+            path_str(&lvm),
+            "--set",
+            "readout.noise_mv_rms=0.3",
+        ]);
+        assert_eq!(code(&o), 0, "{engine}: {}", stderr(&o));
+        let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+        assert_eq!(s["engine"], engine);
+        data.push((
+            culturesim::lvm::read_lvm(&lvm).unwrap(),
+            s["spikes_total"].clone(),
+        ));
+    }
+    // 6 s covers the first left-stimulation second (from 5 s).
+    assert_eq!(data[0].1, data[1].1, "spike totals differ");
+    assert!(
+        data[0].0.columns == data[1].0.columns,
+        "LVM data differ between engines"
+    );
+}
+
+#[test]
+fn devices_lists_the_adapter() {
+    let o = culturesim(&["devices", "--json"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let list = v.as_array().unwrap();
+    if std::env::var_os("CULTURESIM_REQUIRE_GPU").is_some() {
+        assert!(!list.is_empty(), "no adapters listed");
+        assert!(list.iter().any(|a| a["passthrough_shaders"] == true));
+    }
+}
