@@ -1388,6 +1388,9 @@ mod tests {
         if let Some(dir) = std::env::var_os("CULTURESIM_REFERENCE") {
             candidates.push(PathBuf::from(dir));
         }
+        // The sample and its generator are copied into the repository (tests/fixtures/lvm, from
+        // shared/reference/lvm) so the tests run on a bare clone.
+        candidates.push(base.join("tests/fixtures"));
         candidates.push(base.join("shared/reference"));
         candidates.push(base.join("../shared/reference"));
         for c in &candidates {

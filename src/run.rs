@@ -1,10 +1,17 @@
 //! `culturesim run`: build (or load) the culture, open an engine, run the scene's schedule
-//! headless as fast as possible, stream the 60 pad voltages to an LVM file (1 ms per row, volts,
-//! one column per electrode named by its label), and summarise. Memory stays bounded: each
-//! batch's output is written and dropped.
+//! headless as fast as possible, stream the 60 pad voltages to disk, write them as an LVM file
+//! (1 ms per row, volts, one column per electrode named by its label), and summarise.
+//!
+//! Memory stays bounded: each batch's pad voltages go to a spool file beside the LVM (raw f64
+//! rows) and are dropped. When the run ends — at its duration, or early when the stop flag is
+//! raised (Ctrl-C, SIGTERM) — the LVM is written from the spool with the true number of
+//! samples in its header, to a temporary name renamed into place, and the spool is removed; an
+//! interrupted run therefore leaves a valid, complete LVM of what was simulated.
 
-use std::io::BufWriter;
-use std::path::PathBuf;
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -26,6 +33,8 @@ pub struct RunOptions {
     pub lvm: Option<PathBuf>,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
+    /// Raised to stop the run early (Ctrl-C); checked between batches.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// Activity during one epoch of the schedule.
@@ -62,6 +71,99 @@ pub struct RunSummary {
     pub raster_dropped: u64,
     pub epochs: Vec<EpochReport>,
     pub lvm: Option<String>,
+    /// The run was stopped before its duration (Ctrl-C); everything above covers what ran.
+    pub interrupted: bool,
+}
+
+/// Pad-voltage rows spooled to disk as little-endian f64, then written as an LVM file.
+struct Spool {
+    path: PathBuf,
+    out: BufWriter<std::fs::File>,
+    rows: u64,
+    width: usize,
+}
+
+impl Spool {
+    fn create(lvm: &Path, width: usize) -> anyhow::Result<Spool> {
+        let path = sibling(lvm, "rows");
+        let f = std::fs::File::create(&path)
+            .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", path.display()))?;
+        Ok(Spool {
+            path,
+            out: BufWriter::with_capacity(1 << 20, f),
+            rows: 0,
+            width,
+        })
+    }
+
+    fn push(&mut self, row: &[f64]) -> std::io::Result<()> {
+        for v in row {
+            self.out.write_all(&v.to_le_bytes())?;
+        }
+        self.rows += 1;
+        Ok(())
+    }
+
+    /// Write the LVM file from the spool (atomically) and remove the spool.
+    fn finish(
+        mut self,
+        lvm: &Path,
+        channels: &[String],
+        opts: &LvmWriteOptions,
+    ) -> anyhow::Result<()> {
+        self.out.flush()?;
+        drop(self.out);
+        let tmp = sibling(lvm, "tmp");
+        let result = (|| -> anyhow::Result<()> {
+            let f = std::fs::File::create(&tmp)?;
+            let mut w = LvmWriter::new(
+                BufWriter::with_capacity(1 << 20, f),
+                channels,
+                0.001,
+                self.rows,
+                opts,
+            )?;
+            let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(&self.path)?);
+            let mut bytes = vec![0u8; 8 * self.width];
+            let mut row = vec![0f64; self.width];
+            for _ in 0..self.rows {
+                r.read_exact(&mut bytes)?;
+                for (v, b) in row.iter_mut().zip(bytes.chunks_exact(8)) {
+                    *v = f64::from_le_bytes(b.try_into().unwrap_or([0; 8]));
+                }
+                w.write_row(&row)?;
+            }
+            let mut inner = w.finish()?;
+            inner.flush()?;
+            inner.get_ref().sync_all()?;
+            Ok(())
+        })();
+        if let Err(e) = result {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(anyhow::anyhow!(
+                "writing {} failed: {e} (the pad voltages are kept in {})",
+                lvm.display(),
+                self.path.display()
+            ));
+        }
+        std::fs::rename(&tmp, lvm)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", lvm.display()))?;
+        let _ = std::fs::remove_file(&self.path);
+        Ok(())
+    }
+}
+
+/// `dir/.name.<what>` beside `path`.
+fn sibling(path: &Path, what: &str) -> PathBuf {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    dir.join(format!(".{name}.{what}"))
 }
 
 /// The culture a run uses: from `--culture`, or built from the scene.
@@ -143,30 +245,22 @@ pub fn run(
     let gain = scene.readout.gain_v_per_mv;
     let reference = culture.layout.reference;
 
-    let mut writer = match &opts.lvm {
-        Some(path) => {
-            let (date, time) = lvm_now();
-            let o = LvmWriteOptions {
-                date,
-                time,
-                description: Some(format!(
-                    "culturesim {}: {} neurons, seed {}",
-                    env!("CARGO_PKG_VERSION"),
-                    net.neurons(),
-                    culture.seed
-                )),
-                ..Default::default()
-            };
-            let f = std::fs::File::create(path)
-                .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", path.display()))?;
-            Some(LvmWriter::new(
-                BufWriter::with_capacity(1 << 20, f),
-                &net.pad_names,
-                0.001,
-                total_steps,
-                &o,
-            )?)
+    let lvm_options = {
+        let (date, time) = lvm_now();
+        LvmWriteOptions {
+            date,
+            time,
+            description: Some(format!(
+                "culturesim {}: {} neurons, seed {}",
+                env!("CARGO_PKG_VERSION"),
+                net.neurons(),
+                culture.seed
+            )),
+            ..Default::default()
         }
+    };
+    let mut spool = match &opts.lvm {
+        Some(path) => Some(Spool::create(path, pads)?),
         None => None,
     };
 
@@ -191,7 +285,12 @@ pub fn run(
     let mut epoch_counts = vec![(0u64, 0u64, 0u64); stimulus.epochs.len()];
     let t0 = Instant::now();
     let mut done = 0u64;
-    while done < total_steps {
+    let stopped = || {
+        opts.stop
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::Relaxed))
+    };
+    while done < total_steps && !stopped() {
         let steps = (total_steps - done).min(batch as u64) as usize;
         stimulus.fill(done, steps, &mut amps);
         engine.step_batch(&amps, steps, &mut out)?;
@@ -214,7 +313,7 @@ pub fn run(
                 c.2 += near.1[i as usize] as u64;
             }
         }
-        if let Some(w) = writer.as_mut() {
+        if let Some(w) = spool.as_mut() {
             for s in 0..steps {
                 let t = out.first_step + s as u64;
                 for (p, v) in row.iter_mut().enumerate() {
@@ -224,7 +323,7 @@ pub fn run(
                         (out.pad_mv(s, p) + noise.at(p, t)) * gain
                     };
                 }
-                w.write_row(&row)?;
+                w.push(&row)?;
             }
         }
         done += steps as u64;
@@ -232,14 +331,15 @@ pub fn run(
     }
     let wall = t0.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    if let Some(w) = writer {
-        use std::io::Write;
-        let mut inner = w.finish()?;
-        inner.flush()?;
+    let interrupted = done < total_steps;
+    if let (Some(sp), Some(path)) = (spool, &opts.lvm) {
+        sp.finish(path, &net.pad_names, &lvm_options)?;
     }
+    // Everything below describes the steps that ran.
+    let total_steps = done;
     let n = net.neurons() as f64;
     let n_exc = net.excitatory.iter().filter(|&&e| e).count() as f64;
-    let bio = total_steps as f64 / 1000.0;
+    let bio = (total_steps as f64 / 1000.0).max(1e-3);
     let (n_left, n_right) = (
         near.0.iter().filter(|&&b| b).count().max(1) as f64,
         near.1.iter().filter(|&&b| b).count().max(1) as f64,
@@ -250,7 +350,7 @@ pub fn run(
         .zip(&epoch_counts)
         .filter(|(e, _)| e.start < total_steps)
         .map(|(e, c)| {
-            let secs = (e.end.min(total_steps) - e.start) as f64 / 1000.0;
+            let secs = ((e.end.min(total_steps) - e.start) as f64 / 1000.0).max(1e-3);
             EpochReport {
                 start_s: e.start as f64 / 1000.0,
                 end_s: e.end.min(total_steps) as f64 / 1000.0,
@@ -284,6 +384,7 @@ pub fn run(
         raster_dropped: dropped,
         epochs,
         lvm: opts.lvm.as_ref().map(|p| p.display().to_string()),
+        interrupted,
     })
 }
 

@@ -241,11 +241,17 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 bail!("--duration {d}: must be a positive number of seconds");
             }
             let loaded = load(Some(&scene), &args)?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            // Ctrl-C / SIGTERM: finish the current batch, write the files, stop.
+            let _ =
+                ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
             let opts = crate::run::RunOptions {
                 culture,
                 duration_s: duration,
                 lvm,
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+                stop: Some(stop),
             };
             let s = crate::run::run(&loaded, &opts, &mut |line| note(line))?;
             note(&format!(
@@ -265,7 +271,15 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                     .with_context(|| format!("cannot write {}", path.display()))?,
                 None => stdout(&(json + "\n"))?,
             }
-            Ok(if s.faults > 0 {
+            if s.interrupted {
+                note(&format!(
+                    "interrupted after {:.3} s of culture; files are complete up to there",
+                    s.bio_seconds
+                ));
+            }
+            Ok(if s.interrupted {
+                ExitCode::from(1)
+            } else if s.faults > 0 {
                 note(&format!(
                     "{} neuron faults (state left the finite range and was reset)",
                     s.faults

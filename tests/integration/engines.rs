@@ -366,3 +366,57 @@ fn run_rejects_bad_input() {
         "stimulus.lvm_file",
     );
 }
+
+#[test]
+fn ctrl_c_leaves_a_valid_lvm_and_summary() {
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let lvm = dir.path().join("int.lvm");
+    let summary = dir.path().join("int.json");
+    let child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
+        .args([
+            "run",
+            "scenes/paper_left_right.toml",
+            "--engine",
+            "cpu",
+            "--duration",
+            "100000",
+            "--lvm",
+            path_str(&lvm),
+            "--summary",
+            path_str(&summary),
+        ])
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(s["interrupted"], true);
+    let steps = s["steps"].as_u64().unwrap();
+    assert!(steps > 0 && steps < 100_000_000);
+    let data = culturesim::lvm::read_lvm(&lvm).unwrap();
+    assert_eq!(data.samples() as u64, steps);
+    let text = std::fs::read_to_string(&lvm).unwrap();
+    assert!(
+        text.contains(&format!("Samples\t{steps}\t")),
+        "header count"
+    );
+    // No spool or temporary files left.
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+}
