@@ -139,6 +139,9 @@ pub struct GpuEngine {
     step: u64,
 }
 
+/// Raster entries read back with every batch (more take a second copy).
+const INLINE_RASTER: u32 = 1 << 16;
+
 /// Storage buffer usage.
 const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
     .union(wgpu::BufferUsages::COPY_DST)
@@ -305,6 +308,13 @@ impl GpuEngine {
         check("neuron state", 3 * n as u64 * 4)?;
         check("neuron parameters", n as u64 * 32)?;
         check("raster", 2 * raster_capacity as u64 * 4)?;
+        check(
+            "read-back buffer",
+            ((COUNTER_STEPS + max_batch) + max_batch * pads) as u64 * 4
+                + 2 * raster_capacity as u64 * 4
+                + 3 * n as u64 * 4
+                + ring_len * 4,
+        )?;
 
         // Buffers. Empty arrays still need a binding: pad them to one element.
         let init = |label: &str, bytes: &[u8], usage: wgpu::BufferUsages| {
@@ -543,8 +553,9 @@ impl GpuEngine {
         }
     }
 
-    /// Copy `src` into the staging buffer at `offset`, submit, map, and return the bytes.
-    fn read_back(&self, copies: &[(&wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>, EngineError> {
+    /// Copy `(buffer, source offset, length)` ranges into the staging buffer, submit, map, and
+    /// return the bytes.
+    fn read_back(&self, copies: &[(&wgpu::Buffer, u64, u64)]) -> Result<Vec<Vec<u8>>, EngineError> {
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -552,10 +563,10 @@ impl GpuEngine {
             });
         let mut offset = 0u64;
         let mut ranges = Vec::new();
-        for &(buf, len) in copies {
+        for &(buf, src, len) in copies {
             let len4 = len.next_multiple_of(4);
             if len4 > 0 {
-                enc.copy_buffer_to_buffer(buf, 0, &self.staging, offset, len4);
+                enc.copy_buffer_to_buffer(buf, src, &self.staging, offset, len4);
             }
             ranges.push((offset, len));
             offset += len4;
@@ -692,7 +703,10 @@ impl Engine for GpuEngine {
         // One read-back per batch: counters, pad voltages, raster.
         let counters_len = ((COUNTER_STEPS + steps) * 4) as u64;
         let pads_len = (steps * pads * 4) as u64;
-        let raster_len = 2 * self.sim.raster_capacity as u64 * 4;
+        // The first INLINE_RASTER entries come back with the batch; a larger raster (a burst, or
+        // a very large culture) takes a second copy of exactly the entries recorded.
+        let inline = self.sim.raster_capacity.min(INLINE_RASTER) as u64;
+        let raster_len = 2 * inline * 4;
         let mut offset = 0u64;
         let mut ranges = Vec::new();
         for (buf, len) in [
@@ -714,9 +728,14 @@ impl Engine for GpuEngine {
         out.steps = steps;
         out.pads = pads;
         out.readout = cast_vec(&parts[1]);
-        let raster: Vec<u32> = cast_vec(&parts[2]);
+        let mut raster: Vec<u32> = cast_vec(&parts[2]);
         let recorded = counters.get(COUNTER_RASTER).copied().unwrap_or(0) as usize;
         let entries = recorded.min(self.sim.raster_capacity as usize);
+        if entries as u64 > inline {
+            let rest = (entries as u64 - inline) * 8;
+            let more = self.read_back(&[(&self.raster, inline * 8, rest)])?;
+            raster.extend(cast_vec::<u32>(&more[0]));
+        }
         out.spikes = super::sorted_spikes(&raster, entries);
         out.raster_dropped = (recorded - entries) as u64;
         out.faults = counters.get(COUNTER_FAULTS).copied().unwrap_or(0) as u64;
@@ -728,7 +747,7 @@ impl Engine for GpuEngine {
     fn save_state(&mut self) -> Result<SimState, EngineError> {
         let n = self.net.neurons() as u64;
         let ring_len = self.net.ring_slots as u64 * n * 4;
-        let parts = self.read_back(&[(&self.state, 3 * n * 4), (&self.ring, ring_len)])?;
+        let parts = self.read_back(&[(&self.state, 0, 3 * n * 4), (&self.ring, 0, ring_len)])?;
         Ok(SimState {
             step: self.step,
             state: cast_vec(&parts[0]),

@@ -206,3 +206,34 @@ fn devices_lists_the_adapter() {
         assert!(list.iter().any(|a| a["passthrough_shaders"] == true));
     }
 }
+
+#[test]
+fn large_rasters_come_back_whole() {
+    // Every pad driven hard every step: far more spikes per batch than the raster entries that
+    // return with the batch (65 536), so the second copy is exercised.
+    let mut net = paper_network();
+    net.stim_entries = (0..net.neurons() as u32)
+        .map(|i| culturesim::engine::StimEntry {
+            neuron: i,
+            pad: 0,
+            weight: 1.0,
+            _pad: 0,
+        })
+        .collect();
+    let stim = |_: u64, p: usize| if p == 0 { 20.0 } else { 0.0 };
+    let Some(mut gpu) = gpu_engine(net.clone(), FloatMode::Strict, 500) else {
+        return;
+    };
+    let mut cpu = CpuEngine::new(net, 1 << 20);
+    let a = run(&mut cpu, 1000, 500, &stim);
+    let b = run(&mut gpu, 1000, 500, &stim);
+    assert!(a.iter().all(|o| o.raster_dropped == 0));
+    assert!(
+        a.iter().any(|o| o.spikes.len() > 65_536),
+        "not enough spikes: {:?}",
+        a.iter().map(|o| o.spikes.len()).collect::<Vec<_>>()
+    );
+    if let Some(d) = first_difference(&a, &b) {
+        panic!("{d}");
+    }
+}

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# One prepared run on a machine with a GPU (no Rust toolchain needed there): carry the release
+# binary built elsewhere (target/release/culturesim) and, where the machine has no Vulkan
+# loader, the loader packages unpacked under .gl/ (see the device notes). Writes everything to
+# ${OUT:-out}/ : the adapters, a GPU run beside a CPU run of the same scene and seed (their LVM
+# files compared), and `culturesim bench` over neuron counts on both engines.
+set -uo pipefail
+out=${OUT:-out}
+mkdir -p "$out"
+bin=${CULTURESIM:-target/release/culturesim}
+if [ -d .gl ]; then
+  for f in .gl/*.deb; do dpkg -x "$f" /; done
+  ldconfig
+fi
+{
+  date -u +"%Y-%m-%dT%H:%M:%SZ"
+  nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader 2>/dev/null || true
+  "$bin" devices
+} > "$out/devices.txt" 2>&1
+"$bin" devices --json > "$out/devices.json" 2>/dev/null
+
+# Same scene and seed on both engines: summaries and pad voltages.
+for e in gpu cpu; do
+  "$bin" run scenes/paper_left_right.toml --engine "$e" --duration "${RUN_S:-10}" --seed 1 \
+    --lvm "$out/run_$e.lvm" --summary "$out/run_$e.json" 2> "$out/run_$e.log"
+done
+# Headers carry the wall-clock time; compare from the column line on.
+if cmp -s <(sed -n '/^X_Value/,$p' "$out/run_gpu.lvm") <(sed -n '/^X_Value/,$p' "$out/run_cpu.lvm"); then
+  echo "GPU and CPU pad voltages identical" > "$out/parity.txt"
+else
+  echo "GPU and CPU pad voltages DIFFER" > "$out/parity.txt"
+fi
+rm -f "$out"/run_*.lvm
+
+# Benchmarks: GPU up to 10 M neurons, CPU up to 1 M.
+timeout 400 "$bin" bench --engine gpu --neurons "${GPU_NEURONS:-10000,100000,1000000,10000000}" --duration 2 --json \
+  > "$out/bench_gpu.json" 2> "$out/bench_gpu.log"
+timeout 150 "$bin" bench --engine cpu --neurons "${CPU_NEURONS:-10000,100000,1000000}" --duration 2 --json \
+  > "$out/bench_cpu.json" 2> "$out/bench_cpu.log"
+cat "$out"/*.txt "$out"/bench_*.log
