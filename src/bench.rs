@@ -26,8 +26,8 @@ pub struct BenchRow {
     pub realtime_factor: f64,
     pub synaptic_events_per_s: f64,
     pub mean_rate_hz: f64,
-    /// Seconds per simulated second in each stage (CPU engine only; the GPU engine records all
-    /// stages of a batch in one submission and has no per-stage clock).
+    /// Seconds per simulated second in each stage: CPU clock around each stage function; GPU
+    /// timestamps between dispatches, where the adapter has them (absent otherwise).
     pub stage_seconds_per_bio_s: Option<StageTimes>,
 }
 
@@ -65,7 +65,13 @@ pub fn bench(
                     Box::new(e)
                 }
                 EngineKind::Gpu => {
-                    match GpuEngine::new(net.clone(), opts.gpu_float, opts.batch_steps, raster) {
+                    match GpuEngine::with_timing(
+                        net.clone(),
+                        opts.gpu_float,
+                        opts.batch_steps,
+                        raster,
+                        true,
+                    ) {
                         Ok(e) => Box::new(e),
                         Err(e) => {
                             notice(&format!("bench: skipping gpu at {n} neurons: {e}"));

@@ -39,6 +39,8 @@ pub struct AdapterReport {
     pub driver_info: String,
     pub shader_int64: bool,
     pub passthrough_shaders: bool,
+    /// Timestamps between dispatches (per-stage GPU times in `bench`).
+    pub timestamp_query_inside_passes: bool,
     pub max_storage_buffer_binding_size: u64,
     pub max_buffer_size: u64,
     pub max_compute_workgroups_per_dimension: u32,
@@ -56,6 +58,7 @@ fn report(a: &wgpu::Adapter) -> AdapterReport {
         driver_info: info.driver_info,
         shader_int64: f.contains(wgpu::Features::SHADER_INT64),
         passthrough_shaders: f.contains(wgpu::Features::PASSTHROUGH_SHADERS),
+        timestamp_query_inside_passes: f.contains(TIMESTAMPS),
         max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
         max_buffer_size: l.max_buffer_size,
         max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
@@ -136,8 +139,19 @@ pub struct GpuEngine {
     max_batch: usize,
     max_workgroups: u32,
     errors: Arc<Mutex<Vec<String>>>,
+    /// Query set and resolve buffer when timing stages.
+    queries: Option<(wgpu::QuerySet, wgpu::Buffer)>,
+    timestamp_period_ns: f64,
+    stage_seconds: [f64; 4],
     step: u64,
 }
+
+/// Features for timestamps between dispatches.
+const TIMESTAMPS: wgpu::Features =
+    wgpu::Features::TIMESTAMP_QUERY.union(wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES);
+
+/// Timestamps per step when timing: before inject, integrate, deliver, readout, and after.
+const STAMPS: u32 = 5;
 
 /// Raster entries read back with every batch (more take a second copy).
 const INLINE_RASTER: u32 = 1 << 16;
@@ -243,6 +257,18 @@ impl GpuEngine {
         max_batch: usize,
         raster_capacity: u32,
     ) -> Result<GpuEngine, EngineError> {
+        Self::with_timing(net, float_mode, max_batch, raster_capacity, false)
+    }
+
+    /// As [`GpuEngine::new`]; with `timing`, and where the adapter has timestamps between
+    /// dispatches, every step's stages are timed on the GPU (`Engine::stage_seconds`).
+    pub fn with_timing(
+        net: Network,
+        float_mode: FloatMode,
+        max_batch: usize,
+        raster_capacity: u32,
+        timing: bool,
+    ) -> Result<GpuEngine, EngineError> {
         let adapter = pick_adapter()?;
         let info = adapter.get_info();
         let features = adapter.features();
@@ -262,6 +288,11 @@ impl GpuEngine {
         let mut required_features = wgpu::Features::empty();
         if float_mode == FloatMode::Strict {
             required_features |= wgpu::Features::PASSTHROUGH_SHADERS;
+        }
+        let max_batch = max_batch.max(1);
+        let timing = timing && features.contains(TIMESTAMPS) && max_batch as u32 * STAMPS <= 4096;
+        if timing {
+            required_features |= TIMESTAMPS;
         }
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -285,7 +316,6 @@ impl GpuEngine {
 
         let n = net.neurons();
         let pads = net.pads();
-        let max_batch = max_batch.max(1);
         let sim = net.sim_params(raster_capacity);
         let check = |what: &str, bytes: u64| -> Result<(), EngineError> {
             let limit = limits
@@ -373,7 +403,24 @@ impl GpuEngine {
             STORAGE,
         );
         let pad_out = zeroed("pad_out", (max_batch * pads) as u64 * 4, STORAGE);
-        let staging_len = ((COUNTER_STEPS + max_batch) + max_batch * pads) as u64 * 4
+        let queries = if timing {
+            Some((
+                device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("stage times"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: max_batch as u32 * STAMPS,
+                }),
+                zeroed(
+                    "stage times",
+                    max_batch as u64 * STAMPS as u64 * 8,
+                    wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                ),
+            ))
+        } else {
+            None
+        };
+        let staging_len = max_batch as u64 * STAMPS as u64 * 8
+            + ((COUNTER_STEPS + max_batch) + max_batch * pads) as u64 * 4
             + 2 * raster_capacity as u64 * 4
             + 3 * n as u64 * 4
             + ring_len * 4;
@@ -503,7 +550,6 @@ impl GpuEngine {
             net,
             sim,
             device,
-            queue,
             float_mode,
             inject,
             integrate,
@@ -519,6 +565,10 @@ impl GpuEngine {
             staging,
             max_batch,
             errors,
+            timestamp_period_ns: queue.get_timestamp_period() as f64,
+            queue,
+            queries,
+            stage_seconds: [0.0; 4],
             step: 0,
         })
     }
@@ -681,23 +731,34 @@ impl Engine for GpuEngine {
                 label: Some("steps"),
                 timestamp_writes: None,
             });
+            let qs = self.queries.as_ref().map(|q| &q.0);
+            let stamp = |pass: &mut wgpu::ComputePass, s: usize, k: u32| {
+                if let Some(q) = qs {
+                    pass.write_timestamp(q, s as u32 * STAMPS + k);
+                }
+            };
             for s in 0..steps {
                 let offset = [(s as u64 * STEP_PARAMS_STRIDE) as u32];
                 let stimulated = stim[s * pads..(s + 1) * pads].iter().any(|&a| a != 0.0);
+                stamp(&mut pass, s, 0);
                 if stimulated && entries > 0 {
                     pass.set_pipeline(&self.inject.pipeline);
                     pass.set_bind_group(0, &self.inject.bind_group, &offset);
                     pass.dispatch_workgroups(inject_grid.0, inject_grid.1, 1);
                 }
+                stamp(&mut pass, s, 1);
                 pass.set_pipeline(&self.integrate.pipeline);
                 pass.set_bind_group(0, &self.integrate.bind_group, &offset);
                 pass.dispatch_workgroups(neurons_grid.0, neurons_grid.1, 1);
+                stamp(&mut pass, s, 2);
                 pass.set_pipeline(&self.deliver.pipeline);
                 pass.set_bind_group(0, &self.deliver.bind_group, &offset);
                 pass.dispatch_workgroups(deliver_grid.0, deliver_grid.1, 1);
+                stamp(&mut pass, s, 3);
                 pass.set_pipeline(&self.readout.pipeline);
                 pass.set_bind_group(0, &self.readout.bind_group, &offset);
                 pass.dispatch_workgroups(readout_grid.0, readout_grid.1, 1);
+                stamp(&mut pass, s, 4);
             }
         }
         // One read-back per batch: counters, pad voltages, raster.
@@ -707,12 +768,25 @@ impl Engine for GpuEngine {
         // a very large culture) takes a second copy of exactly the entries recorded.
         let inline = self.sim.raster_capacity.min(INLINE_RASTER) as u64;
         let raster_len = 2 * inline * 4;
+        let stamps_len = if let Some((qs, resolve)) = &self.queries {
+            let count = steps as u32 * STAMPS;
+            enc.resolve_query_set(qs, 0..count, resolve, 0);
+            count as u64 * 8
+        } else {
+            0
+        };
         let mut offset = 0u64;
         let mut ranges = Vec::new();
+        let resolve = self
+            .queries
+            .as_ref()
+            .map(|q| &q.1)
+            .unwrap_or(&self.counters);
         for (buf, len) in [
             (&self.counters, counters_len),
             (&self.pad_out, pads_len),
             (&self.raster, raster_len),
+            (resolve, stamps_len),
         ] {
             if len > 0 {
                 enc.copy_buffer_to_buffer(buf, 0, &self.staging, offset, len);
@@ -740,8 +814,22 @@ impl Engine for GpuEngine {
         out.raster_dropped = (recorded - entries) as u64;
         out.faults = counters.get(COUNTER_FAULTS).copied().unwrap_or(0) as u64;
         out.spike_counts = counters[COUNTER_STEPS..COUNTER_STEPS + steps].to_vec();
+        if stamps_len > 0 {
+            let t: Vec<u64> = cast_vec(&parts[3]);
+            let ns = self.timestamp_period_ns * 1e-9;
+            for s in 0..steps {
+                let b = s * STAMPS as usize;
+                for k in 0..4 {
+                    self.stage_seconds[k] += t[b + k + 1].saturating_sub(t[b + k]) as f64 * ns;
+                }
+            }
+        }
         self.step += steps as u64;
         Ok(())
+    }
+
+    fn stage_seconds(&self) -> Option<[f64; 4]> {
+        self.queries.as_ref().map(|_| self.stage_seconds)
     }
 
     fn save_state(&mut self) -> Result<SimState, EngineError> {
