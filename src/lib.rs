@@ -5,6 +5,7 @@
 //! (plating, growth, electrodes, the culture file) → engines → backend → drivers (the later
 //! stages are not built yet; see the README's status section). [`cli`] is the command line.
 
+pub mod backend;
 pub mod bench;
 pub mod cli;
 pub mod culture;

@@ -16,6 +16,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::backend::{Backend, BackendSummary};
 use crate::culture::{self, Culture, file};
 use crate::engine::{self, BatchOutput, EngineOptions, Network, rng};
 use crate::lvm::{LvmWriteOptions, LvmWriter};
@@ -73,6 +74,15 @@ pub struct RunSummary {
     pub lvm: Option<String>,
     /// The run was stopped before its duration (Ctrl-C); everything above covers what ran.
     pub interrupted: bool,
+    /// The backend's record: spikes per channel, commands, total motion.
+    #[serde(flatten)]
+    pub backend: BackendSummary,
+}
+
+/// A dish-state value as the LVM file stores it (LabVIEW's 6-decimal text, read back), so the
+/// live backend sees exactly what a replay of the file will see.
+pub fn as_recorded(v: f64) -> f64 {
+    crate::lvm::format_number(v).parse().unwrap_or(v)
 }
 
 /// Pad-voltage rows spooled to disk as little-endian f64, then written as an LVM file.
@@ -259,6 +269,7 @@ pub fn run(
             ..Default::default()
         }
     };
+    let mut backend = Backend::new(scene, &culture.layout)?;
     let mut spool = match &opts.lvm {
         Some(path) => Some(Spool::create(path, pads)?),
         None => None,
@@ -313,16 +324,17 @@ pub fn run(
                 c.2 += near.1[i as usize] as u64;
             }
         }
-        if let Some(w) = spool.as_mut() {
-            for s in 0..steps {
-                let t = out.first_step + s as u64;
-                for (p, v) in row.iter_mut().enumerate() {
-                    *v = if Some(p) == reference {
-                        0.0
-                    } else {
-                        (out.pad_mv(s, p) + noise.at(p, t)) * gain
-                    };
-                }
+        for s in 0..steps {
+            let t = out.first_step + s as u64;
+            for (p, v) in row.iter_mut().enumerate() {
+                *v = if Some(p) == reference {
+                    0.0
+                } else {
+                    as_recorded((out.pad_mv(s, p) + noise.at(p, t)) * gain)
+                };
+            }
+            backend.push(&row);
+            if let Some(w) = spool.as_mut() {
                 w.push(&row)?;
             }
         }
@@ -385,6 +397,7 @@ pub fn run(
         epochs,
         lvm: opts.lvm.as_ref().map(|p| p.display().to_string()),
         interrupted,
+        backend: backend.summary(),
     })
 }
 
@@ -409,4 +422,103 @@ fn near_sets(net: &Network, culture: &Culture) -> (Vec<bool>, Vec<bool>) {
         }
     }
     (left, right)
+}
+
+/// What `replay` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplaySummary {
+    pub source: String,
+    pub dish_states: u64,
+    pub seconds: f64,
+    pub wall_seconds: f64,
+    pub realtime: bool,
+    pub interrupted: bool,
+    #[serde(flatten)]
+    pub backend: BackendSummary,
+}
+
+/// Play an LVM recording through the backend as if it came from a culture: channels matched to
+/// the scene's electrodes by name, one row per dish state, paced to the wall clock with
+/// `realtime`.
+pub fn replay(
+    loaded: &LoadedScene,
+    path: &Path,
+    realtime: bool,
+    stop: Option<Arc<AtomicBool>>,
+) -> anyhow::Result<ReplaySummary> {
+    let scene = &loaded.scene;
+    let layout = crate::culture::Layout::from_scene(
+        &scene.dish,
+        &scene.electrodes,
+        scene
+            .electrodes
+            .file
+            .as_deref()
+            .map(|f| loaded.resolve(f))
+            .as_deref(),
+    )?;
+    let mut reader = crate::lvm::LvmReader::open(path)?;
+    if (reader.delta_x() - 0.001).abs() > 1e-9 {
+        anyhow::bail!(
+            "{}: Delta_X is {} s; dish states come at 1 kHz (0.001 s)",
+            path.display(),
+            reader.delta_x()
+        );
+    }
+    let channels = reader.channels().to_vec();
+    let mut index = Vec::with_capacity(layout.electrodes.len());
+    for e in &layout.electrodes {
+        match channels.iter().position(|c| *c == e.name) {
+            Some(i) => index.push(i),
+            None => anyhow::bail!(
+                "{}: the recording has no channel `{}` for electrode {} of the layout (its \
+                 channels: {})",
+                path.display(),
+                e.name,
+                e.name,
+                channels.join(", ")
+            ),
+        }
+    }
+    if let Some(extra) = channels
+        .iter()
+        .find(|c| !layout.electrodes.iter().any(|e| &e.name == *c))
+    {
+        anyhow::bail!(
+            "{}: the recording's channel `{extra}` is not an electrode of the layout",
+            path.display()
+        );
+    }
+    let mut backend = Backend::new(scene, &layout)?;
+    let mut row = Vec::new();
+    let mut state = vec![0f64; index.len()];
+    let t0 = Instant::now();
+    let mut k = 0u64;
+    let stopped = || stop.as_ref().is_some_and(|f| f.load(Ordering::Relaxed));
+    while reader.next_row(&mut row)? {
+        if stopped() {
+            break;
+        }
+        if realtime {
+            let due = std::time::Duration::from_millis(k);
+            let now = t0.elapsed();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        for (s, &i) in state.iter_mut().zip(&index) {
+            *s = row[i];
+        }
+        backend.push(&state);
+        k += 1;
+    }
+    Ok(ReplaySummary {
+        source: path.display().to_string(),
+        dish_states: k,
+        seconds: k as f64 / 1000.0,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        realtime,
+        interrupted: stopped(),
+        backend: backend.summary(),
+    })
 }

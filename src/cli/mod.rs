@@ -84,6 +84,23 @@ pub enum Command {
         #[command(flatten)]
         scene_args: SceneArgs,
     },
+    /// Play an LVM recording through the backend as if it came from a culture.
+    Replay {
+        /// The recording (channels named by electrode).
+        lvm: PathBuf,
+        /// Scene for the backend and the electrode layout (default: the built-in defaults, the
+        /// paper's settings).
+        #[arg(long, value_name = "SCENE")]
+        scene: Option<PathBuf>,
+        /// Pace the dish states to the wall clock (1 ms each) instead of as fast as possible.
+        #[arg(long)]
+        realtime: bool,
+        /// Write the summary JSON to this file (default: stdout).
+        #[arg(long, value_name = "FILE")]
+        summary: Option<PathBuf>,
+        #[command(flatten)]
+        scene_args: SceneArgs,
+    },
     /// Run one isolated, noise-free neuron under constant current and print its spike times.
     Neuron {
         /// Neuron type: rs, fs, ib, ch, lts, tc, rz (Izhikevich) or lif.
@@ -284,6 +301,39 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                     "{} neuron faults (state left the finite range and was reset)",
                     s.faults
                 ));
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Replay {
+            lvm,
+            scene,
+            realtime,
+            summary,
+            scene_args,
+        } => {
+            let loaded = load(scene.as_deref(), &scene_args)?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            let _ =
+                ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
+            let s = crate::run::replay(&loaded, &lvm, realtime, Some(stop))?;
+            note(&format!(
+                "replayed {} dish states ({:.1} s) in {:.2} s: {} commands, total motion {}",
+                s.dish_states,
+                s.seconds,
+                s.wall_seconds,
+                s.backend.commands.len(),
+                s.backend.final_total_motion
+            ));
+            let json = serde_json::to_string_pretty(&s)?;
+            match summary {
+                Some(path) => std::fs::write(&path, json + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?,
+                None => stdout(&(json + "\n"))?,
+            }
+            Ok(if s.interrupted {
                 ExitCode::from(1)
             } else {
                 ExitCode::SUCCESS

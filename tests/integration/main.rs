@@ -3,6 +3,7 @@
 //! statistics against what the model promises), `formats` (the culture file), `regression`
 //! (golden values of a seeded scene).
 
+mod backend;
 mod cli;
 mod common;
 mod culture;

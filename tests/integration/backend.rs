@@ -1,0 +1,107 @@
+//! The backend chain end to end: a live run and the replay of its own LVM file issue the same
+//! commands; replay rejects recordings that do not match the layout.
+
+use crate::common::*;
+
+#[test]
+fn replay_of_a_runs_lvm_issues_the_same_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    let lvm = dir.path().join("live.lvm");
+    let live = dir.path().join("live.json");
+    let rep = dir.path().join("replay.json");
+    let o = culturesim(&[
+        "run",
+        "scenes/paper_left_right.toml",
+        "--engine",
+        "cpu",
+        "--duration",
+        "12",
+        "--lvm",
+        path_str(&lvm),
+        "--summary",
+        path_str(&live),
+        "--set",
+        "readout.noise_mv_rms=0.3",
+        "--set",
+        "control.deadband=0.02",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let o = culturesim(&[
+        "replay",
+        path_str(&lvm),
+        "--summary",
+        path_str(&rep),
+        "--set",
+        "control.deadband=0.02",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&live).unwrap()).unwrap();
+    let b: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rep).unwrap()).unwrap();
+    for key in [
+        "channel_spike_counts",
+        "commands",
+        "total_motion",
+        "final_total_motion",
+    ] {
+        assert!(
+            a.get(key).is_some() && b.get(key).is_some(),
+            "{key} missing"
+        );
+        assert_eq!(
+            a[key], b[key],
+            "{key} differs between the live run and the replay"
+        );
+    }
+    assert!(
+        !a["commands"].as_array().unwrap().is_empty(),
+        "no commands to compare"
+    );
+    assert_eq!(
+        a["channel_spike_counts"]["15"], 0,
+        "the reference electrode is flat"
+    );
+    // 12 s at 0.2 s per decision.
+    assert_eq!(a["total_motion"].as_array().unwrap().len(), 60);
+}
+
+#[test]
+fn replay_rejects_recordings_that_do_not_match_the_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    // The reference sample has the 60 MEA channels but is 2 s long; a layout file with other
+    // names does not match it.
+    let sample = root().join("tests/fixtures/lvm/mea60_1kHz_2s.lvm");
+    let o = culturesim(&["replay", path_str(&sample)]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let layout = dir.path().join("layout.toml");
+    std::fs::write(
+        &layout,
+        "[[electrode]]\nname = \"A1\"\nx_um = 0.0\ny_um = 0.0\n",
+    )
+    .unwrap();
+    let scene = dir.path().join("s.toml");
+    std::fs::write(
+        &scene,
+        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
+    )
+    .unwrap();
+    assert_bad_input(
+        &culturesim(&["replay", path_str(&sample), "--scene", path_str(&scene)]),
+        "no channel `A1`",
+    );
+    // A truncated, non-numeric or empty file: the reader's error with its line.
+    let bad = dir.path().join("bad.lvm");
+    let text = std::fs::read_to_string(&sample).unwrap();
+    let mut lines: Vec<&str> = text.split("\r\n").collect();
+    let row = lines.iter().position(|l| l.starts_with("X_Value")).unwrap() + 3;
+    let broken = lines[row].replacen("0.", "x.", 1);
+    lines[row] = &broken;
+    std::fs::write(&bad, lines.join("\r\n")).unwrap();
+    assert_bad_input(
+        &culturesim(&["replay", path_str(&bad)]),
+        &format!(":{}:", row + 1),
+    );
+    std::fs::write(&bad, "").unwrap();
+    assert_bad_input(&culturesim(&["replay", path_str(&bad)]), "bad.lvm");
+}
