@@ -127,7 +127,7 @@ impl Detector {
             return;
         }
         for (c, &x) in state.iter().enumerate() {
-            if !(self.sd[c] > 0.0) || !x.is_finite() {
+            if self.sd[c].is_nan() || self.sd[c] <= 0.0 || !x.is_finite() {
                 continue;
             }
             let z = (x - self.mean[c]) / self.sd[c];
