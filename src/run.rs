@@ -447,16 +447,7 @@ pub fn replay(
     stop: Option<Arc<AtomicBool>>,
 ) -> anyhow::Result<ReplaySummary> {
     let scene = &loaded.scene;
-    let layout = crate::culture::Layout::from_scene(
-        &scene.dish,
-        &scene.electrodes,
-        scene
-            .electrodes
-            .file
-            .as_deref()
-            .map(|f| loaded.resolve(f))
-            .as_deref(),
-    )?;
+    let layout = crate::culture::layout_for(loaded)?;
     let mut reader = crate::lvm::LvmReader::open(path)?;
     if (reader.delta_x() - 0.001).abs() > 1e-9 {
         anyhow::bail!(

@@ -92,20 +92,21 @@ pub struct Built {
     pub growth_seconds: f64,
 }
 
+/// The electrode layout a scene describes (a layout file resolved against the scene's folder).
+pub fn layout_for(loaded: &LoadedScene) -> Result<Layout, LayoutError> {
+    let e = &loaded.scene.electrodes;
+    Layout::from_scene(
+        &loaded.scene.dish,
+        e,
+        e.file.as_deref().map(|f| loaded.resolve(f)).as_deref(),
+    )
+}
+
 /// Plate and grow the culture a scene describes (seed `scene.run.seed`).
 pub fn build(loaded: &LoadedScene) -> Result<Built, BuildError> {
     let scene = &loaded.scene;
     let seed = scene.run.seed;
-    let layout = Layout::from_scene(
-        &scene.dish,
-        &scene.electrodes,
-        scene
-            .electrodes
-            .file
-            .as_deref()
-            .map(|f| loaded.resolve(f))
-            .as_deref(),
-    )?;
+    let layout = layout_for(loaded)?;
     // Pad sets must name pads of this layout.
     for (i, e) in scene.stimulus.epochs.iter().enumerate() {
         if let PadSet::List(_) = e.pads {

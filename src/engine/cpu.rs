@@ -145,6 +145,13 @@ pub fn integrate(
         NoiseMode::OddFresh
     };
     noise.odd.resize(n, 0.0);
+    let ctx = StepCtx {
+        sim,
+        p: neurons,
+        key,
+        t,
+        mode,
+    };
     let work = |first: usize,
                 v: &mut [f32],
                 u: &mut [f32],
@@ -153,7 +160,16 @@ pub fn integrate(
                 flags: &mut [u8],
                 odd: &mut [f32]| {
         integrate_chunk(
-            sim, neurons, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
+            &ctx,
+            Chunk {
+                first,
+                v,
+                u,
+                v_out,
+                ring_slot,
+                flags,
+                odd,
+            },
         )
     };
     if n <= CHUNK {
@@ -212,7 +228,7 @@ pub struct NoiseCache {
 
 /// How a step gets its noise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum NoiseMode {
+pub(crate) enum NoiseMode {
     /// Draw the pair, use the even half, keep the odd half.
     Even,
     /// Use the odd half kept at the previous step.
@@ -224,24 +240,30 @@ enum NoiseMode {
 /// Neurons per block of the noise pass (kept on the stack, in L1).
 const BLOCK: usize = 256;
 
-/// Integrate one chunk of neurons (`first` is the chunk's first neuron). Dispatches to a copy
-/// compiled for the widest vector unit the CPU has; every copy performs the same IEEE operations
-/// in the same order (no fused multiply-add), so all give the same bits.
-#[allow(clippy::too_many_arguments)]
-fn integrate_chunk(
-    sim: &SimParams,
-    p: &NeuronSoa,
+/// What every chunk of one `integrate` step shares.
+struct StepCtx<'a> {
+    sim: &'a SimParams,
+    p: &'a NeuronSoa,
     key: (u32, u32),
     t: u32,
     mode: NoiseMode,
+}
+
+/// One chunk of neurons: `first` and the chunk's slices of state, ring slot and workspace.
+struct Chunk<'a> {
     first: usize,
-    v: &mut [f32],
-    u: &mut [f32],
-    v_out: &mut [f32],
-    ring_slot: &mut [i32],
-    flags: &mut [u8],
-    odd: &mut [f32],
-) {
+    v: &'a mut [f32],
+    u: &'a mut [f32],
+    v_out: &'a mut [f32],
+    ring_slot: &'a mut [i32],
+    flags: &'a mut [u8],
+    odd: &'a mut [f32],
+}
+
+/// Integrate one chunk of neurons. Dispatches to a copy compiled for the widest vector unit
+/// the CPU has; every copy performs the same IEEE operations in the same order (no fused
+/// multiply-add), so all give the same bits.
+fn integrate_chunk(ctx: &StepCtx, c: Chunk) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx512f")
@@ -250,88 +272,48 @@ fn integrate_chunk(
             && std::is_x86_feature_detected!("avx512dq")
         {
             // SAFETY: the features were just detected.
-            return unsafe {
-                chunk_avx512(
-                    sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
-                )
-            };
+            return unsafe { chunk_avx512(ctx, c) };
         }
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the feature was just detected.
-            return unsafe {
-                chunk_avx2(
-                    sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
-                )
-            };
+            return unsafe { chunk_avx2(ctx, c) };
         }
     }
-    chunk_generic(
-        sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
-    )
+    chunk_generic(ctx, c)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
-#[allow(clippy::too_many_arguments)]
-fn chunk_avx512(
-    sim: &SimParams,
-    p: &NeuronSoa,
-    key: (u32, u32),
-    t: u32,
-    mode: NoiseMode,
-    first: usize,
-    v: &mut [f32],
-    u: &mut [f32],
-    v_out: &mut [f32],
-    ring_slot: &mut [i32],
-    flags: &mut [u8],
-    odd: &mut [f32],
-) {
-    chunk_generic(
-        sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
-    )
+fn chunk_avx512(ctx: &StepCtx, c: Chunk) {
+    chunk_generic(ctx, c)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-fn chunk_avx2(
-    sim: &SimParams,
-    p: &NeuronSoa,
-    key: (u32, u32),
-    t: u32,
-    mode: NoiseMode,
-    first: usize,
-    v: &mut [f32],
-    u: &mut [f32],
-    v_out: &mut [f32],
-    ring_slot: &mut [i32],
-    flags: &mut [u8],
-    odd: &mut [f32],
-) {
-    chunk_generic(
-        sim, p, key, t, mode, first, v, u, v_out, ring_slot, flags, odd,
-    )
+fn chunk_avx2(ctx: &StepCtx, c: Chunk) {
+    chunk_generic(ctx, c)
 }
 
 /// The chunk loop: a noise pass (Threefry + Box–Muller per neuron, branch-free), then the
 /// neuron update; both vectorise.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn chunk_generic(
-    sim: &SimParams,
-    p: &NeuronSoa,
-    key: (u32, u32),
-    t: u32,
-    mode: NoiseMode,
-    first: usize,
-    v: &mut [f32],
-    u: &mut [f32],
-    v_out: &mut [f32],
-    ring_slot: &mut [i32],
-    flags: &mut [u8],
-    odd: &mut [f32],
-) {
+fn chunk_generic(ctx: &StepCtx, c: Chunk) {
+    let StepCtx {
+        sim,
+        p,
+        key,
+        t,
+        mode,
+    } = *ctx;
+    let Chunk {
+        first,
+        v,
+        u,
+        v_out,
+        ring_slot,
+        flags,
+        odd,
+    } = c;
     let len = v.len();
     let mut noise = [0f32; BLOCK];
     let mut start = 0;
@@ -568,13 +550,7 @@ impl Engine for CpuEngine {
         out: &mut BatchOutput,
     ) -> Result<(), EngineError> {
         let pads = self.net.pads();
-        if stim.len() < steps * pads {
-            return Err(EngineError::Invalid(format!(
-                "stimulation for {steps} steps × {pads} pads needs {} values, got {}",
-                steps * pads,
-                stim.len()
-            )));
-        }
+        super::check_stim(stim, steps, pads)?;
         self.counters.clear();
         self.counters.resize(COUNTER_STEPS + steps, 0);
         out.first_step = self.step;

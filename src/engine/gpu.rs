@@ -691,13 +691,7 @@ impl Engine for GpuEngine {
                 self.max_batch
             )));
         }
-        if stim.len() < steps * pads {
-            return Err(EngineError::Invalid(format!(
-                "stimulation for {steps} steps × {pads} pads needs {} values, got {}",
-                steps * pads,
-                stim.len()
-            )));
-        }
+        super::check_stim(stim, steps, pads)?;
         // Per-step parameters, one aligned block each.
         let mut blocks = vec![0u8; STEP_PARAMS_STRIDE as usize * steps];
         for s in 0..steps {

@@ -240,6 +240,18 @@ pub trait Engine {
     }
 }
 
+/// `stim` must hold `steps × pads` amplitudes.
+pub(crate) fn check_stim(stim: &[f32], steps: usize, pads: usize) -> Result<(), EngineError> {
+    if stim.len() < steps * pads {
+        return Err(EngineError::Invalid(format!(
+            "stimulation for {steps} steps × {pads} pads needs {} values, got {}",
+            steps * pads,
+            stim.len()
+        )));
+    }
+    Ok(())
+}
+
 /// Sort a raster and split the packed GPU/CPU representation.
 pub(crate) fn sorted_spikes(raster: &[u32], entries: usize) -> Vec<(u32, u32)> {
     let mut v: Vec<(u32, u32)> = raster[..2 * entries]
