@@ -9,6 +9,7 @@ pub mod backend;
 pub mod bench;
 pub mod cli;
 pub mod culture;
+pub mod drivers;
 pub mod engine;
 pub mod lvm;
 pub mod plot;

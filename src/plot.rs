@@ -42,6 +42,8 @@ pub struct LinePlot {
     pub height: u32,
     /// Vertical marks (x positions), e.g. spike times.
     pub marks: Vec<f64>,
+    /// Shaded x intervals (from, to, colour, label), e.g. stimulation epochs.
+    pub bands: Vec<(f64, f64, Rgb<u8>, String)>,
 }
 
 impl LinePlot {
@@ -54,6 +56,7 @@ impl LinePlot {
             width: 900,
             height: 420,
             marks: Vec::new(),
+            bands: Vec::new(),
         }
     }
 
@@ -101,6 +104,18 @@ impl LinePlot {
         let (y0, y1) = (y0 - pad, y1 + pad);
         let sx = |x: f64| left as f32 + ((x - x0) / (x1 - x0)) as f32 * pw as f32;
         let sy = |y: f64| top as f32 + ph as f32 - ((y - y0) / (y1 - y0)) as f32 * ph as f32;
+        // Bands under everything.
+        for (a, b, colour, label) in &self.bands {
+            let (xa, xb) = (sx(a.max(x0)), sx(b.min(x1)));
+            if xb > xa {
+                draw_filled_rect_mut(
+                    &mut img,
+                    Rect::at(xa as i32, top).of_size((xb - xa).max(1.0) as u32, ph as u32),
+                    *colour,
+                );
+                draw_text(&mut img, xa as i32 + 3, top + 3, label, AXIS, 1);
+            }
+        }
         // Grid and ticks.
         for (k, v) in ticks(x0, x1, 8).into_iter().enumerate() {
             let x = sx(v);
@@ -238,4 +253,115 @@ mod tests {
         assert!(t.first().unwrap() >= &-73.2 && t.last().unwrap() <= &31.0);
         assert!(t.contains(&0.0));
     }
+}
+
+/// A spike raster: one row per channel, a tick per spike.
+pub fn raster_png(
+    title: &str,
+    names: &[String],
+    spikes: &[(f64, usize)],
+    t_max: f64,
+    bands: &[(f64, f64, Rgb<u8>, String)],
+) -> RgbImage {
+    let rows = names.len().max(1) as i32;
+    let (left, right, top, bottom) = (40i32, 20i32, 30i32, 40i32);
+    let row_h = 8i32;
+    let (w, h) = (1000u32, (top + bottom + rows * row_h) as u32);
+    let pw = w as i32 - left - right;
+    let mut img = RgbImage::from_pixel(w, h, BG);
+    let t_max = if t_max > 0.0 { t_max } else { 1.0 };
+    let sx = |t: f64| left + ((t / t_max) * pw as f64) as i32;
+    for (a, b, colour, label) in bands {
+        let (xa, xb) = (sx(a.max(0.0)), sx(b.min(t_max)));
+        if xb > xa {
+            draw_filled_rect_mut(
+                &mut img,
+                Rect::at(xa, top).of_size((xb - xa) as u32, (rows * row_h) as u32),
+                *colour,
+            );
+            draw_text(&mut img, xa + 3, top - 12, label, AXIS, 1);
+        }
+    }
+    for (i, name) in names.iter().enumerate() {
+        if i % 4 == 0 {
+            draw_text(&mut img, 4, top + i as i32 * row_h, name, AXIS, 1);
+        }
+    }
+    for &(t, c) in spikes {
+        let x = sx(t);
+        let y = top + c as i32 * row_h;
+        if x >= left && x < left + pw {
+            draw_line_segment_mut(
+                &mut img,
+                (x as f32, y as f32 + 1.0),
+                (x as f32, (y + row_h - 2) as f32),
+                Rgb([20, 20, 20]),
+            );
+        }
+    }
+    for v in ticks(0.0, t_max, 10) {
+        let x = sx(v);
+        let t = tick_label(v);
+        draw_text(
+            &mut img,
+            x - 4 * t.len() as i32,
+            top + rows * row_h + 6,
+            &t,
+            AXIS,
+            1,
+        );
+    }
+    draw_text(&mut img, left, 8, title, AXIS, 1);
+    draw_text(
+        &mut img,
+        left + pw / 2 - 32,
+        h as i32 - 14,
+        "time (s)",
+        AXIS,
+        1,
+    );
+    img
+}
+
+/// A grid of small trace panels (min/max envelope per bin), one per channel, placed at
+/// `(col, row)` cells.
+pub fn trace_grid_png(
+    title: &str,
+    cells: &[(usize, usize, String)],
+    envelope: &[Vec<(f64, f64)>],
+    cols: usize,
+    rows: usize,
+) -> RgbImage {
+    let (cw, ch, top) = (150i32, 90i32, 24i32);
+    let (w, h) = ((cols as i32 * cw) as u32, (top + rows as i32 * ch) as u32);
+    let mut img = RgbImage::from_pixel(w.max(200), h.max(100), BG);
+    draw_text(&mut img, 6, 8, title, AXIS, 1);
+    let bins = envelope.len().max(1);
+    for (k, (col, row, name)) in cells.iter().enumerate() {
+        let (x0, y0) = (*col as i32 * cw, top + *row as i32 * ch);
+        draw_line_segment_mut(
+            &mut img,
+            (x0 as f32, y0 as f32),
+            ((x0 + cw - 4) as f32, y0 as f32),
+            GRID,
+        );
+        draw_text(&mut img, x0 + 4, y0 + 4, name, AXIS, 1);
+        let (lo, hi) = envelope
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), b| {
+                b.get(k).map_or((lo, hi), |&(a, z)| (lo.min(a), hi.max(z)))
+            });
+        if !(lo.is_finite() && hi.is_finite()) {
+            continue;
+        }
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        let py = |v: f64| (y0 + ch - 6) as f32 - ((v - lo) / span) as f32 * (ch - 18) as f32;
+        for (b, bin) in envelope.iter().enumerate() {
+            if let Some(&(a, z)) = bin.get(k) {
+                let x = (x0 + 4) as f32 + b as f32 / bins as f32 * (cw - 10) as f32;
+                draw_line_segment_mut(&mut img, (x, py(a)), (x, py(z)), PALETTE[0]);
+            }
+        }
+    }
+    img
 }

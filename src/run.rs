@@ -36,6 +36,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Raised to stop the run early (Ctrl-C); checked between batches.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Write the plots (`total_motion.png`, `raster.png`, `pad_traces.png`,
+    /// `activation.png`) into this folder.
+    pub plots: Option<PathBuf>,
 }
 
 /// Activity during one epoch of the schedule.
@@ -270,6 +273,9 @@ pub fn run(
         }
     };
     let mut backend = Backend::new(scene, &culture.layout)?;
+    if opts.plots.is_some() {
+        backend.collect_plot_data(&culture.layout)?;
+    }
     let mut spool = match &opts.lvm {
         Some(path) => Some(Spool::create(path, pads)?),
         None => None,
@@ -349,6 +355,17 @@ pub fn run(
     }
     // Everything below describes the steps that ran.
     let total_steps = done;
+    let backend_summary = backend.summary();
+    if let (Some(dir), Some(data)) = (&opts.plots, backend.plot_data()) {
+        crate::backend::plots::write_plots(
+            dir,
+            data,
+            &backend_summary,
+            &stimulus.epochs,
+            total_steps as f64 / 1000.0,
+        )
+        .map_err(anyhow::Error::msg)?;
+    }
     let n = net.neurons() as f64;
     let n_exc = net.excitatory.iter().filter(|&&e| e).count() as f64;
     let bio = (total_steps as f64 / 1000.0).max(1e-3);
@@ -397,7 +414,7 @@ pub fn run(
         epochs,
         lvm: opts.lvm.as_ref().map(|p| p.display().to_string()),
         interrupted,
-        backend: backend.summary(),
+        backend: backend_summary,
     })
 }
 
@@ -445,6 +462,7 @@ pub fn replay(
     path: &Path,
     realtime: bool,
     stop: Option<Arc<AtomicBool>>,
+    plots: Option<&Path>,
 ) -> anyhow::Result<ReplaySummary> {
     let scene = &loaded.scene;
     let layout = crate::culture::layout_for(loaded)?;
@@ -481,6 +499,9 @@ pub fn replay(
         );
     }
     let mut backend = Backend::new(scene, &layout)?;
+    if plots.is_some() {
+        backend.collect_plot_data(&layout)?;
+    }
     let mut row = Vec::new();
     let mut state = vec![0f64; index.len()];
     let t0 = Instant::now();
@@ -503,6 +524,12 @@ pub fn replay(
         backend.push(&state);
         k += 1;
     }
+    let backend_summary = backend.summary();
+    if let (Some(dir), Some(data)) = (plots, backend.plot_data()) {
+        let epochs = crate::stimulus::schedule(scene, &layout)?;
+        crate::backend::plots::write_plots(dir, data, &backend_summary, &epochs, k as f64 / 1000.0)
+            .map_err(anyhow::Error::msg)?;
+    }
     Ok(ReplaySummary {
         source: path.display().to_string(),
         dish_states: k,
@@ -510,6 +537,6 @@ pub fn replay(
         wall_seconds: t0.elapsed().as_secs_f64(),
         realtime,
         interrupted: stopped(),
-        backend: backend.summary(),
+        backend: backend_summary,
     })
 }

@@ -15,10 +15,13 @@
 
 use std::collections::BTreeMap;
 
+pub mod plots;
+
 use biquad::{Biquad, Coefficients, DirectForm2Transposed, ToHertz, Type};
 use serde::Serialize;
 
 use crate::culture::{Layout, LayoutError};
+use crate::drivers::arm::{Arm, SimArm};
 use crate::scene::{Polarity, Scene};
 
 /// Dish states per second.
@@ -252,7 +255,29 @@ pub struct BackendSummary {
     pub commands: Vec<Command>,
     pub total_motion: Vec<(f64, f64)>,
     pub final_total_motion: f64,
+    /// Base yaw of the arm at every decoder instant, `[t_s, degrees]`.
+    pub arm_yaw_deg: Vec<(f64, f64)>,
+    pub final_arm_yaw_deg: f64,
 }
+
+/// What the plots need, collected while running (bounded: envelopes per 100 ms bin, at most
+/// `MAX_SPIKES_KEPT` detected spikes).
+#[derive(Debug, Clone, Default)]
+pub struct PlotData {
+    pub names: Vec<String>,
+    /// (t_s, channel) of detected spikes.
+    pub spikes: Vec<(f64, usize)>,
+    pub spikes_dropped: u64,
+    /// Per 100 ms bin: per channel (min, max) of the dish state.
+    pub envelope: Vec<Vec<(f64, f64)>>,
+    /// At each decoder instant: t_s, mean V of the left-half pads, of the right-half pads.
+    pub activation: Vec<(f64, f64, f64)>,
+    pub left: Vec<usize>,
+    pub right: Vec<usize>,
+}
+
+/// Most detected spikes kept for the raster plot.
+pub const MAX_SPIKES_KEPT: usize = 2_000_000;
 
 /// The whole chain.
 pub struct Backend {
@@ -270,6 +295,9 @@ pub struct Backend {
     scratch: Vec<f64>,
     spikes: Vec<usize>,
     v: Vec<f64>,
+    arm: Box<dyn Arm>,
+    arm_yaw: Vec<(f64, f64)>,
+    plot: Option<PlotData>,
 }
 
 impl Backend {
@@ -312,7 +340,32 @@ impl Backend {
             scratch: Vec::with_capacity(n),
             spikes: Vec::new(),
             v: Vec::new(),
+            arm: Box::new(SimArm::new(&scene.arm)),
+            arm_yaw: Vec::new(),
+            plot: None,
         })
+    }
+
+    /// Drive this arm instead of the simulated one.
+    pub fn with_arm(mut self, arm: Box<dyn Arm>) -> Self {
+        self.arm = arm;
+        self
+    }
+
+    /// Collect what `--plots` draws.
+    pub fn collect_plot_data(&mut self, layout: &Layout) -> Result<(), BackendError> {
+        let set = |name: &str| layout.pads(&crate::scene::PadSet::Named(name.into()), "plots");
+        self.plot = Some(PlotData {
+            names: self.names.clone(),
+            left: set("left")?,
+            right: set("right")?,
+            ..Default::default()
+        });
+        Ok(())
+    }
+
+    pub fn plot_data(&self) -> Option<&PlotData> {
+        self.plot.as_ref()
     }
 
     /// Feed one dish state (volts per electrode, the layout's order). Returns the command issued
@@ -329,6 +382,23 @@ impl Backend {
             self.counts[c] += 1;
             self.activation.spike(c, t_s);
         }
+        if let Some(p) = self.plot.as_mut() {
+            for &c in &self.spikes {
+                if p.spikes.len() < MAX_SPIKES_KEPT {
+                    p.spikes.push((t_s, c));
+                } else {
+                    p.spikes_dropped += 1;
+                }
+            }
+            let bin = ((self.t - 1) / 100) as usize;
+            if p.envelope.len() <= bin {
+                p.envelope.push(state.iter().map(|&x| (x, x)).collect());
+            } else {
+                for (e, &x) in p.envelope[bin].iter_mut().zip(state) {
+                    *e = (e.0.min(x), e.1.max(x));
+                }
+            }
+        }
         if self.t.is_multiple_of(self.period_steps) {
             self.activation.vector(t_s, &mut self.v);
             let (cmd, _) = self.decoder.decide(&self.v);
@@ -337,6 +407,15 @@ impl Backend {
                 self.motion += motion_of(c);
             }
             self.total_motion.push((t_s, self.motion));
+            let period = self.period_steps as f64 / RATE_HZ;
+            let arm = self.arm.command(issued.as_deref(), period);
+            self.arm_yaw.push((t_s, arm.joints_deg[0]));
+            if let Some(p) = self.plot.as_mut() {
+                let mean = |idx: &[usize]| {
+                    idx.iter().map(|&i| self.v[i]).sum::<f64>() / idx.len().max(1) as f64
+                };
+                p.activation.push((t_s, mean(&p.left), mean(&p.right)));
+            }
             if let Some(command) = issued {
                 self.commands.push(Command { t_s, command });
                 return self.commands.last();
@@ -356,6 +435,8 @@ impl Backend {
             commands: self.commands.clone(),
             total_motion: self.total_motion.clone(),
             final_total_motion: self.motion,
+            arm_yaw_deg: self.arm_yaw.clone(),
+            final_arm_yaw_deg: self.arm.state().joints_deg[0],
         }
     }
 }

@@ -81,6 +81,9 @@ pub enum Command {
         /// Write the summary JSON to this file.
         #[arg(long, value_name = "FILE")]
         summary: Option<PathBuf>,
+        /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
         #[command(flatten)]
         scene_args: SceneArgs,
     },
@@ -98,6 +101,9 @@ pub enum Command {
         /// Write the summary JSON to this file (default: stdout).
         #[arg(long, value_name = "FILE")]
         summary: Option<PathBuf>,
+        /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
         #[command(flatten)]
         scene_args: SceneArgs,
     },
@@ -245,6 +251,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             engine,
             lvm,
             summary,
+            plots,
             scene_args,
         } => {
             let mut args = scene_args.clone();
@@ -269,6 +276,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 lvm,
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 stop: Some(stop),
+                plots,
             };
             let s = crate::run::run(&loaded, &opts, &mut |line| note(line))?;
             note(&format!(
@@ -311,6 +319,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             scene,
             realtime,
             summary,
+            plots,
             scene_args,
         } => {
             let loaded = load(scene.as_deref(), &scene_args)?;
@@ -318,7 +327,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             let flag = stop.clone();
             let _ =
                 ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
-            let s = crate::run::replay(&loaded, &lvm, realtime, Some(stop))?;
+            let s = crate::run::replay(&loaded, &lvm, realtime, Some(stop), plots.as_deref())?;
             note(&format!(
                 "replayed {} dish states ({:.1} s) in {:.2} s: {} commands, total motion {}",
                 s.dish_states,

@@ -105,3 +105,50 @@ fn replay_rejects_recordings_that_do_not_match_the_layout() {
     std::fs::write(&bad, "").unwrap();
     assert_bad_input(&culturesim(&["replay", path_str(&bad)]), "bad.lvm");
 }
+
+#[test]
+fn plots_and_arm_come_with_run_and_replay() {
+    let dir = tempfile::tempdir().unwrap();
+    let plots = dir.path().join("plots");
+    let lvm = dir.path().join("r.lvm");
+    let o = culturesim(&[
+        "run",
+        "scenes/paper_left_right.toml",
+        "--engine",
+        "cpu",
+        "--duration",
+        "4",
+        "--lvm",
+        path_str(&lvm),
+        "--plots",
+        path_str(&plots),
+        "--set",
+        "detector.window=500",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(s["arm_yaw_deg"].as_array().unwrap().len(), 20);
+    // Each left command turns the base 2° left (10°/s for 0.2 s), each right one 2° right.
+    let yaw = s["final_arm_yaw_deg"].as_f64().unwrap();
+    assert!((yaw - 2.0 * s["final_total_motion"].as_f64().unwrap()).abs() < 1e-9);
+    for name in [
+        "total_motion.png",
+        "raster.png",
+        "pad_traces.png",
+        "activation.png",
+    ] {
+        let img = image::open(plots.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(img.width() >= 200, "{name}");
+    }
+    let rplots = dir.path().join("rplots");
+    let o = culturesim(&[
+        "replay",
+        path_str(&lvm),
+        "--plots",
+        path_str(&rplots),
+        "--set",
+        "detector.window=500",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert!(rplots.join("raster.png").is_file());
+}
