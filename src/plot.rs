@@ -242,19 +242,6 @@ fn tick_label(v: f64) -> String {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ticks_are_round_and_cover_the_range() {
-        assert_eq!(ticks(0.0, 10.0, 5), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
-        let t = ticks(-73.2, 31.0, 6);
-        assert!(t.first().unwrap() >= &-73.2 && t.last().unwrap() <= &31.0);
-        assert!(t.contains(&0.0));
-    }
-}
-
 /// A spike raster: one row per channel, a tick per spike.
 pub fn raster_png(
     title: &str,
@@ -364,4 +351,17 @@ pub fn trace_grid_png(
         }
     }
     img
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round_and_cover_the_range() {
+        assert_eq!(ticks(0.0, 10.0, 5), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
+        let t = ticks(-73.2, 31.0, 6);
+        assert!(t.first().unwrap() >= &-73.2 && t.last().unwrap() <= &31.0);
+        assert!(t.contains(&0.0));
+    }
 }
