@@ -13,6 +13,7 @@ pub mod drivers;
 pub mod engine;
 pub mod lvm;
 pub mod plot;
+pub mod record;
 pub mod run;
 pub mod scene;
 pub mod stimulus;

@@ -39,6 +39,25 @@ pub struct RunOptions {
     /// Write the plots (`total_motion.png`, `raster.png`, `pad_traces.png`,
     /// `activation.png`) into this folder.
     pub plots: Option<PathBuf>,
+    /// Record every message to this MCAP file.
+    pub record: Option<PathBuf>,
+}
+
+/// Send the backend's last dish state and what it produced to the recorder.
+fn record_step(
+    rec: &mut crate::record::Recorder,
+    backend: &Backend,
+    row: &[f64],
+) -> Result<(), crate::record::RecordError> {
+    let t = backend.time_s();
+    rec.dish_state(t, row)?;
+    for &c in backend.last_spikes() {
+        rec.spike(t, c)?;
+    }
+    if let Some(d) = backend.last_decision() {
+        rec.decision(d.t_s, &d.v, d.command.as_deref(), &d.arm)?;
+    }
+    Ok(())
 }
 
 /// Activity during one epoch of the schedule.
@@ -276,6 +295,10 @@ pub fn run(
     if opts.plots.is_some() {
         backend.collect_plot_data(&culture.layout)?;
     }
+    let mut recorder = match &opts.record {
+        Some(p) => Some(crate::record::Recorder::create(p, &net.pad_names)?),
+        None => None,
+    };
     let mut spool = match &opts.lvm {
         Some(path) => Some(Spool::create(path, pads)?),
         None => None,
@@ -340,6 +363,14 @@ pub fn run(
                 };
             }
             backend.push(&row);
+            if let Some(rec) = recorder.as_mut() {
+                let pads = stimulus
+                    .epoch_at(t)
+                    .map(|e| e.pads.as_slice())
+                    .unwrap_or(&[]);
+                rec.stimulation(t as f64 / 1000.0, pads)?;
+                record_step(rec, &backend, &row)?;
+            }
             if let Some(w) = spool.as_mut() {
                 w.push(&row)?;
             }
@@ -352,6 +383,9 @@ pub fn run(
     let interrupted = done < total_steps;
     if let (Some(sp), Some(path)) = (spool, &opts.lvm) {
         sp.finish(path, &net.pad_names, &lvm_options)?;
+    }
+    if let Some(rec) = recorder {
+        rec.finish()?;
     }
     // Everything below describes the steps that ran.
     let total_steps = done;
@@ -463,6 +497,7 @@ pub fn replay(
     realtime: bool,
     stop: Option<Arc<AtomicBool>>,
     plots: Option<&Path>,
+    record: Option<&Path>,
 ) -> anyhow::Result<ReplaySummary> {
     let scene = &loaded.scene;
     let layout = crate::culture::layout_for(loaded)?;
@@ -502,6 +537,11 @@ pub fn replay(
     if plots.is_some() {
         backend.collect_plot_data(&layout)?;
     }
+    let names: Vec<String> = layout.electrodes.iter().map(|e| e.name.clone()).collect();
+    let mut recorder = match record {
+        Some(p) => Some(crate::record::Recorder::create(p, &names)?),
+        None => None,
+    };
     let mut row = Vec::new();
     let mut state = vec![0f64; index.len()];
     let t0 = Instant::now();
@@ -522,7 +562,13 @@ pub fn replay(
             *s = row[i];
         }
         backend.push(&state);
+        if let Some(rec) = recorder.as_mut() {
+            record_step(rec, &backend, &state)?;
+        }
         k += 1;
+    }
+    if let Some(rec) = recorder {
+        rec.finish()?;
     }
     let backend_summary = backend.summary();
     if let (Some(dir), Some(data)) = (plots, backend.plot_data()) {

@@ -279,6 +279,15 @@ pub struct PlotData {
 /// Most detected spikes kept for the raster plot.
 pub const MAX_SPIKES_KEPT: usize = 2_000_000;
 
+/// What the decoder saw and did at one of its instants.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    pub t_s: f64,
+    pub v: Vec<f64>,
+    pub command: Option<String>,
+    pub arm: crate::drivers::arm::ArmState,
+}
+
 /// The whole chain.
 pub struct Backend {
     names: Vec<String>,
@@ -298,6 +307,7 @@ pub struct Backend {
     arm: Box<dyn Arm>,
     arm_yaw: Vec<(f64, f64)>,
     plot: Option<PlotData>,
+    decision: Option<Decision>,
 }
 
 impl Backend {
@@ -343,6 +353,7 @@ impl Backend {
             arm: Box::new(SimArm::new(&scene.arm)),
             arm_yaw: Vec::new(),
             plot: None,
+            decision: None,
         })
     }
 
@@ -364,6 +375,21 @@ impl Backend {
         Ok(())
     }
 
+    /// Channels that spiked at the last dish state.
+    pub fn last_spikes(&self) -> &[usize] {
+        &self.spikes
+    }
+
+    /// The decoder's decision at the last dish state, if it was a decoder instant.
+    pub fn last_decision(&self) -> Option<&Decision> {
+        self.decision.as_ref()
+    }
+
+    /// Time of the last dish state, s.
+    pub fn time_s(&self) -> f64 {
+        self.t as f64 / RATE_HZ
+    }
+
     pub fn plot_data(&self) -> Option<&PlotData> {
         self.plot.as_ref()
     }
@@ -371,6 +397,7 @@ impl Backend {
     /// Feed one dish state (volts per electrode, the layout's order). Returns the command issued
     /// at this instant, if any.
     pub fn push(&mut self, state: &[f64]) -> Option<&Command> {
+        self.decision = None;
         self.scratch.clear();
         self.scratch.extend_from_slice(state);
         self.notch.filter(&mut self.scratch);
@@ -410,6 +437,12 @@ impl Backend {
             let period = self.period_steps as f64 / RATE_HZ;
             let arm = self.arm.command(issued.as_deref(), period);
             self.arm_yaw.push((t_s, arm.joints_deg[0]));
+            self.decision = Some(Decision {
+                t_s,
+                v: self.v.clone(),
+                command: issued.clone(),
+                arm,
+            });
             if let Some(p) = self.plot.as_mut() {
                 let mean = |idx: &[usize]| {
                     idx.iter().map(|&i| self.v[i]).sum::<f64>() / idx.len().max(1) as f64

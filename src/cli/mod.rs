@@ -84,6 +84,10 @@ pub enum Command {
         /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
         #[arg(long, value_name = "DIR")]
         plots: Option<PathBuf>,
+        /// Record every message (dish states, spikes, activation, commands, arm, stimulation)
+        /// to an MCAP file.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
         #[command(flatten)]
         scene_args: SceneArgs,
     },
@@ -104,6 +108,10 @@ pub enum Command {
         /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
         #[arg(long, value_name = "DIR")]
         plots: Option<PathBuf>,
+        /// Record every message (dish states, spikes, activation, commands, arm, stimulation)
+        /// to an MCAP file.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
         #[command(flatten)]
         scene_args: SceneArgs,
     },
@@ -252,6 +260,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             lvm,
             summary,
             plots,
+            record,
             scene_args,
         } => {
             let mut args = scene_args.clone();
@@ -277,6 +286,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
                 stop: Some(stop),
                 plots,
+                record,
             };
             let s = crate::run::run(&loaded, &opts, &mut |line| note(line))?;
             note(&format!(
@@ -320,6 +330,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             realtime,
             summary,
             plots,
+            record,
             scene_args,
         } => {
             let loaded = load(scene.as_deref(), &scene_args)?;
@@ -327,7 +338,14 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             let flag = stop.clone();
             let _ =
                 ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
-            let s = crate::run::replay(&loaded, &lvm, realtime, Some(stop), plots.as_deref())?;
+            let s = crate::run::replay(
+                &loaded,
+                &lvm,
+                realtime,
+                Some(stop),
+                plots.as_deref(),
+                record.as_deref(),
+            )?;
             note(&format!(
                 "replayed {} dish states ({:.1} s) in {:.2} s: {} commands, total motion {}",
                 s.dish_states,

@@ -152,3 +152,51 @@ fn plots_and_arm_come_with_run_and_replay() {
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     assert!(rplots.join("raster.png").is_file());
 }
+
+#[test]
+fn mcap_recording_reads_back_with_every_channel() {
+    let dir = tempfile::tempdir().unwrap();
+    let mcap_path = dir.path().join("run.mcap");
+    let o = culturesim(&[
+        "run",
+        "scenes/paper_left_right.toml",
+        "--engine",
+        "cpu",
+        "--duration",
+        "6",
+        "--record",
+        path_str(&mcap_path),
+        "--set",
+        "detector.window=1000",
+        "--set",
+        "control.deadband=0.01",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let bytes = std::fs::read(&mcap_path).unwrap();
+    let mut counts = std::collections::BTreeMap::<String, u64>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).expect("JSON message");
+        assert!(v.get("t_s").is_some());
+        assert_eq!(m.channel.message_encoding, "json");
+        assert_eq!(m.channel.schema.as_ref().unwrap().encoding, "jsonschema");
+        *counts.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    let spikes: u64 = s["channel_spike_counts"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(counts["/dish_state"], 6000);
+    assert_eq!(counts["/activation"], 30);
+    assert_eq!(counts["/arm_state"], 30);
+    assert_eq!(counts["/spikes"], spikes);
+    assert_eq!(
+        counts.get("/command").copied().unwrap_or(0),
+        s["commands"].as_array().unwrap().len() as u64
+    );
+    // none → left at 5 s: the initial state and one change.
+    assert_eq!(counts["/stimulation"], 2);
+}
