@@ -318,6 +318,9 @@ pub fn run(
     };
 
     let batch = scene.run.batch_steps as usize;
+    let to_readout_only = scene.stimulus.target == crate::scene::StimTarget::Readout;
+    let artefact_gain = scene.stimulus.artefact_gain;
+    let mut zero_amps: Vec<f32> = Vec::new();
     let mut amps = Vec::new();
     let mut out = BatchOutput::default();
     let mut row = vec![0f64; pads];
@@ -333,7 +336,14 @@ pub fn run(
     while done < total_steps && !stopped() {
         let steps = (total_steps - done).min(batch as u64) as usize;
         stimulus.fill(done, steps, &mut amps);
-        engine.step_batch(&amps, steps, &mut out)?;
+        // The artefact-only control stimulates no neuron; the artefact is added below either way.
+        if to_readout_only {
+            zero_amps.clear();
+            zero_amps.resize(amps.len(), 0.0);
+            engine.step_batch(&zero_amps, steps, &mut out)?;
+        } else {
+            engine.step_batch(&amps, steps, &mut out)?;
+        }
         spikes += out.spikes_total();
         faults += out.faults;
         dropped += out.raster_dropped;
@@ -359,10 +369,11 @@ pub fn run(
                 *v = if Some(p) == reference {
                     0.0
                 } else {
-                    as_recorded((out.pad_mv(s, p) + noise.at(p, t)) * gain)
+                    let artefact = artefact_gain * amps[s * pads + p] as f64;
+                    as_recorded((out.pad_mv(s, p) + noise.at(p, t) + artefact) * gain)
                 };
             }
-            backend.push(&row);
+            backend.push_stimulated(&row, &amps[s * pads..(s + 1) * pads]);
             if let Some(rec) = recorder.as_mut() {
                 let pads = stimulus
                     .epoch_at(t)
@@ -537,6 +548,10 @@ pub fn replay(
     if plots.is_some() {
         backend.collect_plot_data(&layout)?;
     }
+    // The scene's schedule says what was stimulated when (the recording does not), for artefact
+    // blanking and subtraction, as in the live run.
+    let stimulus = crate::stimulus::Stimulus::from_scene(loaded, &layout)?;
+    let mut amps: Vec<f32> = Vec::new();
     let names: Vec<String> = layout.electrodes.iter().map(|e| e.name.clone()).collect();
     let mut recorder = match record {
         Some(p) => Some(crate::record::Recorder::create(p, &names)?),
@@ -561,7 +576,8 @@ pub fn replay(
         for (s, &i) in state.iter_mut().zip(&index) {
             *s = row[i];
         }
-        backend.push(&state);
+        stimulus.fill(k, 1, &mut amps);
+        backend.push_stimulated(&state, &amps);
         if let Some(rec) = recorder.as_mut() {
             record_step(rec, &backend, &state)?;
         }

@@ -109,6 +109,13 @@ impl Detector {
 
     /// Feed one dish state; `spikes` receives the channels that spiked at it.
     pub fn push(&mut self, state: &[f64], spikes: &mut Vec<usize>) {
+        self.push_blanked(state, &[], spikes)
+    }
+
+    /// As [`Detector::push`], with `blanked[c]` channels ignored at this dish state (no
+    /// detection; they count as beyond threshold, so the end of a blanking window is no
+    /// crossing).
+    pub fn push_blanked(&mut self, state: &[f64], blanked: &[bool], spikes: &mut Vec<usize>) {
         spikes.clear();
         if self.seen < self.window {
             for (c, &x) in state.iter().enumerate() {
@@ -130,6 +137,10 @@ impl Detector {
             return;
         }
         for (c, &x) in state.iter().enumerate() {
+            if blanked.get(c).copied().unwrap_or(false) {
+                self.beyond[c] = true;
+                continue;
+            }
             if self.sd[c].is_nan() || self.sd[c] <= 0.0 || !x.is_finite() {
                 continue;
             }
@@ -153,6 +164,54 @@ impl Detector {
 
     pub fn learning(&self) -> bool {
         self.seen < self.window
+    }
+}
+
+/// Artefact removal on the stimulated pads: blanking for `blank_ms` after each stimulus
+/// sample, and subtraction of gain × stimulus with the gain estimated online by least squares
+/// (exponential window of about a second): the backend knows what it stimulated, not how the
+/// artefact couples into the signal.
+pub struct Artefacts {
+    blank_steps: u64,
+    subtract: bool,
+    blank_left: Vec<u64>,
+    sxs: Vec<f64>,
+    sss: Vec<f64>,
+    blanked: Vec<bool>,
+}
+
+impl Artefacts {
+    pub fn new(channels: usize, blank_ms: f64, subtract: bool) -> Self {
+        Self {
+            blank_steps: blank_ms.round().max(0.0) as u64,
+            subtract,
+            blank_left: vec![0; channels],
+            sxs: vec![0.0; channels],
+            sss: vec![0.0; channels],
+            blanked: vec![false; channels],
+        }
+    }
+
+    /// Clean `state` in place given this dish state's stimulus per channel (mV at the pad);
+    /// returns which channels are blanked.
+    pub fn clean(&mut self, state: &mut [f64], stim: &[f32]) -> &[bool] {
+        const KEEP: f64 = 0.999;
+        for (c, x) in state.iter_mut().enumerate() {
+            let s = stim.get(c).copied().unwrap_or(0.0) as f64;
+            if s != 0.0 {
+                self.blank_left[c] = self.blank_steps;
+            }
+            if self.subtract {
+                self.sxs[c] = KEEP * self.sxs[c] + *x * s;
+                self.sss[c] = KEEP * self.sss[c] + s * s;
+                if self.sss[c] > 0.0 && s != 0.0 {
+                    *x -= self.sxs[c] / self.sss[c] * s;
+                }
+            }
+            self.blanked[c] = self.blank_left[c] > 0;
+            self.blank_left[c] = self.blank_left[c].saturating_sub(1);
+        }
+        &self.blanked
     }
 }
 
@@ -292,6 +351,7 @@ pub struct Decision {
 pub struct Backend {
     names: Vec<String>,
     notch: Notch,
+    artefacts: Artefacts,
     detector: Detector,
     activation: Activation,
     decoder: Decoder,
@@ -330,6 +390,11 @@ impl Backend {
         Ok(Backend {
             names: layout.electrodes.iter().map(|e| e.name.clone()).collect(),
             notch: Notch::new(n, scene.backend.notch_hz, scene.backend.notch_harmonics)?,
+            artefacts: Artefacts::new(
+                n,
+                scene.detector.blank_ms,
+                scene.detector.artefact_subtraction,
+            ),
             detector: Detector::new(
                 n,
                 scene.detector.window as u64,
@@ -397,11 +462,19 @@ impl Backend {
     /// Feed one dish state (volts per electrode, the layout's order). Returns the command issued
     /// at this instant, if any.
     pub fn push(&mut self, state: &[f64]) -> Option<&Command> {
+        self.push_stimulated(state, &[])
+    }
+
+    /// As [`Backend::push`], knowing the stimulus delivered at this dish state (amplitude per
+    /// electrode, mV; empty = none), for artefact blanking and subtraction.
+    pub fn push_stimulated(&mut self, state: &[f64], stim: &[f32]) -> Option<&Command> {
         self.decision = None;
         self.scratch.clear();
         self.scratch.extend_from_slice(state);
+        let blanked = self.artefacts.clean(&mut self.scratch, stim);
         self.notch.filter(&mut self.scratch);
-        self.detector.push(&self.scratch, &mut self.spikes);
+        self.detector
+            .push_blanked(&self.scratch, blanked, &mut self.spikes);
         // Dish state k covers the instant (k + 1) ms, as an engine step does.
         self.t += 1;
         let t_s = self.t as f64 / RATE_HZ;

@@ -343,6 +343,14 @@ pub enum StimulusSource {
     Lvm,
 }
 
+/// Where the stimulus goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StimTarget {
+    Neurons,
+    Readout,
+}
+
 /// Which pads an epoch stimulates: `"none"`, `"left"` (columns 1–4), `"right"` (columns 5–8),
 /// `"all"`, or a list of electrode names.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -384,6 +392,12 @@ pub struct Stimulus {
     /// Subtract the channel's mean before playing it (an MEA amplifier is AC-coupled; a DC
     /// offset would otherwise become a constant input current).
     pub lvm_ac_couple: bool,
+    /// Where the stimulus goes: `neurons` (injected into the neurons near the pads, and seen
+    /// as an artefact on the stimulated pads' signals) or `readout` (the artefact-only control:
+    /// added to the pad signals only, no neuron touched).
+    pub target: StimTarget,
+    /// Artefact on a stimulated pad's signal, mV of the voltage sum per mV of stimulus.
+    pub artefact_gain: f64,
     /// Epochs in order; the run lasts their total unless `run.duration_s` says otherwise.
     pub epochs: Vec<Epoch>,
 }
@@ -405,6 +419,8 @@ impl Default for Stimulus {
             lvm_invert: false,
             lvm_gain: 1000.0,
             lvm_ac_couple: true,
+            target: StimTarget::Neurons,
+            artefact_gain: 1.0,
             epochs: vec![
                 epoch(5.0, "none"),
                 epoch(20.0, "left"),
@@ -486,6 +502,12 @@ pub struct Detector {
     /// Threshold in standard deviations from the mean.
     pub threshold_sd: f64,
     pub polarity: Polarity,
+    /// Blanking after each stimulus sample on a stimulated pad, ms: no detection there meanwhile
+    /// (the pads that stimulate are the pads that record). 0 = off.
+    pub blank_ms: f64,
+    /// Subtract each stimulated pad's artefact, estimated online as gain × the known stimulus
+    /// (least squares over the last second), before detection: works for continuous stimuli.
+    pub artefact_subtraction: bool,
 }
 
 impl Default for Detector {
@@ -494,6 +516,8 @@ impl Default for Detector {
             window: 3000,
             threshold_sd: 3.0,
             polarity: Polarity::Positive,
+            blank_ms: 1.0,
+            artefact_subtraction: true,
         }
     }
 }

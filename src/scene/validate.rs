@@ -251,6 +251,8 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         c.fail("detector.window", "must be at least 1 dish state".into());
     }
     c.positive("detector.threshold_sd", s.detector.threshold_sd);
+    c.within("detector.blank_ms", s.detector.blank_ms, 0.0, 1000.0);
+    c.finite("stimulus.artefact_gain", s.stimulus.artefact_gain);
     c.non_negative("activation.beta_per_s", s.activation.beta_per_s);
     c.positive("activation.delta", s.activation.delta);
     c.positive("control.period_s", s.control.period_s);

@@ -200,3 +200,59 @@ fn mcap_recording_reads_back_with_every_channel() {
     // none → left at 5 s: the initial state and one change.
     assert_eq!(counts["/stimulation"], 2);
 }
+
+fn side_counts(s: &serde_json::Value) -> (f64, f64, f64) {
+    let c = s["channel_spike_counts"].as_object().unwrap();
+    let mean = |f: &dyn Fn(&str) -> bool| {
+        let v: Vec<f64> = c
+            .iter()
+            .filter(|(k, _)| f(k))
+            .map(|(_, v)| v.as_f64().unwrap())
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    (
+        mean(&|k: &str| k.as_bytes()[0] <= b'4' && k != "15"),
+        mean(&|k: &str| k.as_bytes()[0] >= b'5'),
+        s["final_total_motion"].as_f64().unwrap(),
+    )
+}
+
+#[test]
+fn artefact_only_control_moves_the_arm_only_without_suppression() {
+    // 25 s: 5 s none, 20 s of left pulses added to the pad signals only (no neuron touched).
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "run",
+            "scenes/paper_left_right.toml",
+            "--engine",
+            "cpu",
+            "--duration",
+            "25",
+            "--set",
+            "stimulus.target=readout",
+        ];
+        args.extend_from_slice(extra);
+        let o = culturesim(&args);
+        assert_eq!(code(&o), 0, "{}", stderr(&o));
+        side_counts(&serde_json::from_str(&stdout(&o)).unwrap())
+    };
+    let (raw_left, raw_right, raw_motion) = run(&[
+        "--set",
+        "detector.blank_ms=0",
+        "--set",
+        "detector.artefact_subtraction=false",
+    ]);
+    // Unsuppressed, every pulse is a detected "spike" on the stimulated pads, and the arm moves.
+    assert!(raw_left > raw_right + 60.0, "{raw_left} vs {raw_right}");
+    assert!(raw_motion < -20.0, "{raw_motion}");
+    let (left, right, motion) = run(&[]);
+    assert!(
+        (left - right).abs() < 0.1 * right,
+        "suppressed: {left} vs {right}"
+    );
+    assert!(
+        motion.abs() <= 5.0,
+        "the artefact alone moved the arm: {motion}"
+    );
+}
