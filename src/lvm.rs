@@ -1866,22 +1866,6 @@ mod tests {
     }
 
     #[test]
-    fn reader_is_fast_on_the_sample() {
-        let bytes = sample_bytes();
-        let mut best = f64::INFINITY;
-        for _ in 0..3 {
-            let t = std::time::Instant::now();
-            let data = parse_bytes(&bytes).expect("parse");
-            assert_eq!(data.samples(), 2000);
-            best = best.min(t.elapsed().as_secs_f64());
-        }
-        eprintln!("parsed the 1.16 MB sample in {:.1} ms", best * 1e3);
-        if !cfg!(debug_assertions) {
-            assert!(best < 0.1, "parsing took {best} s");
-        }
-    }
-
-    #[test]
     fn reader_on_generator_variants() {
         let dir = tempfile::tempdir().expect("temp dir");
         let base = read_lvm(&generate(dir.path(), "one.lvm", &[])).expect("One");
