@@ -391,7 +391,14 @@ fn ctrl_c_leaves_a_valid_lvm_and_summary() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Wait until rows are being spooled (the run is in its loop), then interrupt.
+    let spool = dir.path().join(".int.lvm.rows");
+    for _ in 0..600 {
+        if std::fs::metadata(&spool).is_ok_and(|m| m.len() > 0) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
     let killed = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
