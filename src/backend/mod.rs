@@ -372,21 +372,23 @@ pub struct Backend {
 
 impl Backend {
     /// The backend a scene configures, for a culture's electrode layout. The default templates
-    /// are `left` (1 on the pads left of the array's centre, 0 elsewhere) and `right`.
+    /// are `left` (1 on the pads left of the array's centre, 0 elsewhere) and `right`;
+    /// `control.templates` configures others.
     pub fn new(scene: &Scene, layout: &Layout) -> Result<Backend, BackendError> {
         let n = layout.electrodes.len();
-        let template = |name: &str| -> Result<Template, BackendError> {
-            let pads = layout.pads(&crate::scene::PadSet::Named(name.into()), "control")?;
+        let mut templates = Vec::new();
+        for (i, t) in scene.control.templates.iter().enumerate() {
+            let pads = layout.pads(&t.pads, &format!("control.templates.{i}.pads"))?;
             let mut v = vec![0.0; n];
             for p in pads {
-                v[p] = 1.0;
+                v[p] = t.value;
             }
-            Ok(Template {
-                name: name.into(),
-                command: name.into(),
+            templates.push(Template {
+                name: t.name.clone(),
+                command: t.command.clone().unwrap_or_else(|| t.name.clone()),
                 vector: v,
-            })
-        };
+            });
+        }
         Ok(Backend {
             names: layout.electrodes.iter().map(|e| e.name.clone()).collect(),
             notch: Notch::new(n, scene.backend.notch_hz, scene.backend.notch_harmonics)?,
@@ -403,7 +405,7 @@ impl Backend {
             ),
             activation: Activation::new(n, scene.activation.beta_per_s, scene.activation.delta),
             decoder: Decoder {
-                templates: vec![template("left")?, template("right")?],
+                templates,
                 deadband: scene.control.deadband,
             },
             period_steps: (scene.control.period_s * RATE_HZ).round().max(1.0) as u64,

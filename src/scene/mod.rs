@@ -549,13 +549,43 @@ pub struct Control {
     pub period_s: f64,
     /// The nearest template wins only when the next is farther by more than this.
     pub deadband: f64,
+    /// Decoder templates: each is `value` on its pads and 0 elsewhere, and issues `command`.
+    /// Two templates drive one axis (the paper's left/right); more drive more axes (the arm
+    /// knows `left`, `right`, `up`, `down`).
+    pub templates: Vec<TemplateSpec>,
+}
+
+/// One decoder template.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TemplateSpec {
+    pub name: String,
+    /// The command it issues (default: its name).
+    #[serde(default)]
+    pub command: Option<String>,
+    /// Pads at `value`: a pad set (`left`, `right`, `all`) or a list of electrode names.
+    pub pads: PadSet,
+    /// Activation on those pads (the paper: maximum, 1).
+    #[serde(default = "one")]
+    pub value: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for Control {
     fn default() -> Self {
+        let t = |name: &str| TemplateSpec {
+            name: name.into(),
+            command: None,
+            pads: PadSet::Named(name.into()),
+            value: 1.0,
+        };
         Self {
             period_s: 0.2,
             deadband: 0.5,
+            templates: vec![t("left"), t("right")],
         }
     }
 }

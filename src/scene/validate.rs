@@ -257,6 +257,35 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.positive("activation.delta", s.activation.delta);
     c.positive("control.period_s", s.control.period_s);
     c.non_negative("control.deadband", s.control.deadband);
+    if s.control.templates.is_empty() {
+        c.fail(
+            "control.templates",
+            "at least one template is needed".into(),
+        );
+    }
+    for (i, t) in s.control.templates.iter().enumerate() {
+        if t.name.is_empty() {
+            c.fail(
+                &format!("control.templates.{i}.name"),
+                "must not be empty".into(),
+            );
+        }
+        if s.control.templates[..i].iter().any(|o| o.name == t.name) {
+            c.fail(
+                &format!("control.templates.{i}.name"),
+                format!("`{}` appears twice", t.name),
+            );
+        }
+        c.within(&format!("control.templates.{i}.value"), t.value, 0.0, 1.0);
+        if let PadSet::Named(n) = &t.pads
+            && !["left", "right", "all"].contains(&n.as_str())
+        {
+            c.fail(
+                &format!("control.templates.{i}.pads"),
+                format!("unknown pad set `{n}`: use left, right, all or a list of names"),
+            );
+        }
+    }
 
     // Arm and camera.
     c.non_negative("arm.yaw_speed_deg_per_s", s.arm.yaw_speed_deg_per_s);

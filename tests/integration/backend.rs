@@ -256,3 +256,50 @@ fn artefact_only_control_moves_the_arm_only_without_suppression() {
         "the artefact alone moved the arm: {motion}"
     );
 }
+
+#[test]
+fn three_templates_drive_a_second_axis() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("three.toml");
+    let paper = std::fs::read_to_string(root().join("scenes/paper_left_right.toml")).unwrap();
+    std::fs::write(
+        &scene,
+        paper
+            + "\n[[control.templates]]\nname = \"left\"\npads = \"left\"\n\n[[control.templates]]\nname = \"right\"\npads = \"right\"\n\n[[control.templates]]\nname = \"up\"\npads = [\"44\", \"45\", \"54\", \"55\"]\nvalue = 0.9\n",
+    )
+    .unwrap();
+    let o = culturesim(&[
+        "run",
+        path_str(&scene),
+        "--engine",
+        "cpu",
+        "--duration",
+        "8",
+        "--set",
+        "detector.window=500",
+        "--set",
+        "control.deadband=0.0",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    // With no dead band every instant after the window issues one of the three commands.
+    let cmds: Vec<&str> = s["commands"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["command"].as_str().unwrap())
+        .collect();
+    assert_eq!(cmds.len(), 40, "{cmds:?}");
+    assert!(cmds.iter().all(|c| ["left", "right", "up"].contains(c)));
+    assert_bad_input(
+        &culturesim(&[
+            "run",
+            path_str(&scene),
+            "--duration",
+            "1",
+            "--set",
+            "control.templates.2.pads=[\"99\"]",
+        ]),
+        "control.templates.2.pads",
+    );
+}

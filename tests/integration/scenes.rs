@@ -182,6 +182,16 @@ fn impossible_values_are_rejected() {
         ("camera.fov_deg=180", "camera.fov_deg"),
         ("run.duration_s=0", "run.duration_s"),
         ("dish.size_um=nan", "dish.size_um"),
+        ("control.templates.0.value=2", "control.templates.0.value"),
+        (
+            "control.templates.1.name=\"left\"",
+            "control.templates.1.name",
+        ),
+        (
+            "control.templates.0.pads=middle",
+            "control.templates.0.pads",
+        ),
+        ("control.templates=[]", "control.templates"),
     ] {
         let e = parse("", &[set]).unwrap_err();
         let keys = e.invalid_keys();
