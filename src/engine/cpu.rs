@@ -75,7 +75,10 @@ pub fn inject(
 /// spiked, bit 1 = fault (state left the finite range; the neuron is reset to v = c, u = b·c).
 /// Written with selects only, so loops over it vectorise.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the model's parameters and state, one value each, so loops over it vectorise"
+)]
 fn izhikevich(
     v: f32,
     u: f32,
@@ -117,7 +120,10 @@ fn izhikevich(
 /// Stage 2: integrate every neuron one step. GPU twin: `shaders/integrate.wgsl`.
 /// Workspace: `flags` (one byte per neuron: bit 0 spiked, bit 1 fault) and `noise` (the odd
 /// step's half of each neuron's noise pair, valid for the pair in `noise.pair`).
-#[allow(clippy::too_many_arguments)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "mirrors the shader's bindings in binding order, plus CPU workspace"
+)]
 pub fn integrate(
     sim: &SimParams,
     step: &StepParams,
@@ -419,7 +425,10 @@ fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, f32, u32) {
 
 /// Stage 3: deliver this step's spikes through the CSR synapses into the ring.
 /// GPU twin: `shaders/deliver.wgsl`.
-#[allow(clippy::too_many_arguments)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "mirrors the shader's bindings in binding order"
+)]
 pub fn deliver(
     sim: &SimParams,
     step: &StepParams,
