@@ -6,7 +6,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use culturesim::culture::{self, growth, plating};
+use culturesim::culture::{self, growth};
 use culturesim::scene::{LoadedScene, Scene, load_scene};
 
 fn paper_scene() -> Scene {
@@ -30,32 +30,14 @@ fn bench_build(c: &mut Criterion) {
         let scene = base.scaled_to_neurons(n);
         let loaded = LoadedScene::from_scene(scene.clone());
         let seed = scene.run.seed;
-        let map = plating::adhesion_map(&scene.dish, &scene.plating, None, seed).expect("map");
-        let plated = plating::plate(
-            &scene.dish,
-            &scene.plating,
-            scene.neurons.excitatory_fraction,
-            &map,
-            seed,
-        )
-        .expect("plating");
+        let (_, plated) = culture::plate_scene(&loaded).expect("plating");
         let samples = if n >= 1_000_000 { 10 } else { 20 };
         let time = Duration::from_secs(if n >= 1_000_000 { 60 } else { 10 });
 
         let mut g = c.benchmark_group("plating");
         g.sample_size(samples).measurement_time(time);
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| {
-                let map = plating::adhesion_map(&scene.dish, &scene.plating, None, seed).unwrap();
-                plating::plate(
-                    &scene.dish,
-                    &scene.plating,
-                    scene.neurons.excitatory_fraction,
-                    &map,
-                    seed,
-                )
-                .unwrap()
-            })
+            b.iter(|| culture::plate_scene(black_box(&loaded)).unwrap())
         });
         g.finish();
 

@@ -11,6 +11,7 @@ pub mod cli;
 pub mod culture;
 pub mod drivers;
 pub mod engine;
+pub mod files;
 pub mod lvm;
 pub mod plot;
 pub mod record;

@@ -117,7 +117,7 @@ struct Spool {
 
 impl Spool {
     fn create(lvm: &Path, width: usize) -> anyhow::Result<Spool> {
-        let path = sibling(lvm, "rows");
+        let path = crate::files::hidden_sibling(lvm, "rows");
         let f = std::fs::File::create(&path)
             .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", path.display()))?;
         Ok(Spool {
@@ -145,57 +145,32 @@ impl Spool {
     ) -> anyhow::Result<()> {
         self.out.flush()?;
         drop(self.out);
-        let tmp = sibling(lvm, "tmp");
-        let result = (|| -> anyhow::Result<()> {
-            let f = std::fs::File::create(&tmp)?;
-            let mut w = LvmWriter::new(
-                BufWriter::with_capacity(1 << 20, f),
-                channels,
-                0.001,
-                self.rows,
-                opts,
-            )?;
-            let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(&self.path)?);
-            let mut bytes = vec![0u8; 8 * self.width];
-            let mut row = vec![0f64; self.width];
-            for _ in 0..self.rows {
+        let (rows, width, spool) = (self.rows, self.width, &self.path);
+        crate::files::write_atomically(lvm, |out| -> anyhow::Result<()> {
+            let mut w = LvmWriter::new(out, channels, 0.001, rows, opts)?;
+            let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(spool)?);
+            let mut bytes = vec![0u8; 8 * width];
+            let mut row = vec![0f64; width];
+            for _ in 0..rows {
                 r.read_exact(&mut bytes)?;
                 for (v, b) in row.iter_mut().zip(bytes.chunks_exact(8)) {
                     *v = f64::from_le_bytes(b.try_into().unwrap_or([0; 8]));
                 }
                 w.write_row(&row)?;
             }
-            let mut inner = w.finish()?;
-            inner.flush()?;
-            inner.get_ref().sync_all()?;
+            w.finish()?;
             Ok(())
-        })();
-        if let Err(e) = result {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(anyhow::anyhow!(
+        })
+        .map_err(|e| {
+            anyhow::anyhow!(
                 "writing {} failed: {e} (the pad voltages are kept in {})",
                 lvm.display(),
-                self.path.display()
-            ));
-        }
-        std::fs::rename(&tmp, lvm)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", lvm.display()))?;
+                spool.display()
+            )
+        })?;
         let _ = std::fs::remove_file(&self.path);
         Ok(())
     }
-}
-
-/// `dir/.name.<what>` beside `path`.
-fn sibling(path: &Path, what: &str) -> PathBuf {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    dir.join(format!(".{name}.{what}"))
 }
 
 /// The culture a run uses: from `--culture`, or built from the scene.

@@ -34,6 +34,21 @@ pub struct SceneArgs {
     pub seed: Option<u64>,
 }
 
+/// What `run` and `replay` write besides their pad voltages.
+#[derive(Debug, Args, Clone, Default)]
+pub struct OutputArgs {
+    /// Write the summary JSON to this file (default: stdout).
+    #[arg(long, value_name = "FILE")]
+    pub summary: Option<PathBuf>,
+    /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Record every message (dish states, spikes, activation, commands, arm, stimulation) to
+    /// an MCAP file.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Plate and grow the culture a scene describes and write it to a culture file.
@@ -78,16 +93,8 @@ pub enum Command {
         /// Write the 60 pad voltages to this LVM file (1 ms per row, volts).
         #[arg(long, value_name = "FILE.lvm")]
         lvm: Option<PathBuf>,
-        /// Write the summary JSON to this file.
-        #[arg(long, value_name = "FILE")]
-        summary: Option<PathBuf>,
-        /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
-        #[arg(long, value_name = "DIR")]
-        plots: Option<PathBuf>,
-        /// Record every message (dish states, spikes, activation, commands, arm, stimulation)
-        /// to an MCAP file.
-        #[arg(long, value_name = "FILE.mcap")]
-        record: Option<PathBuf>,
+        #[command(flatten)]
+        outputs: OutputArgs,
         #[command(flatten)]
         scene_args: SceneArgs,
     },
@@ -102,16 +109,8 @@ pub enum Command {
         /// Pace the dish states to the wall clock (1 ms each) instead of as fast as possible.
         #[arg(long)]
         realtime: bool,
-        /// Write the summary JSON to this file (default: stdout).
-        #[arg(long, value_name = "FILE")]
-        summary: Option<PathBuf>,
-        /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
-        #[arg(long, value_name = "DIR")]
-        plots: Option<PathBuf>,
-        /// Record every message (dish states, spikes, activation, commands, arm, stimulation)
-        /// to an MCAP file.
-        #[arg(long, value_name = "FILE.mcap")]
-        record: Option<PathBuf>,
+        #[command(flatten)]
+        outputs: OutputArgs,
         #[command(flatten)]
         scene_args: SceneArgs,
     },
@@ -258,9 +257,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             duration,
             engine,
             lvm,
-            summary,
-            plots,
-            record,
+            outputs,
             scene_args,
         } => {
             let mut args = scene_args.clone();
@@ -274,19 +271,14 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 bail!("--duration {d}: must be a positive number of seconds");
             }
             let loaded = load(Some(&scene), &args)?;
-            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            let flag = stop.clone();
-            // Ctrl-C / SIGTERM: finish the current batch, write the files, stop.
-            let _ =
-                ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
             let opts = crate::run::RunOptions {
                 culture,
                 duration_s: duration,
                 lvm,
                 progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-                stop: Some(stop),
-                plots,
-                record,
+                stop: Some(stop_on_signal()),
+                plots: outputs.plots.clone(),
+                record: outputs.record.clone(),
             };
             let s = crate::run::run(&loaded, &opts, &mut |line| note(line))?;
             note(&format!(
@@ -300,12 +292,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 s.spikes_total,
                 s.mean_rate_hz
             ));
-            let json = serde_json::to_string_pretty(&s)?;
-            match summary {
-                Some(path) => std::fs::write(&path, json + "\n")
-                    .with_context(|| format!("cannot write {}", path.display()))?,
-                None => stdout(&(json + "\n"))?,
-            }
+            write_summary(&s, outputs.summary.as_deref())?;
             if s.interrupted {
                 note(&format!(
                     "interrupted after {:.3} s of culture; files are complete up to there",
@@ -328,23 +315,17 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             lvm,
             scene,
             realtime,
-            summary,
-            plots,
-            record,
+            outputs,
             scene_args,
         } => {
             let loaded = load(scene.as_deref(), &scene_args)?;
-            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            let flag = stop.clone();
-            let _ =
-                ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
             let s = crate::run::replay(
                 &loaded,
                 &lvm,
                 realtime,
-                Some(stop),
-                plots.as_deref(),
-                record.as_deref(),
+                Some(stop_on_signal()),
+                outputs.plots.as_deref(),
+                outputs.record.as_deref(),
             )?;
             note(&format!(
                 "replayed {} dish states ({:.1} s) in {:.2} s: {} commands, total motion {}",
@@ -354,12 +335,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 s.backend.commands.len(),
                 s.backend.final_total_motion
             ));
-            let json = serde_json::to_string_pretty(&s)?;
-            match summary {
-                Some(path) => std::fs::write(&path, json + "\n")
-                    .with_context(|| format!("cannot write {}", path.display()))?,
-                None => stdout(&(json + "\n"))?,
-            }
+            write_summary(&s, outputs.summary.as_deref())?;
             Ok(if s.interrupted {
                 ExitCode::from(1)
             } else {
@@ -520,6 +496,24 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             stdout(&loaded.to_toml())?;
             Ok(ExitCode::SUCCESS)
         }
+    }
+}
+
+/// A flag raised by Ctrl-C or SIGTERM: the run finishes its batch, writes its files and stops.
+fn stop_on_signal() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    // A second handler cannot be installed; the first one already raises a flag.
+    let _ = ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
+    stop
+}
+
+/// A summary as pretty JSON, to `path` or stdout.
+fn write_summary(summary: &impl serde::Serialize, path: Option<&Path>) -> Result<()> {
+    let json = serde_json::to_string_pretty(summary)? + "\n";
+    match path {
+        Some(p) => std::fs::write(p, json).with_context(|| format!("cannot write {}", p.display())),
+        None => stdout(&json),
     }
 }
 

@@ -23,7 +23,7 @@
 //! parsing, bounds every length by the bytes present, then checks the CSR's consistency: a
 //! truncated, corrupted or newer file is an error, never a panic.
 
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::{CellKind, Cells, Csr, Culture, Electrode, Layout};
@@ -183,19 +183,9 @@ pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
             detail: "electrode names must be at most 255 bytes".into(),
         });
     }
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "culture".into());
-    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let file = std::fs::File::create(&tmp)?;
+    crate::files::write_atomically(path, |out| -> std::io::Result<()> {
         let mut w = Crc {
-            inner: BufWriter::with_capacity(1 << 20, file),
+            inner: out,
             hasher: crc32fast::Hasher::new(),
         };
         w.write_all(&MAGIC)?;
@@ -204,20 +194,9 @@ pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
         w.write_all(&payload_len(culture).to_le_bytes())?;
         write_payload(&mut w, culture)?;
         let crc = w.hasher.clone().finalize();
-        let mut inner = w.inner;
-        inner.write_all(&crc.to_le_bytes())?;
-        inner.flush()?;
-        inner.get_ref().sync_all()?;
-        Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io(e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
+        w.inner.write_all(&crc.to_le_bytes())
     })
+    .map_err(io)
 }
 
 /// Read a culture file.

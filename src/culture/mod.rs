@@ -102,6 +102,22 @@ pub fn layout_for(loaded: &LoadedScene) -> Result<Layout, LayoutError> {
     )
 }
 
+/// The plating stage alone: the scene's adhesion map and the surviving cells.
+pub fn plate_scene(loaded: &LoadedScene) -> Result<(AdhesionMap, plating::Plated), PlatingError> {
+    let scene = &loaded.scene;
+    let seed = scene.run.seed;
+    let image = scene.plating.image.as_deref().map(|f| loaded.resolve(f));
+    let map = plating::adhesion_map(&scene.dish, &scene.plating, image.as_deref(), seed)?;
+    let plated = plating::plate(
+        &scene.dish,
+        &scene.plating,
+        scene.neurons.excitatory_fraction,
+        &map,
+        seed,
+    )?;
+    Ok((map, plated))
+}
+
 /// Plate and grow the culture a scene describes (seed `scene.run.seed`).
 pub fn build(loaded: &LoadedScene) -> Result<Built, BuildError> {
     let scene = &loaded.scene;
@@ -114,15 +130,7 @@ pub fn build(loaded: &LoadedScene) -> Result<Built, BuildError> {
         }
     }
     let t0 = Instant::now();
-    let image = scene.plating.image.as_deref().map(|f| loaded.resolve(f));
-    let map = plating::adhesion_map(&scene.dish, &scene.plating, image.as_deref(), seed)?;
-    let plated = plating::plate(
-        &scene.dish,
-        &scene.plating,
-        scene.neurons.excitatory_fraction,
-        &map,
-        seed,
-    )?;
+    let (map, plated) = plate_scene(loaded)?;
     let plating_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let dish_um = scene.dish.size_um as f32;

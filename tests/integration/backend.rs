@@ -125,8 +125,7 @@ fn plots_and_arm_come_with_run_and_replay() {
         "--set",
         "detector.window=500",
     ]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let s = json_of(&o);
     assert_eq!(s["arm_yaw_deg"].as_array().unwrap().len(), 20);
     // Each left command turns the base 2° left (10°/s for 0.2 s), each right one 2° right.
     let yaw = s["final_arm_yaw_deg"].as_f64().unwrap();
@@ -171,8 +170,7 @@ fn mcap_recording_reads_back_with_every_channel() {
         "--set",
         "control.deadband=0.01",
     ]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let s = json_of(&o);
     let bytes = std::fs::read(&mcap_path).unwrap();
     let mut counts = std::collections::BTreeMap::<String, u64>::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -280,8 +278,7 @@ fn three_templates_drive_a_second_axis() {
         "--set",
         "control.deadband=0.0",
     ]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let s = json_of(&o);
     // With no dead band every instant after the window issues one of the three commands.
     let cmds: Vec<&str> = s["commands"]
         .as_array()

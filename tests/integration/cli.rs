@@ -57,8 +57,7 @@ fn info_of_a_scene_builds_it_in_memory_with_overrides() {
         "--seed",
         "3",
     ]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let v = json_of(&o);
     assert_eq!(v["seed"], 3);
     let plated = v["cells_plated"].as_f64().unwrap();
     assert!((plated - 3125.0).abs() < 300.0, "{plated}");
@@ -78,8 +77,7 @@ fn build_json_and_map() {
         path_str(&png),
         "--json",
     ]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let v = json_of(&o);
     assert!(v["synapses"].as_u64().unwrap() > 10_000);
     let img = image::open(&png).expect("map is a PNG").to_rgb8();
     assert_eq!(img.width(), 1024);
@@ -181,8 +179,7 @@ fn layout_file_loads_and_its_errors_are_named() {
     )
     .unwrap();
     let o = culturesim(&["info", path_str(&scene), "--json"]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let v = json_of(&o);
     assert_eq!(v["electrodes"], 2);
     // Duplicate names, outside the dish, unknown reference.
     std::fs::write(

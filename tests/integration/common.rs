@@ -62,3 +62,9 @@ pub fn assert_bad_input(o: &Output, needle: &str) {
 pub fn path_str(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
 }
+
+/// A successful command's stdout as JSON (exit 0 asserted, stderr shown otherwise).
+pub fn json_of(o: &Output) -> serde_json::Value {
+    assert_eq!(code(o), 0, "{}", stderr(o));
+    serde_json::from_str(&stdout(o)).expect("JSON on stdout")
+}

@@ -184,8 +184,7 @@ fn neuron_command_json_reports_step_plus_one() {
         "200",
         "--json",
     ]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let v = json_of(&o);
     let times: Vec<u64> = v["spike_times_ms"]
         .as_array()
         .unwrap()

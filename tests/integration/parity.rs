@@ -198,8 +198,7 @@ fn run_on_gpu_writes_the_same_lvm_as_on_cpu() {
 #[test]
 fn devices_lists_the_adapter() {
     let o = culturesim(&["devices", "--json"]);
-    assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let v = json_of(&o);
     let list = v.as_array().unwrap();
     if std::env::var_os("CULTURESIM_REQUIRE_GPU").is_some() {
         assert!(!list.is_empty(), "no adapters listed");
