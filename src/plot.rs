@@ -73,7 +73,7 @@ impl LinePlot {
     pub fn render(&self) -> RgbImage {
         let (w, h) = (self.width.max(200), self.height.max(150));
         let mut img = RgbImage::from_pixel(w, h, BG);
-        let (left, right, top, bottom) = (70i32, 20i32, 30i32, 45i32);
+        let (left, right, top, bottom) = (70i32, 20i32, 44i32, 45i32);
         let (pw, ph) = (w as i32 - left - right, h as i32 - top - bottom);
         let pts = self.series.iter().flat_map(|s| s.points.iter());
         let (mut x0, mut x1, mut y0, mut y1) = (
@@ -191,13 +191,14 @@ impl LinePlot {
             AXIS,
             1,
         );
-        draw_text(&mut img, 4, top - 14, &self.y_label, AXIS, 1);
-        let mut ly = top + 4;
-        for s in self.series.iter().filter(|s| !s.label.is_empty()) {
-            let lx = left + pw - 10 - 8 * s.label.len() as i32 - 16;
-            draw_filled_rect_mut(&mut img, Rect::at(lx, ly + 2).of_size(12, 4), s.colour);
-            draw_text(&mut img, lx + 16, ly, &s.label, AXIS, 1);
-            ly += 12;
+        draw_text(&mut img, 4, top - 12, &self.y_label, AXIS, 1);
+        // The legend sits in the margin above the plot, right-aligned, so it hides no data.
+        let mut lx = left + pw;
+        for s in self.series.iter().rev().filter(|s| !s.label.is_empty()) {
+            lx -= 8 * s.label.len() as i32 + 16;
+            draw_filled_rect_mut(&mut img, Rect::at(lx, top - 10).of_size(12, 4), s.colour);
+            draw_text(&mut img, lx + 16, top - 12, &s.label, AXIS, 1);
+            lx -= 16;
         }
         img
     }

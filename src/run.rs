@@ -71,6 +71,10 @@ pub struct EpochReport {
     /// Mean rate of the neurons within half a pad radius of the left-half / right-half pads, Hz.
     pub rate_near_left_hz: f64,
     pub rate_near_right_hz: f64,
+    /// Spikes the backend detected per left-half / right-half pad per second (what the decoder
+    /// sees; 0 while the detector is still learning its statistics).
+    pub detected_left_per_pad_hz: f64,
+    pub detected_right_per_pad_hz: f64,
 }
 
 /// The summary JSON of a run (key names are a contract, see the README).
@@ -301,6 +305,7 @@ pub fn run(
     let mut row = vec![0f64; pads];
     let (mut spikes, mut spikes_exc, mut faults, mut dropped) = (0u64, 0u64, 0u64, 0u64);
     let mut epoch_counts = vec![(0u64, 0u64, 0u64); stimulus.epochs.len()];
+    let mut epoch_detected = vec![(0u64, 0u64); stimulus.epochs.len()];
     let t0 = Instant::now();
     let mut done = 0u64;
     let stopped = || {
@@ -334,8 +339,8 @@ pub fn run(
             {
                 let c = &mut epoch_counts[k];
                 c.0 += 1;
-                c.1 += near.0[i as usize] as u64;
-                c.2 += near.1[i as usize] as u64;
+                c.1 += near.left[i as usize] as u64;
+                c.2 += near.right[i as usize] as u64;
             }
         }
         for s in 0..steps {
@@ -349,6 +354,16 @@ pub fn run(
                 };
             }
             backend.push_stimulated(&row, &amps[s * pads..(s + 1) * pads]);
+            if let Some(k) = stimulus
+                .epochs
+                .iter()
+                .position(|e| e.start <= t && t < e.end)
+            {
+                for &c in backend.last_spikes() {
+                    epoch_detected[k].0 += near.left_pads[c] as u64;
+                    epoch_detected[k].1 += near.right_pads[c] as u64;
+                }
+            }
             if let Some(rec) = recorder.as_mut() {
                 let pads = stimulus
                     .epoch_at(t)
@@ -389,16 +404,15 @@ pub fn run(
     let n = net.neurons() as f64;
     let n_exc = net.excitatory.iter().filter(|&&e| e).count() as f64;
     let bio = (total_steps as f64 / 1000.0).max(1e-3);
-    let (n_left, n_right) = (
-        near.0.iter().filter(|&&b| b).count().max(1) as f64,
-        near.1.iter().filter(|&&b| b).count().max(1) as f64,
-    );
+    let count = |m: &[bool]| m.iter().filter(|&&b| b).count().max(1) as f64;
+    let (n_left, n_right) = (count(&near.left), count(&near.right));
+    let (pads_left, pads_right) = (count(&near.left_pads), count(&near.right_pads));
     let epochs = stimulus
         .epochs
         .iter()
-        .zip(&epoch_counts)
+        .zip(epoch_counts.iter().zip(&epoch_detected))
         .filter(|(e, _)| e.start < total_steps)
-        .map(|(e, c)| {
+        .map(|(e, (c, d))| {
             let secs = ((e.end.min(total_steps) - e.start) as f64 / 1000.0).max(1e-3);
             EpochReport {
                 start_s: e.start as f64 / 1000.0,
@@ -407,6 +421,8 @@ pub fn run(
                 rate_hz: c.0 as f64 / (n * secs),
                 rate_near_left_hz: c.1 as f64 / (n_left * secs),
                 rate_near_right_hz: c.2 as f64 / (n_right * secs),
+                detected_left_per_pad_hz: d.0 as f64 / (pads_left * secs),
+                detected_right_per_pad_hz: d.1 as f64 / (pads_right * secs),
             }
         })
         .collect();
@@ -440,7 +456,15 @@ pub fn run(
 
 /// Neurons within half a pad radius (stimulation weight ≥ 0.5) of the left-half and right-half
 /// pads: the cells a pad stimulates and senses most.
-fn near_sets(net: &Network, culture: &Culture) -> (Vec<bool>, Vec<bool>) {
+/// The neurons near the left-half / right-half pads, and those pads' indices.
+struct Near {
+    left: Vec<bool>,
+    right: Vec<bool>,
+    left_pads: Vec<bool>,
+    right_pads: Vec<bool>,
+}
+
+fn near_sets(net: &Network, culture: &Culture) -> Near {
     let n = net.neurons();
     let (mut left, mut right) = (vec![false; n], vec![false; n]);
     let set = |name: &str| {
@@ -458,7 +482,19 @@ fn near_sets(net: &Network, culture: &Culture) -> (Vec<bool>, Vec<bool>) {
             right[e.neuron as usize] = true;
         }
     }
-    (left, right)
+    let mask = |set: &[usize]| {
+        let mut m = vec![false; net.pads()];
+        for &p in set {
+            m[p] = true;
+        }
+        m
+    };
+    Near {
+        left,
+        right,
+        left_pads: mask(&l),
+        right_pads: mask(&r),
+    }
 }
 
 /// What `replay` reports.

@@ -270,9 +270,12 @@ pub struct Neurons {
     pub inhibitory_class: NeuronClass,
     /// Izhikevich 2003 heterogeneity: parameters spread per cell with r ~ U(0, 1).
     pub heterogeneity: bool,
-    /// SD of the background noise current of excitatory cells per ms (Izhikevich 2003: 5).
+    /// SD of the background noise current of excitatory cells per ms. Izhikevich 2003 used 5,
+    /// which in this network gives a young, busy culture (about 6.5 Hz, every pad detecting
+    /// 10–20 spikes/s); 3.2 gives the sparse activity of a mature culture (about 1 Hz).
     pub noise_exc: f64,
-    /// SD of the background noise current of inhibitory cells per ms (Izhikevich 2003: 2).
+    /// SD of the background noise current of inhibitory cells per ms (Izhikevich 2003: 2; the
+    /// default keeps his 5 : 2 ratio).
     pub noise_inh: f64,
 }
 
@@ -284,8 +287,8 @@ impl Default for Neurons {
             excitatory_class: NeuronClass::Rs,
             inhibitory_class: NeuronClass::Fs,
             heterogeneity: false,
-            noise_exc: 5.0,
-            noise_inh: 2.0,
+            noise_exc: 3.2,
+            noise_inh: 1.28,
         }
     }
 }
@@ -584,7 +587,7 @@ impl Default for Control {
         };
         Self {
             period_s: 0.2,
-            deadband: 0.5,
+            deadband: 1.0,
             templates: vec![t("left"), t("right")],
         }
     }

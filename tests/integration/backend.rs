@@ -300,3 +300,102 @@ fn three_templates_drive_a_second_axis() {
         "control.templates.2.pads",
     );
 }
+
+/// Total motion at the decoder instant nearest `t_s`.
+fn motion_at(s: &serde_json::Value, t_s: f64) -> f64 {
+    s["total_motion"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .min_by(|a, b| (a.0 - t_s).abs().total_cmp(&(b.0 - t_s).abs()))
+        .unwrap()
+        .1
+}
+
+fn max_abs_motion(s: &serde_json::Value) -> f64 {
+    s["total_motion"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p[1].as_f64().unwrap().abs())
+        .fold(0.0, f64::max)
+}
+
+fn run_scene(scene: &str, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["run", scene, "--engine", "cpu"];
+    args.extend_from_slice(extra);
+    json_of(&culturesim(&args))
+}
+
+#[test]
+fn paper_scene_reproduces_figure_3_through_the_culture_and_its_controls_stay_still() {
+    // The schedule: 5 s none, 20 s left, 10 s none, 20 s right, 5 s none; 100 decoder instants
+    // per 20 s epoch. Default artefact suppression throughout.
+    let paper = run_scene("scenes/paper_left_right.toml", &[]);
+    let (start_left, end_left) = (motion_at(&paper, 5.0), motion_at(&paper, 25.0));
+    let (start_right, end_right) = (motion_at(&paper, 35.0), motion_at(&paper, 55.0));
+    assert!(
+        start_left.abs() <= 5.0,
+        "moved before stimulation: {start_left}"
+    );
+    assert!(
+        end_left <= -50.0,
+        "left stimulation: {start_left} → {end_left}"
+    );
+    assert!(
+        end_right - start_right >= 50.0,
+        "right stimulation: {start_right} → {end_right}"
+    );
+    // What the decoder saw: the stimulated half's pads detect several times the other half's.
+    let epochs = paper["epochs"].as_array().unwrap();
+    let det = |e: usize, side: &str| {
+        epochs[e][format!("detected_{side}_per_pad_hz")]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(det(1, "left") > 2.0 * det(1, "right"), "{:?}", epochs[1]);
+    assert!(det(3, "right") > 2.0 * det(3, "left"), "{:?}", epochs[3]);
+
+    // No stimulation, and the stimulus on the pad signals only: the arm stays nearly still.
+    let none = run_scene("scenes/control_no_stimulation.toml", &[]);
+    assert!(max_abs_motion(&none) <= 10.0, "{:?}", none["total_motion"]);
+    let artefact = run_scene("scenes/control_artefact_only.toml", &[]);
+    assert!(
+        max_abs_motion(&artefact) <= 10.0,
+        "{:?}",
+        artefact["total_motion"]
+    );
+}
+
+#[test]
+fn recorded_stimulus_moves_the_arm_through_the_culture_not_the_artefact() {
+    // A continuous stimulus (a recording) cannot be blanked; subtraction removes its artefact.
+    let live = run_scene("scenes/recorded_stimulus.toml", &["--duration", "25"]);
+    assert!(
+        motion_at(&live, 25.0) <= -50.0,
+        "{:?}",
+        live["total_motion"]
+    );
+    let artefact = run_scene(
+        "scenes/recorded_stimulus.toml",
+        &["--duration", "25", "--set", "stimulus.target=readout"],
+    );
+    assert!(
+        max_abs_motion(&artefact) <= 10.0,
+        "{:?}",
+        artefact["total_motion"]
+    );
+    let raw = run_scene(
+        "scenes/recorded_stimulus.toml",
+        &[
+            "--duration",
+            "25",
+            "--set",
+            "stimulus.target=readout",
+            "--set",
+            "detector.artefact_subtraction=false",
+        ],
+    );
+    assert!(motion_at(&raw, 25.0) <= -50.0, "{:?}", raw["total_motion"]);
+}

@@ -1,0 +1,21 @@
+#!/bin/sh
+# Regenerate the README's Figure 3 panels (docs/figures/) from the shipped scenes.
+# Usage: scripts/figures.sh [path/to/culturesim]   (default: target/release/culturesim)
+set -eu
+bin=${1:-target/release/culturesim}
+out=docs/figures
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+mkdir -p "$out"
+panel() { # name scene [--set ...]
+    name=$1; scene=$2; shift 2
+    "$bin" run "$scene" --engine cpu --plots "$tmp/$name" --summary "$tmp/$name.json" "$@" >/dev/null
+    cp "$tmp/$name/total_motion.png" "$out/$name.png"
+    echo "$name: final total motion $(sed -n 's/.*"final_total_motion": *\([-0-9.e]*\).*/\1/p' "$tmp/$name.json")"
+}
+panel figure3_culture scenes/paper_left_right.toml
+cp "$tmp/figure3_culture/activation.png" "$out/activation_culture.png"
+panel figure3_no_stimulation scenes/control_no_stimulation.toml
+panel figure3_artefact_only scenes/control_artefact_only.toml
+panel figure3_artefact_only_unsuppressed scenes/control_artefact_only.toml \
+    --set detector.blank_ms=0 --set detector.artefact_subtraction=false
