@@ -7,11 +7,13 @@
 
 pub mod backend;
 pub mod bench;
+pub mod camera;
 pub mod cli;
 pub mod culture;
 pub mod drivers;
 pub mod engine;
 pub mod files;
+pub mod live;
 pub mod lvm;
 pub mod plot;
 pub mod record;

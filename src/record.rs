@@ -38,6 +38,31 @@ fn schema(title: &str, props: serde_json::Value) -> Vec<u8> {
         .into_bytes()
 }
 
+/// Where a run's messages go: an MCAP recording ([`Recorder`]) or the live Foxglove server
+/// (`crate::live`), with the same topics and schemas.
+pub trait Sink {
+    fn dish_state(&mut self, t_s: f64, volts: &[f64]) -> Result<(), RecordError>;
+    fn spike(&mut self, t_s: f64, channel: usize) -> Result<(), RecordError>;
+    /// A decoder instant: the activation vector, the command issued (if any), the arm's state.
+    fn decision(
+        &mut self,
+        t_s: f64,
+        v: &[f64],
+        command: Option<&str>,
+        arm: &ArmState,
+    ) -> Result<(), RecordError>;
+    /// The pads stimulated from `t_s` on (the first call, then only when the set changes).
+    fn stimulation(&mut self, t_s: f64, pads: &[usize]) -> Result<(), RecordError>;
+    /// A camera frame (closed loop).
+    fn camera_frame(&mut self, frame: &crate::camera::Frame) -> Result<(), RecordError>;
+    /// The stimulation decision perception made of the frame at `t_s` (closed loop).
+    fn perception(
+        &mut self,
+        t_s: f64,
+        p: &crate::camera::Perceived,
+    ) -> Result<(), RecordError>;
+}
+
 /// An open recording.
 pub struct Recorder {
     w: mcap::Writer<BufWriter<std::fs::File>>,

@@ -10,6 +10,8 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
+pub mod arm;
+
 use crate::culture::{self, file, map, stats};
 use crate::engine::single;
 use crate::scene::{self, LoadedScene};
@@ -170,6 +172,8 @@ pub enum Command {
         #[command(flatten)]
         scene_args: SceneArgs,
     },
+    /// Bring-up commands for a Manus ARM on a CAN bus: status, fold-out, fold-in, jog.
+    Arm(arm::ArmArgs),
     /// Print a scene with every key and default written out, after --set and --seed.
     Scene {
         /// Scene file (TOML); the built-in defaults when absent.
@@ -461,6 +465,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Arm(args) => arm::main(&args),
         Command::Devices { json, scene_args } => {
             no_scene_args("devices", &scene_args)?;
             let list = crate::engine::gpu::list_adapters();

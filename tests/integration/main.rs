@@ -5,10 +5,13 @@
 
 mod backend;
 mod cli;
+mod closed_loop;
 mod common;
 mod culture;
 mod engines;
 mod formats;
+mod live;
+mod manus;
 mod models;
 mod parity;
 mod regression;

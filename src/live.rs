@@ -1,0 +1,1 @@
+//! `loop --live`: the Foxglove WebSocket server (not built yet).
