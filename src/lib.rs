@@ -9,6 +9,7 @@ pub mod backend;
 pub mod bench;
 pub mod camera;
 pub mod cli;
+pub mod closed_loop;
 pub mod culture;
 pub mod drivers;
 pub mod engine;

@@ -1,1 +1,217 @@
-//! `loop --live`: the Foxglove WebSocket server (not built yet).
+//! `loop --live [ADDR]`: the Foxglove WebSocket server (the `foxglove` crate's server, protocol
+//! `foxglove.sdk.v1`/`v1.1`). It advertises the same channels, schemas and JSON messages as an
+//! MCAP recording (`crate::record`: [`Topic`], one encoder), so the Foxglove app shows live what
+//! it would show of the file. Log times are the simulated time in ns, as in the file.
+//!
+//! Publishing never blocks the caller's loop: a message is built only when some client is
+//! subscribed to its topic (otherwise a call only checks the channel's subscriber set), and each client has a
+//! bounded queue ([`BACKLOG`] messages) whose oldest messages are dropped when a client reads
+//! too slowly. The server runs on the `foxglove` crate's own background runtime and stops on
+//! [`LiveServer::stop`], [`Sink::finish`] or drop.
+
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::sync::Arc;
+use std::time::Duration;
+
+use crate::camera::{Frame, Perceived};
+use crate::drivers::arm::ArmState;
+use crate::record::{
+    Encoder, MESSAGE_ENCODING, RecordError, SCHEMA_ENCODING, Sink, Topic, Transport, log_time_ns,
+};
+
+/// Messages queued per client before the oldest are dropped.
+pub const BACKLOG: usize = 1024;
+
+/// How long stopping waits for client connections to close.
+const STOP_WAIT: Duration = Duration::from_secs(2);
+
+/// Why the live server did not start.
+#[derive(Debug, thiserror::Error)]
+#[error("live server on {addr}: {message}")]
+pub struct LiveError {
+    pub addr: String,
+    pub message: String,
+}
+
+/// The WebSocket channels under a [`LiveServer`].
+struct LiveOut {
+    channels: Vec<Arc<foxglove::RawChannel>>,
+}
+
+impl Transport for LiveOut {
+    fn wants(&self, topic: Topic) -> bool {
+        self.channels[topic.index()].has_sinks()
+    }
+
+    fn send(&mut self, topic: Topic, t_s: f64, json: &[u8]) -> Result<(), RecordError> {
+        // Queues the message for each subscribed client; never waits on a client.
+        self.channels[topic.index()].log_with_meta(
+            json,
+            foxglove::PartialMetadata::with_log_time(log_time_ns(t_s)),
+        );
+        Ok(())
+    }
+}
+
+/// A running live server: a [`Sink`] that publishes to connected Foxglove clients.
+pub struct LiveServer {
+    out: LiveOut,
+    enc: Encoder,
+    handle: Option<foxglove::WebSocketServerHandle>,
+    addr: SocketAddr,
+    // Owns the channels; dropped last.
+    _context: Arc<foxglove::Context>,
+}
+
+impl std::fmt::Debug for LiveServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveServer")
+            .field("addr", &self.addr)
+            .field("running", &self.handle.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+impl LiveServer {
+    /// Serve on `addr` (`HOST:PORT`, e.g. `127.0.0.1:8765`; port 0 picks a free one, see
+    /// [`LiveServer::local_addr`]) for a run on electrodes `electrode_names`.
+    ///
+    /// Call it from a plain thread: the server runs on the `foxglove` crate's own runtime, and
+    /// starting it from inside an async (tokio) runtime would panic in that crate.
+    pub fn start(addr: &str, electrode_names: &[String]) -> Result<LiveServer, LiveError> {
+        let err = |m: String| LiveError {
+            addr: addr.to_string(),
+            message: m,
+        };
+        let resolved = addr
+            .to_socket_addrs()
+            .map_err(|e| err(format!("not a HOST:PORT address ({e})")))?
+            .next()
+            .ok_or_else(|| err("the address resolves to nothing".into()))?;
+        // The server binds "{host}:{port}", so an IPv6 host needs its brackets.
+        let host = match resolved {
+            SocketAddr::V4(a) => a.ip().to_string(),
+            SocketAddr::V6(a) => format!("[{}]", a.ip()),
+        };
+        // A context of our own: the channels are this server's only (tests run several).
+        let context = foxglove::Context::new();
+        let mut channels = Vec::with_capacity(Topic::ALL.len());
+        for topic in Topic::ALL {
+            let ch = context
+                .channel_builder(topic.name())
+                .message_encoding(MESSAGE_ENCODING)
+                .schema(foxglove::Schema::new(
+                    topic.schema_name(),
+                    SCHEMA_ENCODING,
+                    topic.schema(),
+                ))
+                .build_raw()
+                .map_err(|e| err(format!("channel {}: {e}", topic.name())))?;
+            channels.push(ch);
+        }
+        let handle = foxglove::WebSocketServer::new()
+            .name("culturesim")
+            .bind(host, resolved.port())
+            .message_backlog_size(BACKLOG)
+            .context(&context)
+            .start_blocking()
+            .map_err(|e| err(e.to_string()))?;
+        let addr = SocketAddr::new(resolved.ip(), handle.port());
+        Ok(LiveServer {
+            out: LiveOut { channels },
+            enc: Encoder::new(electrode_names),
+            handle: Some(handle),
+            addr,
+            _context: context,
+        })
+    }
+
+    /// The address the server listens on (with the chosen port when started on port 0).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The WebSocket URL to open in Foxglove (`ws://HOST:PORT`).
+    pub fn url(&self) -> String {
+        format!("ws://{}", self.addr)
+    }
+
+    /// Clients connected now.
+    pub fn client_count(&self) -> usize {
+        self.handle.as_ref().map_or(0, |h| h.client_count())
+    }
+
+    /// Whether some client is subscribed to `topic` now.
+    pub fn is_subscribed(&self, topic: Topic) -> bool {
+        self.out.wants(topic)
+    }
+
+    /// Stop serving: clients are disconnected (waiting at most 2 s for them) and the port is
+    /// released. Dropping the server does the same.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        let Some(handle) = self.handle.take() else {
+            return;
+        };
+        let closing = handle.stop();
+        // Wait for the client tasks on a thread of our own (a blocking wait must not run on an
+        // async runtime the caller may be on), for a bounded time.
+        let (tx, rx) = std::sync::mpsc::channel();
+        let waiter = std::thread::Builder::new()
+            .name("live-stop".into())
+            .spawn(move || {
+                closing.wait_blocking();
+                let _ = tx.send(());
+            });
+        if waiter.is_ok() {
+            let _ = rx.recv_timeout(STOP_WAIT);
+        }
+        // Otherwise `closing` was dropped with the failed spawn, which aborts the client tasks.
+    }
+}
+
+impl Drop for LiveServer {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+impl Sink for LiveServer {
+    fn dish_state(&mut self, t_s: f64, volts: &[f64]) -> Result<(), RecordError> {
+        self.enc.dish_state(&mut self.out, t_s, volts)
+    }
+
+    fn spike(&mut self, t_s: f64, channel: usize) -> Result<(), RecordError> {
+        self.enc.spike(&mut self.out, t_s, channel)
+    }
+
+    fn decision(
+        &mut self,
+        t_s: f64,
+        v: &[f64],
+        command: Option<&str>,
+        arm: &ArmState,
+    ) -> Result<(), RecordError> {
+        self.enc.decision(&mut self.out, t_s, v, command, arm)
+    }
+
+    fn stimulation(&mut self, t_s: f64, pads: &[usize]) -> Result<(), RecordError> {
+        self.enc.stimulation(&mut self.out, t_s, pads)
+    }
+
+    fn camera_frame(&mut self, frame: &Frame) -> Result<(), RecordError> {
+        self.enc.camera_frame(&mut self.out, frame)
+    }
+
+    fn perception(&mut self, t_s: f64, p: &Perceived) -> Result<(), RecordError> {
+        self.enc.perception(&mut self.out, t_s, p)
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), RecordError> {
+        self.stop();
+        Ok(())
+    }
+}

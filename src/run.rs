@@ -45,7 +45,7 @@ pub struct RunOptions {
 
 /// Send the backend's last dish state and what it produced to the recorder.
 fn record_step(
-    rec: &mut crate::record::Recorder,
+    rec: &mut dyn crate::record::Sink,
     backend: &Backend,
     row: &[f64],
 ) -> Result<(), crate::record::RecordError> {
@@ -109,6 +109,43 @@ pub struct RunSummary {
 /// live backend sees exactly what a replay of the file will see.
 pub fn as_recorded(v: f64) -> f64 {
     crate::lvm::format_number(v).parse().unwrap_or(v)
+}
+
+/// Makes the dish states of an engine's batch: each pad's voltage sum plus the readout noise
+/// and the stimulation artefact, in volts as the LVM file stores them; the reference
+/// electrode reads 0.
+pub struct DishStates {
+    pub noise: ReadoutNoise,
+    pub gain_v_per_mv: f64,
+    pub artefact_gain: f64,
+    pub reference: Option<usize>,
+}
+
+impl DishStates {
+    pub fn new(loaded: &LoadedScene, culture: &Culture) -> DishStates {
+        let scene = &loaded.scene;
+        DishStates {
+            noise: ReadoutNoise::new(loaded, culture.seed),
+            gain_v_per_mv: scene.readout.gain_v_per_mv,
+            artefact_gain: scene.stimulus.artefact_gain,
+            reference: culture.layout.reference,
+        }
+    }
+
+    /// Dish state of step `s` of `out`, given that step's stimulus per pad.
+    pub fn fill(&self, out: &BatchOutput, s: usize, stim: &[f32], row: &mut [f64]) {
+        let t = out.first_step + s as u64;
+        for (p, v) in row.iter_mut().enumerate() {
+            *v = if Some(p) == self.reference {
+                0.0
+            } else {
+                let artefact = self.artefact_gain * stim[p] as f64;
+                as_recorded(
+                    (out.pad_mv(s, p) + self.noise.at(p, t) + artefact) * self.gain_v_per_mv,
+                )
+            };
+        }
+    }
 }
 
 /// Pad-voltage rows spooled to disk as little-endian f64, then written as an LVM file.
@@ -252,9 +289,7 @@ pub fn run(
     notice(&line);
     let net = engine.network().clone();
     let pads = net.pads();
-    let noise = ReadoutNoise::new(loaded, culture.seed);
-    let gain = scene.readout.gain_v_per_mv;
-    let reference = culture.layout.reference;
+    let dish = DishStates::new(loaded, &culture);
 
     let lvm_options = {
         let (date, time) = lvm_now();
@@ -298,7 +333,6 @@ pub fn run(
 
     let batch = scene.run.batch_steps as usize;
     let to_readout_only = scene.stimulus.target == crate::scene::StimTarget::Readout;
-    let artefact_gain = scene.stimulus.artefact_gain;
     let mut zero_amps: Vec<f32> = Vec::new();
     let mut amps = Vec::new();
     let mut out = BatchOutput::default();
@@ -345,14 +379,7 @@ pub fn run(
         }
         for s in 0..steps {
             let t = out.first_step + s as u64;
-            for (p, v) in row.iter_mut().enumerate() {
-                *v = if Some(p) == reference {
-                    0.0
-                } else {
-                    let artefact = artefact_gain * amps[s * pads + p] as f64;
-                    as_recorded((out.pad_mv(s, p) + noise.at(p, t) + artefact) * gain)
-                };
-            }
+            dish.fill(&out, s, &amps[s * pads..(s + 1) * pads], &mut row);
             backend.push_stimulated(&row, &amps[s * pads..(s + 1) * pads]);
             if let Some(k) = stimulus
                 .epochs
@@ -369,7 +396,7 @@ pub fn run(
                     .epoch_at(t)
                     .map(|e| e.pads.as_slice())
                     .unwrap_or(&[]);
-                rec.stimulation(t as f64 / 1000.0, pads)?;
+                crate::record::Sink::stimulation(rec, t as f64 / 1000.0, pads)?;
                 record_step(rec, &backend, &row)?;
             }
             if let Some(w) = spool.as_mut() {

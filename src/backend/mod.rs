@@ -466,6 +466,16 @@ impl Backend {
         })
     }
 
+    /// The arm's current state.
+    pub fn arm_state(&self) -> crate::drivers::arm::ArmState {
+        self.arm.state()
+    }
+
+    /// Stop the arm now (end of a run, Ctrl-C).
+    pub fn stop_arm(&mut self) {
+        self.arm.stop();
+    }
+
     /// Drive this arm instead of the simulated one.
     pub fn with_arm(mut self, arm: Box<dyn Arm>) -> Self {
         self.arm = arm;

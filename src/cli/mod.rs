@@ -172,6 +172,50 @@ pub enum Command {
         #[command(flatten)]
         scene_args: SceneArgs,
     },
+    /// Run the closed loop: camera → stimulation → culture → backend → decoder → arm → camera,
+    /// paced by the wall clock (or as fast as possible with --fast).
+    Loop {
+        /// Scene file (TOML), e.g. scenes/closed_loop_tracking.toml.
+        scene: PathBuf,
+        /// Use this culture file instead of building the scene's culture.
+        #[arg(long, value_name = "FILE")]
+        culture: Option<PathBuf>,
+        /// Engine: auto, gpu or cpu (default: the scene's run.engine).
+        #[arg(long)]
+        engine: Option<String>,
+        /// Arm: sim (simulated), manus-sim (the Manus driver against its emulator) or manus
+        /// (a real arm on --can IFACE); default: the scene's arm.driver.
+        #[arg(long, value_name = "ARM")]
+        arm: Option<String>,
+        /// SocketCAN interface of a real Manus ARM, e.g. can0.
+        #[arg(long, value_name = "IFACE")]
+        can: Option<String>,
+        /// Log every CAN frame in candump's log format.
+        #[arg(long, value_name = "FILE")]
+        can_log: Option<PathBuf>,
+        /// Camera: sim, dir:PATH (a folder of images) or v4l:DEVICE (needs the v4l feature);
+        /// default: the scene's camera.source.
+        #[arg(long, value_name = "SPEC")]
+        camera: Option<String>,
+        /// Length, s (default: the scene's loop.duration_s).
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
+        /// As fast as possible, with the same logic and results as real time.
+        #[arg(long)]
+        fast: bool,
+        /// Record every message (dish states, spikes, activation, commands, arm, stimulation,
+        /// camera frames, perception) to an MCAP file.
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
+        /// Serve the running loop over the Foxglove WebSocket protocol.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        live: Option<String>,
+        /// Write the summary JSON to this file (default: stdout).
+        #[arg(long, value_name = "FILE")]
+        summary: Option<PathBuf>,
+        #[command(flatten)]
+        scene_args: SceneArgs,
+    },
     /// Bring-up commands for a Manus ARM on a CAN bus: status, fold-out, fold-in, jog.
     Arm(arm::ArmArgs),
     /// Print a scene with every key and default written out, after --set and --seed.
@@ -264,16 +308,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             outputs,
             scene_args,
         } => {
-            let mut args = scene_args.clone();
-            if let Some(e) = engine {
-                parse_engine(&e)?;
-                args.set.push(format!("run.engine={e}"));
-            }
-            if let Some(d) = duration
-                && !(d > 0.0 && d.is_finite() && d <= 1e7)
-            {
-                bail!("--duration {d}: must be a positive number of seconds");
-            }
+            let args = with_engine(&scene_args, engine.as_deref(), duration)?;
             let loaded = load(Some(&scene), &args)?;
             let opts = crate::run::RunOptions {
                 culture,
@@ -465,6 +500,83 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Loop {
+            scene,
+            culture,
+            engine,
+            arm,
+            can,
+            can_log,
+            camera,
+            duration,
+            fast,
+            record,
+            live,
+            summary,
+            scene_args,
+        } => {
+            let args = with_engine(&scene_args, engine.as_deref(), duration)?;
+            let arm = arm
+                .map(|a| a.parse::<crate::drivers::ArmChoice>())
+                .transpose()
+                .map_err(anyhow::Error::msg)?;
+            let loaded = load(Some(&scene), &args)?;
+            let names = crate::culture::layout_for(&loaded)?
+                .electrodes
+                .iter()
+                .map(|e| e.name.clone())
+                .collect::<Vec<_>>();
+            let mut sinks: Vec<Box<dyn crate::record::Sink>> = Vec::new();
+            if let Some(p) = &record {
+                sinks.push(Box::new(crate::record::Recorder::create(p, &names)?));
+            }
+            if let Some(addr) = &live {
+                let server = crate::live::LiveServer::start(addr, &names)?;
+                note(&format!(
+                    "live: Foxglove WebSocket server on ws://{}",
+                    server.local_addr()
+                ));
+                sinks.push(Box::new(server));
+            }
+            let opts = crate::closed_loop::LoopOptions {
+                culture,
+                duration_s: duration,
+                fast,
+                arm,
+                arm_options: crate::drivers::ArmOptions {
+                    can,
+                    can_log,
+                    realtime: !fast,
+                },
+                camera,
+                sinks,
+                stop: Some(stop_on_signal()),
+            };
+            let s = crate::closed_loop::run_loop(&loaded, opts, &mut |line| note(line))?;
+            note(&format!(
+                "loop ran {:.1} s ({}) in {:.2} s: {} frames, {} commands, camera at {:.1}°, \
+                 target at {:.1}° (error {:.1}°), {} deadline misses",
+                s.bio_seconds,
+                s.mode,
+                s.wall_seconds,
+                s.frames,
+                s.backend.commands.len(),
+                s.final_camera_azimuth_deg,
+                s.target_azimuth_deg,
+                s.tracking_error_deg,
+                s.realtime.deadline_misses
+            ));
+            write_summary(&s, summary.as_deref())?;
+            Ok(if s.interrupted {
+                note(&format!(
+                    "interrupted after {:.3} s; the arm was stopped and the files are complete",
+                    s.bio_seconds
+                ));
+                ExitCode::from(1)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
         Command::Arm(args) => arm::main(&args),
         Command::Devices { json, scene_args } => {
             no_scene_args("devices", &scene_args)?;
@@ -511,6 +623,22 @@ fn stop_on_signal() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     // A second handler cannot be installed; the first one already raises a flag.
     let _ = ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed));
     stop
+}
+
+/// The scene overrides of `run`/`loop` with `--engine` as `run.engine`, after checking
+/// `--engine` and `--duration`.
+fn with_engine(args: &SceneArgs, engine: Option<&str>, duration: Option<f64>) -> Result<SceneArgs> {
+    let mut args = args.clone();
+    if let Some(e) = engine {
+        parse_engine(e)?;
+        args.set.push(format!("run.engine={e}"));
+    }
+    if let Some(d) = duration
+        && !(d > 0.0 && d.is_finite() && d <= 1e7)
+    {
+        bail!("--duration {d}: must be a positive number of seconds");
+    }
+    Ok(args)
 }
 
 /// A summary as pretty JSON, to `path` or stdout.

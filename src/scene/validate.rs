@@ -301,6 +301,36 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
             ),
         );
     }
+    let m = &s.arm.manus;
+    c.within("arm.manus.cycle_s", m.cycle_s, 0.001, 1.0);
+    c.within("arm.manus.deadman_s", m.deadman_s, 0.01, 60.0);
+    c.within("arm.manus.link_timeout_s", m.link_timeout_s, 0.01, 60.0);
+    c.within(
+        "arm.manus.connect_timeout_s",
+        m.connect_timeout_s,
+        0.01,
+        600.0,
+    );
+    c.within(
+        "arm.manus.joint_deg_s_per_unit",
+        m.joint_deg_s_per_unit,
+        0.01,
+        100.0,
+    );
+    if !(1..=10).contains(&m.max_joint_units) {
+        c.fail(
+            "arm.manus.max_joint_units",
+            format!("must be within [1, 10], got {}", m.max_joint_units),
+        );
+    }
+    for (i, &g) in m.axis_signs.iter().enumerate() {
+        if g != 1.0 && g != -1.0 {
+            c.fail(
+                &format!("arm.manus.axis_signs.{i}"),
+                format!("must be 1 or -1, got {g}"),
+            );
+        }
+    }
     if s.camera.width_px == 0 || s.camera.width_px > 8192 {
         c.fail("camera.width_px", "must be within [1, 8192]".into());
     }
@@ -317,6 +347,66 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         );
     }
     c.finite("camera.target_azimuth_deg", s.camera.target_azimuth_deg);
+    c.within(
+        "camera.target_elevation_deg",
+        s.camera.target_elevation_deg,
+        -89.0,
+        89.0,
+    );
+    c.within(
+        "camera.target_size_deg",
+        s.camera.target_size_deg,
+        0.0,
+        180.0,
+    );
+    for (i, d) in s.camera.distractors.iter().enumerate() {
+        c.finite(
+            &format!("camera.distractors.{i}.azimuth_deg"),
+            d.azimuth_deg,
+        );
+        c.within(
+            &format!("camera.distractors.{i}.elevation_deg"),
+            d.elevation_deg,
+            -89.0,
+            89.0,
+        );
+        c.within(
+            &format!("camera.distractors.{i}.size_deg"),
+            d.size_deg,
+            0.0,
+            180.0,
+        );
+    }
+    if let (crate::scene::CameraSource::Dir | crate::scene::CameraSource::V4l, None) =
+        (s.camera.source, &s.camera.path)
+    {
+        c.fail(
+            "camera.path",
+            "a `dir` or `v4l` camera needs a path (a folder or a device)".into(),
+        );
+    }
+    c.within(
+        "perception.hue_min_deg",
+        s.perception.hue_min_deg,
+        0.0,
+        360.0,
+    );
+    c.within(
+        "perception.hue_max_deg",
+        s.perception.hue_max_deg,
+        0.0,
+        360.0,
+    );
+    c.probability("perception.min_saturation", s.perception.min_saturation);
+    c.probability("perception.min_value", s.perception.min_value);
+    c.probability("perception.min_fraction", s.perception.min_fraction);
+    c.positive("loop.duration_s", s.closed_loop.duration_s);
+    if !(1..=1000).contains(&s.closed_loop.batch_ms) {
+        c.fail(
+            "loop.batch_ms",
+            format!("must be within [1, 1000], got {}", s.closed_loop.batch_ms),
+        );
+    }
 
     // Run.
     if let Some(d) = s.run.duration_s {

@@ -197,6 +197,18 @@ fn mcap_recording_reads_back_with_every_channel() {
     );
     // none → left at 5 s: the initial state and one change.
     assert_eq!(counts["/stimulation"], 2);
+    // The closed loop's channels are declared, and empty in a run.
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("summary");
+    let mut declared: Vec<&str> = summary
+        .channels
+        .values()
+        .map(|c| c.topic.as_str())
+        .collect();
+    declared.sort();
+    let mut all = culturesim::record::TOPICS.to_vec();
+    all.sort();
+    assert_eq!(declared, all);
+    assert!(!counts.contains_key("/camera") && !counts.contains_key("/perception"));
 }
 
 fn side_counts(s: &serde_json::Value) -> (f64, f64, f64) {
