@@ -112,6 +112,9 @@ pub struct LoopSummary {
     pub tracking_error_deg: f64,
     /// The camera azimuth at every decoder instant, `[t_s, degrees]`.
     pub camera_azimuth_deg: Vec<(f64, f64)>,
+    /// The arm's latched fault at the end (a real arm's error status, a lost link), if any: the
+    /// arm refused to move from then on.
+    pub arm_fault: Option<String>,
     pub interrupted: bool,
     #[serde(flatten)]
     pub backend: BackendSummary,
@@ -414,6 +417,7 @@ pub fn run_loop(
         }
     }
     let wall = t0.elapsed().as_secs_f64();
+    let arm_fault = backend.arm_fault();
     // Whatever happened, the arm stops and the outputs are finished.
     backend.stop_arm();
     for sink in opts.sinks.drain(..) {
@@ -465,6 +469,7 @@ pub fn run_loop(
         final_camera_azimuth_deg: final_az,
         tracking_error_deg: camera::wrap_deg(target - final_az),
         camera_azimuth_deg: camera_az,
+        arm_fault,
         interrupted,
         backend: backend.summary(),
     })

@@ -471,6 +471,11 @@ impl Backend {
         self.arm.state()
     }
 
+    /// The arm's latched fault, if any.
+    pub fn arm_fault(&self) -> Option<String> {
+        self.arm.fault()
+    }
+
     /// Stop the arm now (end of a run, Ctrl-C).
     pub fn stop_arm(&mut self) {
         self.arm.stop();

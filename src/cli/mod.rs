@@ -567,11 +567,16 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 s.realtime.deadline_misses
             ));
             write_summary(&s, summary.as_deref())?;
+            if let Some(f) = &s.arm_fault {
+                note(&format!("the arm faulted and stopped moving: {f}"));
+            }
             Ok(if s.interrupted {
                 note(&format!(
                     "interrupted after {:.3} s; the arm was stopped and the files are complete",
                     s.bio_seconds
                 ));
+                ExitCode::from(1)
+            } else if s.arm_fault.is_some() {
                 ExitCode::from(1)
             } else {
                 ExitCode::SUCCESS

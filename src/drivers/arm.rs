@@ -36,6 +36,11 @@ pub trait Arm {
     /// Stop all motion now.
     fn stop(&mut self);
     fn state(&self) -> ArmState;
+    /// A latched fault that keeps the arm from moving (a real arm's error status, a lost
+    /// link), in words; `None` when it can move.
+    fn fault(&self) -> Option<String> {
+        None
+    }
 }
 
 /// The simulated 6-DOF arm.

@@ -274,6 +274,9 @@ fn an_emulated_error_status_stops_the_driver_until_rearmed() {
         r.fault
     );
     assert_eq!(r.last_reply, Some(PcFrame::NoMotion));
+    // The Arm interface reports it too (the closed loop's summary and exit code use this).
+    let said = Arm::fault(&d).expect("a fault through the Arm interface");
+    assert!(said.contains("0xc4 error: absolute encoder"), "{said}");
     // Cleared on the arm, the driver still refuses until re-armed.
     d.with_emulator(|e| e.clear_raised());
     periods(&mut d, Some("right"), 1.0);
@@ -282,6 +285,7 @@ fn an_emulated_error_status_stops_the_driver_until_rearmed() {
     periods(&mut d, Some("right"), 0.4); // box confirm, then motion
     periods(&mut d, Some("right"), 1.0);
     assert!(yaw(&d) > stopped + 5.0, "{} vs {stopped}", yaw(&d));
+    assert_eq!(Arm::fault(&d), None);
 }
 
 #[test]

@@ -1090,6 +1090,10 @@ impl Drop for ManusDriver {
 }
 
 impl Arm for ManusDriver {
+    fn fault(&self) -> Option<String> {
+        self.report().fault.map(|f| f.to_string())
+    }
+
     /// Stepped: set the command and run `duration_s` of bus cycles. Threaded: set it and return
     /// the latest state at once (the bus thread does the rest).
     fn command(&mut self, command: Option<&str>, duration_s: f64) -> ArmState {
