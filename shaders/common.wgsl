@@ -57,7 +57,8 @@ fn global_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * WORKGROUP;
 }
 
-// Threefry-2x32-20 (Random123). Rust twin: rng::threefry2x32.
+// Threefry-2x32-13 (Random123: three groups of four rounds, each followed by a key injection,
+// then a thirteenth round). Rust twin: rng::threefry2x32.
 const ROT = array<u32, 8>(13u, 15u, 26u, 6u, 17u, 29u, 16u, 24u);
 
 fn rotl(x: u32, r: u32) -> u32 {
@@ -69,7 +70,7 @@ fn threefry2x32(k0: u32, k1: u32, c0: u32, c1: u32) -> vec2<u32> {
     var x0 = c0 + ks[0];
     var x1 = c1 + ks[1];
     var s = 0u;
-    for (var group = 0u; group < 5u; group++) {
+    for (var group = 0u; group < 3u; group++) {
         for (var r = 0u; r < 4u; r++) {
             x0 = x0 + x1;
             x1 = rotl(x1, ROT[(group % 2u) * 4u + r]);
@@ -79,6 +80,9 @@ fn threefry2x32(k0: u32, k1: u32, c0: u32, c1: u32) -> vec2<u32> {
         x0 = x0 + ks[s % 3u];
         x1 = x1 + ks[(s + 1u) % 3u] + s;
     }
+    x0 = x0 + x1;
+    x1 = rotl(x1, ROT[4]);
+    x1 = x1 ^ x0;
     return vec2<u32>(x0, x1);
 }
 

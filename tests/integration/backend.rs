@@ -257,10 +257,14 @@ fn artefact_only_control_moves_the_arm_only_without_suppression() {
     assert!(raw_left > raw_right + 60.0, "{raw_left} vs {raw_right}");
     assert!(raw_motion < -20.0, "{raw_motion}");
     let (left, right, motion) = run(&[]);
+    // Suppressed, the stimulated pads detect what they detect with no stimulation at all (the
+    // halves differ by chance in this culture, so the baseline is the no-stimulation run).
+    let (base_left, base_right, _) = run(&["--set", "stimulus.epochs.1.pads=none"]);
     assert!(
-        (left - right).abs() < 0.1 * right,
-        "suppressed: {left} vs {right}"
+        (left - base_left).abs() <= 0.05 * base_left + 1.0,
+        "suppressed left {left} vs no stimulation {base_left}"
     );
+    assert_eq!(right, base_right, "the unstimulated half changed");
     assert!(
         motion.abs() <= 5.0,
         "the artefact alone moved the arm: {motion}"
