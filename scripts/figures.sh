@@ -1,5 +1,6 @@
 #!/bin/sh
-# Regenerate the README's Figure 3 panels (docs/figures/) from the shipped scenes.
+# Regenerate the README's figures (docs/figures/: Figure 3 panels, the closed-loop tracking)
+# from the shipped scenes.
 # Usage: scripts/figures.sh [path/to/culturesim]   (default: target/release/culturesim)
 set -eu
 bin=${1:-target/release/culturesim}
@@ -19,3 +20,7 @@ panel figure3_no_stimulation scenes/control_no_stimulation.toml
 panel figure3_artefact_only scenes/control_artefact_only.toml
 panel figure3_artefact_only_unsuppressed scenes/control_artefact_only.toml \
     --set detector.blank_ms=0 --set detector.artefact_subtraction=false
+"$bin" loop scenes/closed_loop_tracking.toml --engine cpu --fast --plots "$tmp/loop" \
+    --summary "$tmp/loop.json" >/dev/null
+cp "$tmp/loop/tracking.png" "$out/tracking_loop.png"
+echo "tracking_loop: final tracking error $(sed -n 's/.*"tracking_error_deg": *\([-0-9.e]*\).*/\1/p' "$tmp/loop.json")"

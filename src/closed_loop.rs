@@ -35,7 +35,7 @@ use crate::engine::{self, BatchOutput, EngineOptions, Network};
 use crate::record::Sink;
 use crate::run::{DishStates, RunOptions, culture_for};
 use crate::scene::{ArmDriver, LoadedScene, StimTarget};
-use crate::stimulus::Stimulus;
+use crate::stimulus::{ScheduledEpoch, Stimulus};
 
 /// How to run the loop.
 #[derive(Default)]
@@ -55,6 +55,43 @@ pub struct LoopOptions {
     pub sinks: Vec<Box<dyn Sink>>,
     /// Raised to stop early (Ctrl-C).
     pub stop: Option<Arc<AtomicBool>>,
+    /// Write the plots (the backend's four, and `tracking.png`) into this folder.
+    pub plots: Option<PathBuf>,
+}
+
+/// Most stimulation intervals kept for the plots' shading (bounded memory).
+const MAX_INTERVALS: usize = 10_000;
+
+/// Close the stimulation interval in force (if any) at step `end`.
+fn close_interval(
+    intervals: &mut Vec<ScheduledEpoch>,
+    open: &mut Option<(u64, [bool; 2])>,
+    end: u64,
+    sides: &[Vec<usize>; 2],
+) {
+    if let Some((start, on)) = open.take()
+        && end > start
+        && (on[0] || on[1])
+        && intervals.len() < MAX_INTERVALS
+    {
+        let mut pads = Vec::new();
+        for s in 0..2 {
+            if on[s] {
+                pads.extend_from_slice(&sides[s]);
+            }
+        }
+        let label = match on {
+            [true, true] => "both",
+            [true, false] => "left",
+            _ => "right",
+        };
+        intervals.push(ScheduledEpoch {
+            start,
+            end,
+            pads,
+            label: label.to_string(),
+        });
+    }
 }
 
 /// Wall-clock pacing of a real-time loop.
@@ -247,6 +284,11 @@ pub fn run_loop(
     let dish = DishStates::new(loaded, &culture);
     let to_readout_only = scene.stimulus.target == StimTarget::Readout;
     let mut backend = Backend::new(scene, layout)?.with_arm(arm);
+    if opts.plots.is_some() {
+        backend.collect_plot_data(layout)?;
+    }
+    let mut intervals: Vec<ScheduledEpoch> = Vec::new();
+    let mut open_interval: Option<(u64, [bool; 2])> = None;
 
     let batch = scene.closed_loop.batch_ms as u64;
     let frame_period_s = 1.0 / scene.camera.fps;
@@ -313,6 +355,8 @@ pub fn run_loop(
             }
             if want != on {
                 pending_change = Some(captured);
+                close_interval(&mut intervals, &mut open_interval, b0, &sides);
+                open_interval = Some((b0, want));
             }
             on = want;
         }
@@ -426,10 +470,29 @@ pub fn run_loop(
         }
     }
     result?;
+    close_interval(&mut intervals, &mut open_interval, done, &sides);
     let interrupted = done < total_steps;
     let bio = (done as f64 / 1000.0).max(1e-3);
     let final_az = backend.arm_state().camera_azimuth_deg();
     let target = scene.camera.target_azimuth_deg;
+    let backend_summary = backend.summary();
+    if let (Some(dir), Some(data)) = (&opts.plots, backend.plot_data()) {
+        let secs = done as f64 / 1000.0;
+        crate::backend::plots::write_plots(dir, data, &backend_summary, &intervals, secs)
+            .map_err(anyhow::Error::msg)?;
+        let mut p = crate::plot::LinePlot::new(
+            "Closed-loop tracking: where the gripper camera looks, and the target",
+            "time (s)",
+            "azimuth (deg)",
+        );
+        let mut az = vec![(0.0, camera_az.first().map_or(0.0, |&(_, a)| a))];
+        az.extend(camera_az.iter().copied());
+        p.add("camera", az);
+        p.add("target", vec![(0.0, target), (secs, target)]);
+        p.bands = crate::backend::plots::bands(&intervals);
+        p.save(&dir.join("tracking.png"))
+            .map_err(anyhow::Error::msg)?;
+    }
     Ok(LoopSummary {
         engine: engine.kind().to_string(),
         adapter: engine.adapter(),
@@ -471,7 +534,7 @@ pub fn run_loop(
         camera_azimuth_deg: camera_az,
         arm_fault,
         interrupted,
-        backend: backend.summary(),
+        backend: backend_summary,
     })
 }
 

@@ -10,7 +10,8 @@ use super::{BackendSummary, PlotData};
 use crate::plot::{LinePlot, raster_png, trace_grid_png};
 use crate::stimulus::ScheduledEpoch;
 
-fn bands(epochs: &[ScheduledEpoch]) -> Vec<(f64, f64, Rgb<u8>, String)> {
+/// Shaded bands for stimulation epochs: left pink, right blue, others (both) grey.
+pub fn bands(epochs: &[ScheduledEpoch]) -> Vec<(f64, f64, Rgb<u8>, String)> {
     epochs
         .iter()
         .filter(|e| !e.pads.is_empty())

@@ -207,6 +207,9 @@ pub enum Command {
         /// camera frames, perception) to an MCAP file.
         #[arg(long, value_name = "FILE.mcap")]
         record: Option<PathBuf>,
+        /// Write plots (total motion, raster, pad traces, activation, tracking) here.
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
         /// Serve the running loop over the Foxglove WebSocket protocol.
         #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
         live: Option<String>,
@@ -511,6 +514,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             duration,
             fast,
             record,
+            plots,
             live,
             summary,
             scene_args,
@@ -551,6 +555,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 camera,
                 sinks,
                 stop: Some(stop_on_signal()),
+                plots,
             };
             let s = crate::closed_loop::run_loop(&loaded, opts, &mut |line| note(line))?;
             note(&format!(

@@ -82,7 +82,25 @@ fn fast_twice_gives_identical_commands_and_trajectories_and_real_time_agrees() {
 fn loop_records_frames_and_decisions_to_mcap() {
     let dir = tempfile::tempdir().unwrap();
     let mcap_path = dir.path().join("loop.mcap");
-    let s = fast_loop(&["--duration", "4", "--record", path_str(&mcap_path)]);
+    let plots = dir.path().join("plots");
+    let s = fast_loop(&[
+        "--duration",
+        "4",
+        "--record",
+        path_str(&mcap_path),
+        "--plots",
+        path_str(&plots),
+    ]);
+    for name in [
+        "tracking.png",
+        "total_motion.png",
+        "raster.png",
+        "pad_traces.png",
+        "activation.png",
+    ] {
+        let img = image::open(plots.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(img.width() > 100 && img.height() > 100, "{name}");
+    }
     let bytes = std::fs::read(&mcap_path).unwrap();
     let mut counts = std::collections::BTreeMap::<String, u64>::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
