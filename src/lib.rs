@@ -2,8 +2,11 @@
 //! closed-loop experiments (Shultz et al. 2014).
 //!
 //! The modules follow the data flow: [`scene`] (the experiment, from TOML) → [`culture`]
-//! (plating, growth, electrodes, the culture file) → engines → backend → drivers (the later
-//! stages are not built yet; see the README's status section). [`cli`] is the command line.
+//! (plating, growth, electrodes, the culture file) → [`engine`] (the GPU and CPU engines) →
+//! [`backend`] (spike detection, activation, decoder) → [`drivers`] (the simulated arm, the
+//! Manus ARM over CAN). [`run`] runs a scene's schedule headless; [`closed_loop`] runs the
+//! loop with a [`camera`]; [`record`] and [`live`] carry its messages to MCAP and Foxglove.
+//! [`cli`] is the command line.
 
 pub mod backend;
 pub mod bench;
