@@ -74,6 +74,7 @@ fn stages(c: &mut Criterion) {
                     &mut raster,
                     &mut flags,
                     &mut noise,
+                    None,
                 );
                 step = step.wrapping_add(1);
             })

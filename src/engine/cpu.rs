@@ -27,6 +27,15 @@ pub const STATE_LIMIT: f32 = 1e30;
 /// Neurons per parallel chunk of `integrate`.
 const CHUNK: usize = 16384;
 
+/// From this many neurons, with two threads, `integrate` splits a step in two between the
+/// calling thread and a spinning helper ([`super::spin::SpinPair`]) instead of rayon, whose
+/// per-step fork-join costs as much as the work at tens of thousands of neurons (measured on
+/// 2 cores: 8 000 neurons 18 → 12 ms of `integrate` per simulated second, 20 000 75 → 31 ms;
+/// from 40 000 up the stage is memory-bound and both ways cost the same). With more threads
+/// the pair serves up to [`PAIR_MAX`] and rayon's chunks the larger cultures.
+const SPLIT_MIN: usize = 4096;
+const PAIR_MAX: usize = 65_536;
+
 /// Neuron parameters as a structure of arrays.
 #[derive(Debug, Clone, Default)]
 pub struct NeuronSoa {
@@ -135,6 +144,7 @@ pub fn integrate(
     raster: &mut [u32],
     flags: &mut [u8],
     noise: &mut NoiseCache,
+    pair: Option<&super::spin::SpinPair>,
 ) {
     let n = sim.n_neurons as usize;
     let slot = (step.step % sim.ring_slots) as usize;
@@ -178,17 +188,32 @@ pub fn integrate(
             },
         )
     };
-    if n <= CHUNK {
-        work(0, v, u, v_out, ring_slot, flags, &mut noise.odd);
-    } else {
-        v.par_chunks_mut(CHUNK)
+    match pair {
+        // Two halves: here and on the spinning helper.
+        Some(pair) if n >= SPLIT_MIN && (n <= PAIR_MAX || rayon::current_num_threads() <= 2) => {
+            let mid = n / 2;
+            let (v0, v1) = v.split_at_mut(mid);
+            let (u0, u1) = u.split_at_mut(mid);
+            let (vo0, vo1) = v_out.split_at_mut(mid);
+            let (r0, r1) = ring_slot.split_at_mut(mid);
+            let (f0, f1) = flags[..n].split_at_mut(mid);
+            let (o0, o1) = noise.odd[..n].split_at_mut(mid);
+            let work = &work;
+            pair.join(
+                || work(0, v0, u0, vo0, r0, f0, o0),
+                || work(mid, v1, u1, vo1, r1, f1, o1),
+            );
+        }
+        _ if n <= CHUNK => work(0, v, u, v_out, ring_slot, flags, &mut noise.odd),
+        _ => v
+            .par_chunks_mut(CHUNK)
             .zip(u.par_chunks_mut(CHUNK))
             .zip(v_out.par_chunks_mut(CHUNK))
             .zip(ring_slot.par_chunks_mut(CHUNK))
             .zip(flags.par_chunks_mut(CHUNK))
             .zip(noise.odd.par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(ci, (((((v, u), vo), r), f), o))| work(ci * CHUNK, v, u, vo, r, f, o));
+            .for_each(|(ci, (((((v, u), vo), r), f), o))| work(ci * CHUNK, v, u, vo, r, f, o)),
     }
     noise.pair = if mode == NoiseMode::Even {
         Some(t >> 1)
@@ -506,6 +531,8 @@ pub struct CpuEngine {
     raster: Vec<u32>,
     flags: Vec<u8>,
     noise: NoiseCache,
+    /// The helper thread of mid-sized steps (started on first use; none with one rayon thread).
+    pair: Option<super::spin::SpinPair>,
     step: u64,
     /// Accumulated seconds per stage (inject, integrate, deliver, readout) when `timing` is on.
     pub stage_seconds: [f64; 4],
@@ -526,6 +553,7 @@ impl CpuEngine {
             raster: vec![0; 2 * raster_capacity as usize],
             flags: vec![0; n],
             noise: NoiseCache::default(),
+            pair: None,
             step: 0,
             stage_seconds: [0.0; 4],
             timing: false,
@@ -560,6 +588,10 @@ impl Engine for CpuEngine {
     ) -> Result<(), EngineError> {
         let pads = self.net.pads();
         super::check_stim(stim, steps, pads)?;
+        let n = self.net.neurons();
+        if self.pair.is_none() && n >= SPLIT_MIN && rayon::current_num_threads() >= 2 {
+            self.pair = super::spin::SpinPair::new();
+        }
         self.counters.clear();
         self.counters.resize(COUNTER_STEPS + steps, 0);
         out.first_step = self.step;
@@ -595,6 +627,7 @@ impl Engine for CpuEngine {
                 &mut self.raster,
                 &mut self.flags,
                 &mut self.noise,
+                self.pair.as_ref(),
             );
             lap(1, &mut acc);
             deliver(

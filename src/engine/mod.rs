@@ -29,6 +29,7 @@ pub mod network;
 pub mod rng;
 pub mod shader;
 pub mod single;
+pub mod spin;
 
 pub use network::{Network, NetworkError};
 

@@ -28,7 +28,7 @@ fn one_and_two_threads_give_identical_output() {
             .build()
             .unwrap()
     };
-    // Large enough that integrate runs in parallel chunks.
+    // Large enough that integrate splits between the calling thread and the helper.
     let big = {
         let scene = scene_with(&["dish.size_um=5010"]);
         let c = build(scene.clone()).culture;
