@@ -176,9 +176,30 @@ fn push_number(out: &mut Vec<u8>, x: f64, point: u8) {
     }
 }
 
+/// The value a number reads back as from its §1.7 text (what [`format_number`] writes, parsed):
+/// without formatting in the fixed range, where the text is N millionths and the nearest f64
+/// to N·10⁻⁶ is N / 10⁶ in IEEE division (N < 2⁵³ and 10⁶ are exact).
+pub fn recorded_value(x: f64) -> f64 {
+    let a = x.abs();
+    if a == 0.0 || (FIXED_MIN..FIXED_END).contains(&a) {
+        let v = micro_units(a) as f64 / 1e6;
+        if x.is_sign_negative() { -v } else { v }
+    } else {
+        format_number(x).parse().unwrap_or(x)
+    }
+}
+
 /// |x| < 1e7 with 6 decimals, exact ties toward zero: the f64 is m·2^e exactly, so
 /// round(m·10^6 / 2^-e) is done in integers (m·10^6 < 2^73 fits a u128).
 fn push_fixed(out: &mut Vec<u8>, a: f64, point: u8) {
+    let micro = micro_units(a);
+    push_u64(out, micro / 1_000_000);
+    out.push(point);
+    push_padded(out, micro % 1_000_000, 6);
+}
+
+/// round(|a| · 10⁶), ties toward zero, exactly (for |a| < 1e7).
+fn micro_units(a: f64) -> u64 {
     let bits = a.to_bits();
     let biased = ((bits >> 52) & 0x7ff) as i32;
     let fraction = bits & ((1u64 << 52) - 1);
@@ -202,10 +223,7 @@ fn push_fixed(out: &mut Vec<u8>, a: f64, point: u8) {
             q + u128::from(r > half)
         }
     };
-    let micro = u64::try_from(micro).unwrap_or(u64::MAX);
-    push_u64(out, micro / 1_000_000);
-    out.push(point);
-    push_padded(out, micro % 1_000_000, 6);
+    u64::try_from(micro).unwrap_or(u64::MAX)
 }
 
 /// Collects, from Rust's exact `{:e}` text, the first 8 significant digits and the exponent.
@@ -1377,6 +1395,47 @@ mod tests {
     use super::*;
     use std::path::PathBuf;
     use std::process::Command;
+
+    #[test]
+    fn recorded_value_equals_the_text_read_back() {
+        // Every range and the ties: random magnitudes, exact half-millionths, tiny and huge.
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut values = vec![
+            0.0,
+            -0.0,
+            1e-4,
+            -1e-4,
+            9.999_999_5e6,
+            1e7,
+            5e-7,
+            2.5e-6,
+            -0.2600005,
+        ];
+        for _ in 0..200_000 {
+            let r = next();
+            let mag = 10f64.powi((r % 16) as i32 - 8);
+            let frac = (next() >> 11) as f64 / (1u64 << 53) as f64;
+            let sign = if r & (1 << 40) != 0 { -1.0 } else { 1.0 };
+            values.push(sign * mag * frac);
+            // Exact ties: (2k + 1) / 2 millionths.
+            values.push(sign * ((next() % 2_000_000) as f64 * 2.0 + 1.0) / 2e6);
+        }
+        for v in values {
+            let want: f64 = format_number(v).parse().unwrap();
+            let got = recorded_value(v);
+            assert!(
+                got.to_bits() == want.to_bits() || (got == 0.0 && want == 0.0),
+                "{v:e}: {got:e} vs {want:e} ({})",
+                format_number(v)
+            );
+        }
+    }
 
     const SAMPLE: &str = "lvm/mea60_1kHz_2s.lvm";
     const GENERATOR: &str = "lvm/make_mea_lvm.py";

@@ -108,7 +108,7 @@ pub struct RunSummary {
 /// A dish-state value as the LVM file stores it (LabVIEW's 6-decimal text, read back), so the
 /// live backend sees exactly what a replay of the file will see.
 pub fn as_recorded(v: f64) -> f64 {
-    crate::lvm::format_number(v).parse().unwrap_or(v)
+    crate::lvm::recorded_value(v)
 }
 
 /// Makes the dish states of an engine's batch: each pad's voltage sum plus the readout noise
