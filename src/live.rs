@@ -7,16 +7,15 @@
 //! subscribed to its topic (otherwise a call only checks the channel's subscriber set), and each client has a
 //! bounded queue ([`BACKLOG`] messages) whose oldest messages are dropped when a client reads
 //! too slowly. The server runs on the `foxglove` crate's own background runtime and stops on
-//! [`LiveServer::stop`], [`Sink::finish`] or drop.
+//! [`LiveServer::stop`], [`Sink::finish`](crate::record::Sink::finish) or drop.
 
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::camera::{Frame, Perceived};
-use crate::drivers::arm::ArmState;
 use crate::record::{
-    Encoder, MESSAGE_ENCODING, RecordError, SCHEMA_ENCODING, Sink, Topic, Transport, log_time_ns,
+    Encoder, Encoding, MESSAGE_ENCODING, RecordError, SCHEMA_ENCODING, Topic, Transport,
+    log_time_ns,
 };
 
 /// Messages queued per client before the oldest are dropped.
@@ -34,7 +33,7 @@ pub struct LiveError {
 }
 
 /// The WebSocket channels under a [`LiveServer`].
-struct LiveOut {
+pub(crate) struct LiveOut {
     channels: Vec<Arc<foxglove::RawChannel>>,
 }
 
@@ -53,7 +52,7 @@ impl Transport for LiveOut {
     }
 }
 
-/// A running live server: a [`Sink`] that publishes to connected Foxglove clients.
+/// A running live server: a [`Sink`](crate::record::Sink) that publishes to connected Foxglove clients.
 pub struct LiveServer {
     out: LiveOut,
     enc: Encoder,
@@ -179,38 +178,14 @@ impl Drop for LiveServer {
     }
 }
 
-impl Sink for LiveServer {
-    fn dish_state(&mut self, t_s: f64, volts: &[f64]) -> Result<(), RecordError> {
-        self.enc.dish_state(&mut self.out, t_s, volts)
+impl Encoding for LiveServer {
+    type Out = LiveOut;
+
+    fn parts(&mut self) -> (&mut Encoder, &mut LiveOut) {
+        (&mut self.enc, &mut self.out)
     }
 
-    fn spike(&mut self, t_s: f64, channel: usize) -> Result<(), RecordError> {
-        self.enc.spike(&mut self.out, t_s, channel)
-    }
-
-    fn decision(
-        &mut self,
-        t_s: f64,
-        v: &[f64],
-        command: Option<&str>,
-        arm: &ArmState,
-    ) -> Result<(), RecordError> {
-        self.enc.decision(&mut self.out, t_s, v, command, arm)
-    }
-
-    fn stimulation(&mut self, t_s: f64, pads: &[usize]) -> Result<(), RecordError> {
-        self.enc.stimulation(&mut self.out, t_s, pads)
-    }
-
-    fn camera_frame(&mut self, frame: &Frame) -> Result<(), RecordError> {
-        self.enc.camera_frame(&mut self.out, frame)
-    }
-
-    fn perception(&mut self, t_s: f64, p: &Perceived) -> Result<(), RecordError> {
-        self.enc.perception(&mut self.out, t_s, p)
-    }
-
-    fn finish(self: Box<Self>) -> Result<(), RecordError> {
+    fn close(self) -> Result<(), RecordError> {
         self.stop();
         Ok(())
     }

@@ -186,6 +186,57 @@ pub struct RecordError {
     pub message: String,
 }
 
+/// A sink that is an [`Encoder`] in front of a [`Transport`] (the recorder, the live
+/// server): every [`Sink`] method comes from these two, so the sinks cannot drift apart.
+pub(crate) trait Encoding: Send {
+    type Out: Transport;
+    fn parts(&mut self) -> (&mut Encoder, &mut Self::Out);
+    /// Finish the sink (the recording's footer, the server stopped).
+    fn close(self) -> Result<(), RecordError>;
+}
+
+impl<S: Encoding> Sink for S {
+    fn dish_state(&mut self, t_s: f64, volts: &[f64]) -> Result<(), RecordError> {
+        let (enc, out) = self.parts();
+        enc.dish_state(out, t_s, volts)
+    }
+
+    fn spike(&mut self, t_s: f64, channel: usize) -> Result<(), RecordError> {
+        let (enc, out) = self.parts();
+        enc.spike(out, t_s, channel)
+    }
+
+    fn decision(
+        &mut self,
+        t_s: f64,
+        v: &[f64],
+        command: Option<&str>,
+        arm: &ArmState,
+    ) -> Result<(), RecordError> {
+        let (enc, out) = self.parts();
+        enc.decision(out, t_s, v, command, arm)
+    }
+
+    fn stimulation(&mut self, t_s: f64, pads: &[usize]) -> Result<(), RecordError> {
+        let (enc, out) = self.parts();
+        enc.stimulation(out, t_s, pads)
+    }
+
+    fn camera_frame(&mut self, frame: &Frame) -> Result<(), RecordError> {
+        let (enc, out) = self.parts();
+        enc.camera_frame(out, frame)
+    }
+
+    fn perception(&mut self, t_s: f64, p: &Perceived) -> Result<(), RecordError> {
+        let (enc, out) = self.parts();
+        enc.perception(out, t_s, p)
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), RecordError> {
+        (*self).close()
+    }
+}
+
 /// What a [`Sink`] writes encoded messages to.
 pub(crate) trait Transport {
     /// Whether anyone takes `topic` now; when not, its message is not even built.
@@ -342,7 +393,7 @@ fn camera_message(frame: &Frame) -> Result<Value, RecordError> {
 }
 
 /// The MCAP file under a [`Recorder`].
-struct McapOut {
+pub(crate) struct McapOut {
     w: mcap::Writer<BufWriter<std::fs::File>>,
     ids: [u16; 8],
     seq: u32,
@@ -422,40 +473,15 @@ impl Recorder {
     }
 }
 
-impl Sink for Recorder {
-    fn dish_state(&mut self, t_s: f64, volts: &[f64]) -> Result<(), RecordError> {
-        self.enc.dish_state(&mut self.out, t_s, volts)
+impl Encoding for Recorder {
+    type Out = McapOut;
+
+    fn parts(&mut self) -> (&mut Encoder, &mut McapOut) {
+        (&mut self.enc, &mut self.out)
     }
 
-    fn spike(&mut self, t_s: f64, channel: usize) -> Result<(), RecordError> {
-        self.enc.spike(&mut self.out, t_s, channel)
-    }
-
-    fn decision(
-        &mut self,
-        t_s: f64,
-        v: &[f64],
-        command: Option<&str>,
-        arm: &ArmState,
-    ) -> Result<(), RecordError> {
-        self.enc.decision(&mut self.out, t_s, v, command, arm)
-    }
-
-    /// Written first, then only when the set changes.
-    fn stimulation(&mut self, t_s: f64, pads: &[usize]) -> Result<(), RecordError> {
-        self.enc.stimulation(&mut self.out, t_s, pads)
-    }
-
-    fn camera_frame(&mut self, frame: &Frame) -> Result<(), RecordError> {
-        self.enc.camera_frame(&mut self.out, frame)
-    }
-
-    fn perception(&mut self, t_s: f64, p: &Perceived) -> Result<(), RecordError> {
-        self.enc.perception(&mut self.out, t_s, p)
-    }
-
-    fn finish(self: Box<Self>) -> Result<(), RecordError> {
-        Recorder::finish(*self)
+    fn close(self) -> Result<(), RecordError> {
+        self.finish()
     }
 }
 
