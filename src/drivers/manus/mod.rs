@@ -150,22 +150,17 @@ impl ManusConfig {
             },
             motion_s: None,
             axis_signs: arm.manus.axis_signs,
-            joint_limits_deg: [
-                (arm.yaw_min_deg, arm.yaw_max_deg),
-                (-180.0, 180.0),
-                (-180.0, 180.0),
-                (-180.0, 180.0),
-                (0.0, 126.6),
-                (-180.0, 180.0),
-            ],
-            cart_limits: [
-                (-720.0, 720.0),
-                (-720.0, 720.0),
-                (-720.0, 720.0),
-                (-180.0, 180.0),
-                (-80.0, 80.0),
-                (-180.0, 180.0),
-            ],
+            joint_limits_deg: {
+                let mut l = protocol::JOINT_LIMITS_DEG;
+                l[0] = (arm.yaw_min_deg, arm.yaw_max_deg);
+                l
+            },
+            // Soft pitch limit ±80° (CC), inside the arm's ±90°.
+            cart_limits: {
+                let mut l = protocol::CART_LIMITS;
+                l[4] = (-80.0, 80.0);
+                l
+            },
             wrap_angles: true,
         }
     }

@@ -39,6 +39,26 @@ pub const YPR_DEG_S_PER_UNIT: f64 = ANGLE_DEG_PER_LSB / 0.020;
 /// Measure it on the arm (command one unit for N cycles) and set `ManusConfig`'s value.
 pub const JOINT_DEG_S_PER_UNIT_GUESS: f64 = YPR_DEG_S_PER_UNIT;
 
+/// Joint position limits, deg (TU): J1..J6, J5 0..126.6.
+pub const JOINT_LIMITS_DEG: [(f64, f64); 6] = [
+    (-180.0, 180.0),
+    (-180.0, 180.0),
+    (-180.0, 180.0),
+    (-180.0, 180.0),
+    (0.0, 126.6),
+    (-180.0, 180.0),
+];
+
+/// Cartesian position limits (TU): X/Y/Z mm, then yaw, pitch, roll deg.
+pub const CART_LIMITS: [(f64, f64); 6] = [
+    (-720.0, 720.0),
+    (-720.0, 720.0),
+    (-720.0, 720.0),
+    (-180.0, 180.0),
+    (-90.0, 90.0),
+    (-180.0, 180.0),
+];
+
 /// The identifiers, configurable because no unit other than MANUS/ARM has been captured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Ids {
