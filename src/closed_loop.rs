@@ -62,6 +62,17 @@ pub struct LoopOptions {
 /// Most stimulation intervals kept for the plots' shading (bounded memory).
 const MAX_INTERVALS: usize = 10_000;
 
+/// The pads of the sides that are on.
+fn stimulated_pads(on: [bool; 2], sides: &[Vec<usize>; 2]) -> Vec<usize> {
+    let mut pads = Vec::new();
+    for s in 0..2 {
+        if on[s] {
+            pads.extend_from_slice(&sides[s]);
+        }
+    }
+    pads
+}
+
 /// Close the stimulation interval in force (if any) at step `end`.
 fn close_interval(
     intervals: &mut Vec<ScheduledEpoch>,
@@ -74,12 +85,7 @@ fn close_interval(
         && (on[0] || on[1])
         && intervals.len() < MAX_INTERVALS
     {
-        let mut pads = Vec::new();
-        for s in 0..2 {
-            if on[s] {
-                pads.extend_from_slice(&sides[s]);
-            }
-        }
+        let pads = stimulated_pads(on, sides);
         let label = match on {
             [true, true] => "both",
             [true, false] => "left",
@@ -289,6 +295,8 @@ pub fn run_loop(
     }
     let mut intervals: Vec<ScheduledEpoch> = Vec::new();
     let mut open_interval: Option<(u64, [bool; 2])> = None;
+    // The pads stimulated now (changes only with a frame's decision).
+    let mut stim_pads: Vec<usize> = Vec::new();
 
     let batch = scene.closed_loop.batch_ms as u64;
     let frame_period_s = 1.0 / scene.camera.fps;
@@ -355,6 +363,7 @@ pub fn run_loop(
             }
             if want != on {
                 pending_change = Some(captured);
+                stim_pads = stimulated_pads(want, &sides);
                 close_interval(&mut intervals, &mut open_interval, b0, &sides);
                 open_interval = Some((b0, want));
             }
@@ -434,13 +443,7 @@ pub fn run_loop(
                 if let Some(d) = backend.last_decision() {
                     r = r.and_then(|_| sink.decision(d.t_s, &d.v, d.command.as_deref(), &d.arm));
                 }
-                let mut stim: Vec<usize> = Vec::new();
-                for s in 0..2 {
-                    if on[s] {
-                        stim.extend_from_slice(&sides[s]);
-                    }
-                }
-                r = r.and_then(|_| sink.stimulation(t_s, &stim));
+                r = r.and_then(|_| sink.stimulation(t_s, &stim_pads));
                 if let Err(e) = r {
                     result = Err(e.into());
                 }
