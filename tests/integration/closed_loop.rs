@@ -1,14 +1,8 @@
 //! `culturesim loop`: the closed loop tracks a target, is deterministic, and its outputs hold.
 
-use std::process::{Command, Stdio};
-
 use crate::common::*;
 
 const TRACKING: &str = "scenes/closed_loop_tracking.toml";
-
-fn path_str(p: &std::path::Path) -> &str {
-    p.to_str().unwrap()
-}
 
 fn fast_loop(extra: &[&str]) -> serde_json::Value {
     let mut args = vec!["loop", TRACKING, "--fast", "--engine", "cpu"];
@@ -188,8 +182,8 @@ fn ctrl_c_stops_the_loop_and_leaves_valid_files() {
     let dir = tempfile::tempdir().unwrap();
     let summary = dir.path().join("s.json");
     let rec = dir.path().join("r.mcap");
-    let child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
-        .args([
+    let out = interrupt_once_writing(
+        &[
             "loop",
             TRACKING,
             "--engine",
@@ -200,26 +194,10 @@ fn ctrl_c_stops_the_loop_and_leaves_valid_files() {
             path_str(&rec),
             "--summary",
             path_str(&summary),
-        ])
-        .current_dir(root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Wait until the recording is being written (the loop is running), then interrupt.
-    for _ in 0..600 {
-        if std::fs::metadata(&rec).is_ok_and(|m| m.len() > 0) {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let out = child.wait_with_output().unwrap();
+        ],
+        &rec,
+        std::time::Duration::from_millis(500),
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     let s: serde_json::Value =

@@ -68,3 +68,29 @@ pub fn json_of(o: &Output) -> serde_json::Value {
     assert_eq!(code(o), 0, "{}", stderr(o));
     serde_json::from_str(&stdout(o)).expect("JSON on stdout")
 }
+
+/// Start the binary with `args`, wait until `file` is being written (the command is in its
+/// loop), let it run `more` longer, then send SIGINT as Ctrl-C would; its output.
+pub fn interrupt_once_writing(args: &[&str], file: &Path, more: std::time::Duration) -> Output {
+    use std::process::Stdio;
+    let child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
+        .args(args)
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start culturesim");
+    for _ in 0..600 {
+        if std::fs::metadata(file).is_ok_and(|m| m.len() > 0) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(more);
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("run kill");
+    assert!(killed.success());
+    child.wait_with_output().expect("wait for culturesim")
+}

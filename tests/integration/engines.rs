@@ -369,12 +369,13 @@ fn run_rejects_bad_input() {
 
 #[test]
 fn ctrl_c_leaves_a_valid_lvm_and_summary() {
-    use std::process::{Command, Stdio};
     let dir = tempfile::tempdir().unwrap();
     let lvm = dir.path().join("int.lvm");
     let summary = dir.path().join("int.json");
-    let child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
-        .args([
+    // Once rows are being spooled (the run is in its loop), interrupt.
+    let spool = dir.path().join(".int.lvm.rows");
+    let out = interrupt_once_writing(
+        &[
             "run",
             "scenes/paper_left_right.toml",
             "--engine",
@@ -385,26 +386,10 @@ fn ctrl_c_leaves_a_valid_lvm_and_summary() {
             path_str(&lvm),
             "--summary",
             path_str(&summary),
-        ])
-        .current_dir(root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Wait until rows are being spooled (the run is in its loop), then interrupt.
-    let spool = dir.path().join(".int.lvm.rows");
-    for _ in 0..600 {
-        if std::fs::metadata(&spool).is_ok_and(|m| m.len() > 0) {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let out = child.wait_with_output().unwrap();
+        ],
+        &spool,
+        std::time::Duration::ZERO,
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("interrupted"), "{err}");
