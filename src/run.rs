@@ -306,6 +306,9 @@ pub fn run(
         }
     };
     let mut backend = Backend::new(scene, &culture.layout)?;
+    if scene.arm.driver != crate::scene::ArmDriver::Sim {
+        notice("arm: `run` drives the simulated arm; arm.driver applies to `culturesim loop`");
+    }
     if opts.plots.is_some() {
         backend.collect_plot_data(&culture.layout)?;
     }

@@ -227,27 +227,19 @@ impl Camera for DirCamera {
     fn capture(&mut self, t_s: f64, _arm: &ArmState) -> Result<Frame, CameraError> {
         let path = &self.files[self.next % self.files.len()];
         self.next = (self.next + 1) % self.files.len();
+        let err = |message: String| CameraError::Image {
+            path: path.display().to_string(),
+            message,
+        };
         let image = image::ImageReader::open(path)
-            .map_err(|e| CameraError::Image {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            })?
+            .map_err(|e| err(e.to_string()))?
             .with_guessed_format()
-            .map_err(|e| CameraError::Image {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            })?
+            .map_err(|e| err(e.to_string()))?
             .decode()
-            .map_err(|e| CameraError::Image {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            })?
+            .map_err(|e| err(e.to_string()))?
             .into_rgb8();
         if image.width() == 0 || image.height() == 0 {
-            return Err(CameraError::Image {
-                path: path.display().to_string(),
-                message: "empty image".into(),
-            });
+            return Err(err("empty image".into()));
         }
         Ok(Frame { t_s, image })
     }
