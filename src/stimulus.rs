@@ -7,7 +7,7 @@
 //! first sample (looping if the epoch is longer than the recording).
 
 use crate::culture::{Layout, LayoutError};
-use crate::lvm;
+use crate::io::lvm;
 use crate::scene::{LoadedScene, Scene, StimulusSource};
 
 /// Why a stimulus could not be set up (bad input).

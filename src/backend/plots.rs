@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use image::Rgb;
 
 use super::{BackendSummary, PlotData};
-use crate::plot::{LinePlot, raster_png, trace_grid_png};
+use crate::io::plot::{LinePlot, raster_png, trace_grid_png};
 use crate::stimulus::ScheduledEpoch;
 
 /// Shaded bands for stimulation epochs: left pink, right blue, others (both) grey.

@@ -313,7 +313,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         } => {
             let args = with_engine(&scene_args, engine.as_deref(), duration)?;
             let loaded = load(Some(&scene), &args)?;
-            let opts = crate::run::RunOptions {
+            let opts = crate::commands::run::RunOptions {
                 culture,
                 duration_s: duration,
                 lvm,
@@ -322,7 +322,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 plots: outputs.plots.clone(),
                 record: outputs.record.clone(),
             };
-            let s = crate::run::run(&loaded, &opts, &mut |line| note(line))?;
+            let s = crate::commands::run::run(&loaded, &opts, &mut |line| note(line))?;
             note(&format!(
                 "ran {:.1} s of culture ({} neurons, {} synapses) in {:.2} s: {:.1}x real time, \
                  {} spikes, {:.2} Hz mean",
@@ -361,7 +361,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             scene_args,
         } => {
             let loaded = load(scene.as_deref(), &scene_args)?;
-            let s = crate::run::replay(
+            let s = crate::commands::run::replay(
                 &loaded,
                 &lvm,
                 realtime,
@@ -416,7 +416,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 ))?;
             }
             if let Some(png) = plot {
-                let mut p = crate::plot::LinePlot::new(
+                let mut p = crate::io::plot::LinePlot::new(
                     &format!("{neuron_type} neuron, I = {current}"),
                     "time (ms)",
                     "v (mV)",
@@ -473,7 +473,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             };
             let path = scene.unwrap_or_else(|| PathBuf::from(crate::scene::DEFAULT_SCENE_PATH));
             let loaded = load(Some(&path), &scene_args)?;
-            let rows = crate::bench::bench(&loaded, &neurons, &kinds, duration, &mut |l| note(l))?;
+            let rows =
+                crate::commands::bench::bench(&loaded, &neurons, &kinds, duration, &mut |l| {
+                    note(l)
+                })?;
             if json {
                 stdout(&format!("{}\n", serde_json::to_string_pretty(&rows)?))?;
             } else {
@@ -521,28 +524,30 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         } => {
             let args = with_engine(&scene_args, engine.as_deref(), duration)?;
             let arm = arm
-                .map(|a| a.parse::<crate::drivers::ArmChoice>())
-                .transpose()
-                .map_err(anyhow::Error::msg)?;
+                .map(|a| {
+                    <crate::scene::ArmDriver as clap::ValueEnum>::from_str(&a, false)
+                        .map_err(|_| anyhow::anyhow!("--arm {a}: use sim, manus-sim or manus"))
+                })
+                .transpose()?;
             let loaded = load(Some(&scene), &args)?;
             let names = crate::culture::layout_for(&loaded)?
                 .electrodes
                 .iter()
                 .map(|e| e.name.clone())
                 .collect::<Vec<_>>();
-            let mut sinks: Vec<Box<dyn crate::record::Sink>> = Vec::new();
+            let mut sinks: Vec<Box<dyn crate::io::record::Sink>> = Vec::new();
             if let Some(p) = &record {
-                sinks.push(Box::new(crate::record::Recorder::create(p, &names)?));
+                sinks.push(Box::new(crate::io::record::Recorder::create(p, &names)?));
             }
             if let Some(addr) = &live {
-                let server = crate::live::LiveServer::start(addr, &names)?;
+                let server = crate::io::live::LiveServer::start(addr, &names)?;
                 note(&format!(
                     "live: Foxglove WebSocket server on ws://{}",
                     server.local_addr()
                 ));
                 sinks.push(Box::new(server));
             }
-            let opts = crate::closed_loop::LoopOptions {
+            let opts = crate::commands::closed_loop::LoopOptions {
                 culture,
                 duration_s: duration,
                 fast,
@@ -557,7 +562,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 stop: Some(stop_on_signal()),
                 plots,
             };
-            let s = crate::closed_loop::run_loop(&loaded, opts, &mut |line| note(line))?;
+            let s = crate::commands::closed_loop::run_loop(&loaded, opts, &mut |line| note(line))?;
             note(&format!(
                 "loop ran {:.1} s ({}) in {:.2} s: {} frames, {} commands, camera at {:.1}°, \
                  target at {:.1}° (error {:.1}°), {} deadline misses",

@@ -183,7 +183,7 @@ pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
             detail: "electrode names must be at most 255 bytes".into(),
         });
     }
-    crate::files::write_atomically(path, |out| -> std::io::Result<()> {
+    crate::io::files::write_atomically(path, |out| -> std::io::Result<()> {
         let mut w = Crc {
             inner: out,
             hasher: crc32fast::Hasher::new(),

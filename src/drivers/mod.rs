@@ -7,30 +7,7 @@ pub mod manus;
 
 use std::path::PathBuf;
 
-use crate::scene::Scene;
-
-/// Which arm a closed loop drives (`--arm`).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum ArmChoice {
-    /// The simulated 6-DOF arm (no bus).
-    Sim,
-    /// The Manus driver against the Manus emulator on an in-memory CAN bus.
-    ManusSim,
-    /// The Manus driver on a SocketCAN interface.
-    Manus,
-}
-
-impl std::str::FromStr for ArmChoice {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "sim" => Ok(ArmChoice::Sim),
-            "manus-sim" => Ok(ArmChoice::ManusSim),
-            "manus" => Ok(ArmChoice::Manus),
-            other => Err(format!("--arm {other}: use sim, manus-sim or manus")),
-        }
-    }
-}
+use crate::scene::{ArmDriver, Scene};
 
 /// Options for opening an arm.
 #[derive(Debug, Clone, Default)]
@@ -46,17 +23,17 @@ pub struct ArmOptions {
 
 /// Open the arm a closed loop drives.
 pub fn open_arm(
-    choice: &ArmChoice,
+    choice: ArmDriver,
     scene: &Scene,
     opts: &ArmOptions,
 ) -> anyhow::Result<Box<dyn arm::Arm>> {
     match choice {
-        ArmChoice::Sim => {
+        ArmDriver::Sim => {
             if opts.can.is_some() || opts.can_log.is_some() {
                 anyhow::bail!("--can and --can-log need --arm manus or manus-sim");
             }
             Ok(Box::new(arm::SimArm::new(&scene.arm)))
         }
-        ArmChoice::ManusSim | ArmChoice::Manus => manus::open(choice, scene, opts),
+        ArmDriver::ManusSim | ArmDriver::Manus => manus::open(choice, scene, opts),
     }
 }

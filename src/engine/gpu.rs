@@ -17,17 +17,7 @@ use super::{
     BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, Engine, EngineError, EngineKind,
     Network, STEP_PARAMS_STRIDE, SimParams, SimState, StepParams, WORKGROUP,
 };
-
-/// How the GPU engine compiles its float arithmetic (see [`shader`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FloatMode {
-    /// SPIR-V with `NoContraction` on every float operation, through passthrough (Vulkan):
-    /// bit-identical to the CPU engine.
-    Strict,
-    /// The WGSL as the driver compiles it (may fuse multiply-adds and reorder additions).
-    Relaxed,
-}
+use crate::scene::GpuFloat;
 
 /// One adapter as `culturesim devices` lists it.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -123,7 +113,7 @@ pub struct GpuEngine {
     device: wgpu::Device,
     queue: wgpu::Queue,
     adapter_name: String,
-    float_mode: FloatMode,
+    float_mode: GpuFloat,
     inject: Stage,
     integrate: Stage,
     deliver: Stage,
@@ -253,7 +243,7 @@ impl GpuEngine {
     /// `raster_capacity` bounds the spikes kept per batch.
     pub fn new(
         net: Network,
-        float_mode: FloatMode,
+        float_mode: GpuFloat,
         max_batch: usize,
         raster_capacity: u32,
     ) -> Result<GpuEngine, EngineError> {
@@ -264,7 +254,7 @@ impl GpuEngine {
     /// dispatches, every step's stages are timed on the GPU (`Engine::stage_seconds`).
     pub fn with_timing(
         net: Network,
-        float_mode: FloatMode,
+        float_mode: GpuFloat,
         max_batch: usize,
         raster_capacity: u32,
         timing: bool,
@@ -272,7 +262,7 @@ impl GpuEngine {
         let adapter = pick_adapter()?;
         let info = adapter.get_info();
         let features = adapter.features();
-        let float_mode = if float_mode == FloatMode::Strict
+        let float_mode = if float_mode == GpuFloat::Strict
             && !(features.contains(wgpu::Features::PASSTHROUGH_SHADERS)
                 && info.backend == wgpu::Backend::Vulkan)
         {
@@ -286,7 +276,7 @@ impl GpuEngine {
             float_mode
         };
         let mut required_features = wgpu::Features::empty();
-        if float_mode == FloatMode::Strict {
+        if float_mode == GpuFloat::Strict {
             required_features |= wgpu::Features::PASSTHROUGH_SHADERS;
         }
         let max_batch = max_batch.max(1);
@@ -449,7 +439,7 @@ impl GpuEngine {
                 immediate_size: 0,
             });
             let module = match float_mode {
-                FloatMode::Strict => {
+                GpuFloat::Strict => {
                     let (words, _) =
                         shader::strict_spirv(stage).map_err(|e| EngineError::Gpu(e.to_string()))?;
                     // SAFETY: the SPIR-V is naga's translation of WGSL that naga validated; the
@@ -470,7 +460,7 @@ impl GpuEngine {
                         )
                     }
                 }
-                FloatMode::Relaxed => device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                GpuFloat::Relaxed => device.create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some(stage),
                     source: wgpu::ShaderSource::Wgsl(
                         shader::wgsl(stage).ok_or_else(|| EngineError::Gpu(stage.into()))?,
@@ -542,8 +532,8 @@ impl GpuEngine {
                 info.backend,
                 info.driver,
                 match float_mode {
-                    FloatMode::Strict => "strict",
-                    FloatMode::Relaxed => "relaxed",
+                    GpuFloat::Strict => "strict",
+                    GpuFloat::Relaxed => "relaxed",
                 }
             ),
             max_workgroups: limits.max_compute_workgroups_per_dimension,
@@ -588,7 +578,7 @@ impl GpuEngine {
         }
     }
 
-    pub fn float_mode(&self) -> FloatMode {
+    pub fn float_mode(&self) -> GpuFloat {
         self.float_mode
     }
 

@@ -267,7 +267,7 @@ pub(crate) fn sorted_spikes(raster: &[u32], entries: usize) -> Vec<(u32, u32)> {
 #[derive(Debug, Clone)]
 pub struct EngineOptions {
     pub choice: crate::scene::EngineChoice,
-    pub gpu_float: gpu::FloatMode,
+    pub gpu_float: crate::scene::GpuFloat,
     pub batch_steps: usize,
     pub raster_capacity: u32,
 }
@@ -276,10 +276,7 @@ impl EngineOptions {
     pub fn from_scene(scene: &crate::scene::Scene) -> Self {
         Self {
             choice: scene.run.engine,
-            gpu_float: match scene.run.gpu_float {
-                crate::scene::GpuFloat::Strict => gpu::FloatMode::Strict,
-                crate::scene::GpuFloat::Relaxed => gpu::FloatMode::Relaxed,
-            },
+            gpu_float: scene.run.gpu_float,
             batch_steps: scene.run.batch_steps as usize,
             raster_capacity: scene.run.raster_capacity,
         }
@@ -310,8 +307,7 @@ pub fn open(net: Network, opts: &EngineOptions) -> Result<(Box<dyn Engine>, Stri
     match opts.choice {
         EngineChoice::Cpu => Ok(cpu(net, "as asked".into())),
         EngineChoice::Gpu => {
-            let e =
-                gpu::GpuEngine::new(net, opts.gpu_float, opts.batch_steps, opts.raster_capacity)?;
+            let e = gpu::GpuEngine::new(net, opts.gpu_float, opts.batch_steps, raster)?;
             let line = format!("engine: gpu on {}, as asked", e.adapter());
             Ok((Box::new(e), line))
         }

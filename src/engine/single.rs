@@ -71,7 +71,7 @@ pub fn run_single(
     let batch = 1000usize;
     let opts = EngineOptions {
         choice: engine,
-        gpu_float: super::gpu::FloatMode::Strict,
+        gpu_float: crate::scene::GpuFloat::Strict,
         batch_steps: batch,
         raster_capacity: batch as u32,
     };

@@ -596,8 +596,8 @@ impl Default for Control {
     }
 }
 
-/// Arm driver.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Arm driver (`arm.driver`, `--arm`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum ArmDriver {
     /// Simulated 6-DOF arm.
@@ -607,6 +607,17 @@ pub enum ArmDriver {
     /// The Manus driver against the Manus emulator on an in-memory bus.
     #[serde(alias = "manus-sim")]
     ManusSim,
+}
+
+impl ArmDriver {
+    /// The name `--arm` takes and summaries report.
+    pub fn name(self) -> &'static str {
+        match self {
+            ArmDriver::Sim => "sim",
+            ArmDriver::ManusSim => "manus-sim",
+            ArmDriver::Manus => "manus",
+        }
+    }
 }
 
 /// The arm.
@@ -807,8 +818,8 @@ impl Default for ClosedLoop {
     }
 }
 
-/// Engine choice.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Engine choice (`run.engine`, `--engine`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum EngineChoice {
     Auto,
@@ -816,8 +827,8 @@ pub enum EngineChoice {
     Cpu,
 }
 
-/// How the GPU engine compiles float arithmetic.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// How the GPU engine compiles float arithmetic (`run.gpu_float`; see `engine::shader`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum GpuFloat {
     /// SPIR-V with `NoContraction` on every float operation (Vulkan passthrough): bit-identical

@@ -205,7 +205,7 @@ fn mcap_recording_reads_back_with_every_channel() {
         .map(|c| c.topic.as_str())
         .collect();
     declared.sort();
-    let mut all = culturesim::record::TOPICS.to_vec();
+    let mut all = culturesim::io::record::TOPICS.to_vec();
     all.sort();
     assert_eq!(declared, all);
     assert!(!counts.contains_key("/camera") && !counts.contains_key("/perception"));

@@ -290,7 +290,7 @@ fn run_writes_an_lvm_that_reads_back_with_the_same_values() {
     }
     assert_eq!(s["engine"], "cpu");
     assert_eq!(s["bio_seconds"], 0.5);
-    let data = culturesim::lvm::read_lvm(&lvm).unwrap();
+    let data = culturesim::io::lvm::read_lvm(&lvm).unwrap();
     assert_eq!(
         data.channels,
         culturesim::culture::electrodes::mcs60_names()
@@ -326,7 +326,7 @@ fn run_writes_an_lvm_that_reads_back_with_the_same_values() {
     ]);
     assert_eq!(code(&o), 0);
     assert_eq!(
-        culturesim::lvm::read_lvm(&again).unwrap().columns,
+        culturesim::io::lvm::read_lvm(&again).unwrap().columns,
         data.columns
     );
 }
@@ -398,7 +398,7 @@ fn ctrl_c_leaves_a_valid_lvm_and_summary() {
     assert_eq!(s["interrupted"], true);
     let steps = s["steps"].as_u64().unwrap();
     assert!(steps > 0 && steps < 100_000_000);
-    let data = culturesim::lvm::read_lvm(&lvm).unwrap();
+    let data = culturesim::io::lvm::read_lvm(&lvm).unwrap();
     assert_eq!(data.samples() as u64, steps);
     let text = std::fs::read_to_string(&lvm).unwrap();
     assert!(

@@ -14,8 +14,8 @@ use tungstenite::{Message, WebSocket};
 
 use culturesim::camera::{Frame, Perceived};
 use culturesim::drivers::arm::ArmState;
-use culturesim::live::LiveServer;
-use culturesim::record::{Recorder, Sink, TOPICS, Topic};
+use culturesim::io::live::LiveServer;
+use culturesim::io::record::{Recorder, Sink, TOPICS, Topic};
 
 type Client = WebSocket<MaybeTlsStream<TcpStream>>;
 

@@ -15,7 +15,8 @@ use culturesim::drivers::manus::protocol::{self, Frame, PcFrame};
 use culturesim::drivers::manus::{
     EmulatorConfig, Event, Fault, LinkState, ManusConfig, ManusDriver, MotionBox,
 };
-use culturesim::drivers::{ArmChoice, ArmOptions, open_arm};
+use culturesim::drivers::{ArmOptions, open_arm};
+use culturesim::scene::ArmDriver;
 use culturesim::scene::{Arm as ArmScene, Scene};
 
 use crate::common::{assert_bad_input, code, culturesim, path_str, stderr, stdout};
@@ -488,7 +489,7 @@ fn cartesian_mode_moves_left_to_negative_base_yaw() {
 #[test]
 fn open_arm_builds_the_emulated_driver_and_refuses_bad_options() {
     let scene = Scene::default();
-    let mut arm = open_arm(&ArmChoice::ManusSim, &scene, &ArmOptions::default()).unwrap();
+    let mut arm = open_arm(ArmDriver::ManusSim, &scene, &ArmOptions::default()).unwrap();
     periods(arm.as_mut(), Some("right"), 1.0);
     assert!(
         arm.state().joints_deg[0] > 10.0 - LAG_DEG,
@@ -500,11 +501,11 @@ fn open_arm_builds_the_emulated_driver_and_refuses_bad_options() {
         can: Some("can0".into()),
         ..ArmOptions::default()
     };
-    let e = open_arm(&ArmChoice::ManusSim, &scene, &with_can)
+    let e = open_arm(ArmDriver::ManusSim, &scene, &with_can)
         .err()
         .unwrap();
     assert!(format!("{e:#}").contains("--arm manus"), "{e:#}");
-    let e = open_arm(&ArmChoice::Manus, &scene, &ArmOptions::default())
+    let e = open_arm(ArmDriver::Manus, &scene, &ArmOptions::default())
         .err()
         .unwrap();
     assert!(format!("{e:#}").contains("--can"), "{e:#}");
@@ -512,7 +513,7 @@ fn open_arm_builds_the_emulated_driver_and_refuses_bad_options() {
         can: Some("nocan9".into()),
         ..ArmOptions::default()
     };
-    let e = open_arm(&ArmChoice::Manus, &scene, &missing).err().unwrap();
+    let e = open_arm(ArmDriver::Manus, &scene, &missing).err().unwrap();
     assert!(format!("{e:#}").contains("nocan9"), "{e:#}");
 }
 
@@ -523,7 +524,7 @@ fn in_real_time_command_returns_at_once_and_the_arm_moves_in_wall_time() {
         realtime: true,
         ..ArmOptions::default()
     };
-    let mut arm = open_arm(&ArmChoice::ManusSim, &scene, &opts).unwrap();
+    let mut arm = open_arm(ArmDriver::ManusSim, &scene, &opts).unwrap();
     let mut took = Vec::new();
     let start = Instant::now();
     while start.elapsed().as_secs_f64() < 0.8 {

@@ -4,9 +4,9 @@
 //! Both engines give the same spike times for every type.
 
 use culturesim::engine::cpu::CpuEngine;
-use culturesim::engine::gpu::FloatMode;
 use culturesim::engine::model::{self, LifParams};
 use culturesim::engine::single::{SingleType, run_on, single_network};
+use culturesim::scene::GpuFloat;
 use culturesim::scene::NeuronClass;
 
 use crate::common::*;
@@ -160,7 +160,7 @@ fn both_engines_give_identical_spike_times() {
     types.push(SingleType::Lif);
     for t in types {
         let current = if t == SingleType::Lif { 20.0 } else { 10.0 };
-        let Some(mut g) = gpu_engine(single_network(t), FloatMode::Strict, 1000) else {
+        let Some(mut g) = gpu_engine(single_network(t), GpuFloat::Strict, 1000) else {
             return;
         };
         let gpu = run_on(&mut g, current, 2000, 1000).unwrap();

@@ -12,13 +12,14 @@
 //! with `CULTURESIM_REQUIRE_GPU=1` (set by `.ci/run`) a missing adapter fails them.
 
 use culturesim::engine::cpu::CpuEngine;
-use culturesim::engine::gpu::{FloatMode, GpuEngine};
+use culturesim::engine::gpu::GpuEngine;
 use culturesim::engine::{BatchOutput, Engine, Network};
+use culturesim::scene::GpuFloat;
 
 use crate::common::*;
 
 /// A GPU engine, or None when no adapter exists and none is promised.
-pub fn gpu_engine(net: Network, mode: FloatMode, batch: usize) -> Option<GpuEngine> {
+pub fn gpu_engine(net: Network, mode: GpuFloat, batch: usize) -> Option<GpuEngine> {
     match GpuEngine::new(net, mode, batch, 1 << 20) {
         Ok(e) => Some(e),
         Err(e) => {
@@ -115,7 +116,7 @@ fn first_difference(a: &[BatchOutput], b: &[BatchOutput]) -> Option<String> {
 fn strict_gpu_matches_cpu_bit_for_bit_on_the_paper_network() {
     let net = paper_network();
     let stim = left_pulses(&net);
-    let Some(mut gpu) = gpu_engine(net.clone(), FloatMode::Strict, 100) else {
+    let Some(mut gpu) = gpu_engine(net.clone(), GpuFloat::Strict, 100) else {
         return;
     };
     let mut cpu = CpuEngine::new(net, 1 << 20);
@@ -133,7 +134,7 @@ fn strict_gpu_matches_cpu_bit_for_bit_on_the_paper_network() {
 fn relaxed_gpu_is_reported() {
     let net = paper_network();
     let stim = left_pulses(&net);
-    let Some(mut gpu) = gpu_engine(net.clone(), FloatMode::Relaxed, 100) else {
+    let Some(mut gpu) = gpu_engine(net.clone(), GpuFloat::Relaxed, 100) else {
         return;
     };
     let mut cpu = CpuEngine::new(net, 1 << 20);
@@ -153,7 +154,7 @@ fn relaxed_gpu_is_reported() {
 fn gpu_available() -> bool {
     gpu_engine(
         culturesim::engine::single::single_network(culturesim::engine::single::SingleType::Lif),
-        FloatMode::Strict,
+        GpuFloat::Strict,
         10,
     )
     .is_some()
@@ -184,7 +185,7 @@ fn run_on_gpu_writes_the_same_lvm_as_on_cpu() {
         let s: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
         assert_eq!(s["engine"], engine);
         data.push((
-            culturesim::lvm::read_lvm(&lvm).unwrap(),
+            culturesim::io::lvm::read_lvm(&lvm).unwrap(),
             s["spikes_total"].clone(),
         ));
     }
@@ -221,7 +222,7 @@ fn large_rasters_come_back_whole() {
         })
         .collect();
     let stim = |_: u64, p: usize| if p == 0 { 20.0 } else { 0.0 };
-    let Some(mut gpu) = gpu_engine(net.clone(), FloatMode::Strict, 500) else {
+    let Some(mut gpu) = gpu_engine(net.clone(), GpuFloat::Strict, 500) else {
         return;
     };
     let mut cpu = CpuEngine::new(net, 1 << 20);

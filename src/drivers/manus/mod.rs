@@ -57,7 +57,8 @@ pub use driver::{Event, Fault, LinkState, ManusDriver, Report};
 pub use emulator::{Emulator, EmulatorConfig};
 pub use protocol::MotionBox;
 
-use super::{ArmChoice, ArmOptions};
+use super::ArmOptions;
+use crate::scene::ArmDriver;
 use crate::scene::{Arm as ArmScene, Scene};
 
 /// One decoder command's motion: velocity axis `axis` (0-5: X..roll or J1..J6 of the mode) at
@@ -307,7 +308,7 @@ impl EmulatorConfig {
 /// Open the Manus driver for `choice` (`ManusSim`: the emulator on an in-memory bus, in
 /// simulated time unless `opts.realtime`; `Manus`: SocketCAN interface `opts.can`, real time).
 pub fn open(
-    choice: &ArmChoice,
+    choice: ArmDriver,
     scene: &Scene,
     opts: &ArmOptions,
 ) -> anyhow::Result<Box<dyn super::arm::Arm>> {
@@ -315,7 +316,7 @@ pub fn open(
     cfg.validate().map_err(anyhow::Error::msg)?;
     let log = opts.can_log.as_deref();
     let mut driver = match choice {
-        ArmChoice::ManusSim => {
+        ArmDriver::ManusSim => {
             if let Some(iface) = &opts.can {
                 anyhow::bail!(
                     "--can {iface} drives a real arm: use --arm manus (manus-sim is the emulator)"
@@ -328,13 +329,13 @@ pub fn open(
                 ManusDriver::emulated(cfg, emu, log)?
             }
         }
-        ArmChoice::Manus => {
+        ArmDriver::Manus => {
             let Some(iface) = &opts.can else {
                 anyhow::bail!("--arm manus needs --can IFACE (e.g. --can can0)");
             };
             ManusDriver::socketcan(cfg, iface, log)?
         }
-        ArmChoice::Sim => anyhow::bail!("--arm sim is not a Manus arm"),
+        ArmDriver::Sim => anyhow::bail!("--arm sim is not a Manus arm"),
     };
     driver.settle()?;
     Ok(Box::new(driver))

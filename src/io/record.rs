@@ -1,5 +1,5 @@
 //! Where a run's messages go: `--record FILE.mcap` ([`Recorder`]: an MCAP file, the `mcap`
-//! crate, LZ4-compressed chunks) and `loop --live` (`crate::live::LiveServer`: the Foxglove
+//! crate, LZ4-compressed chunks) and `loop --live` (`crate::io::live::LiveServer`: the Foxglove
 //! WebSocket server). Both are a [`Sink`], and both take their topics, schemas and message JSON
 //! from this module ([`Topic`] and the encoder below), so the file and the live view cannot
 //! drift. One channel per message kind, JSON messages with JSON schemas, so Foxglove and the
@@ -155,7 +155,7 @@ pub fn log_time_ns(t_s: f64) -> u64 {
 }
 
 /// Where a run's messages go: an MCAP recording ([`Recorder`]) or the live Foxglove server
-/// (`crate::live::LiveServer`), with the same topics and schemas. Object safe: a command may
+/// (`crate::io::live::LiveServer`), with the same topics and schemas. Object safe: a command may
 /// hold a `Vec<Box<dyn Sink>>` and finish each with [`Sink::finish`].
 pub trait Sink: Send {
     fn dish_state(&mut self, t_s: f64, volts: &[f64]) -> Result<(), RecordError>;

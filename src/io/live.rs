@@ -1,19 +1,19 @@
 //! `loop --live [ADDR]`: the Foxglove WebSocket server (the `foxglove` crate's server, protocol
 //! `foxglove.sdk.v1`/`v1.1`). It advertises the same channels, schemas and JSON messages as an
-//! MCAP recording (`crate::record`: [`Topic`], one encoder), so the Foxglove app shows live what
+//! MCAP recording (`crate::io::record`: [`Topic`], one encoder), so the Foxglove app shows live what
 //! it would show of the file. Log times are the simulated time in ns, as in the file.
 //!
 //! Publishing never blocks the caller's loop: a message is built only when some client is
 //! subscribed to its topic (otherwise a call only checks the channel's subscriber set), and each client has a
 //! bounded queue ([`BACKLOG`] messages) whose oldest messages are dropped when a client reads
 //! too slowly. The server runs on the `foxglove` crate's own background runtime and stops on
-//! [`LiveServer::stop`], [`Sink::finish`](crate::record::Sink::finish) or drop.
+//! [`LiveServer::stop`], [`Sink::finish`](crate::io::record::Sink::finish) or drop.
 
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::record::{
+use crate::io::record::{
     Encoder, Encoding, MESSAGE_ENCODING, RecordError, SCHEMA_ENCODING, Topic, Transport,
     log_time_ns,
 };
@@ -52,7 +52,7 @@ impl Transport for LiveOut {
     }
 }
 
-/// A running live server: a [`Sink`](crate::record::Sink) that publishes to connected Foxglove clients.
+/// A running live server: a [`Sink`](crate::io::record::Sink) that publishes to connected Foxglove clients.
 pub struct LiveServer {
     out: LiveOut,
     enc: Encoder,

@@ -30,10 +30,10 @@ use serde::Serialize;
 
 use crate::backend::{Backend, BackendSummary};
 use crate::camera::{self, Perceived, Perception};
-use crate::drivers::{self, ArmChoice, ArmOptions};
+use crate::commands::run::{DishStates, RunOptions, culture_for};
+use crate::drivers::{self, ArmOptions};
 use crate::engine::{self, BatchOutput, EngineOptions, Network};
-use crate::record::Sink;
-use crate::run::{DishStates, RunOptions, culture_for};
+use crate::io::record::Sink;
 use crate::scene::{ArmDriver, LoadedScene, StimTarget};
 use crate::stimulus::{ScheduledEpoch, Stimulus};
 
@@ -47,7 +47,7 @@ pub struct LoopOptions {
     /// As fast as possible instead of paced by the wall clock.
     pub fast: bool,
     /// Override the scene's `arm.driver`.
-    pub arm: Option<ArmChoice>,
+    pub arm: Option<ArmDriver>,
     pub arm_options: ArmOptions,
     /// `sim`, `dir:PATH` or `v4l:DEVICE`; the scene's `camera.source` when absent.
     pub camera: Option<String>,
@@ -222,22 +222,6 @@ impl Histogram {
     }
 }
 
-fn arm_choice(driver: ArmDriver) -> ArmChoice {
-    match driver {
-        ArmDriver::Sim => ArmChoice::Sim,
-        ArmDriver::Manus => ArmChoice::Manus,
-        ArmDriver::ManusSim => ArmChoice::ManusSim,
-    }
-}
-
-fn arm_name(c: &ArmChoice) -> &'static str {
-    match c {
-        ArmChoice::Sim => "sim",
-        ArmChoice::ManusSim => "manus-sim",
-        ArmChoice::Manus => "manus",
-    }
-}
-
 /// Run the closed loop.
 pub fn run_loop(
     loaded: &LoadedScene,
@@ -267,10 +251,10 @@ pub fn run_loop(
     ];
     let mut cam = camera::open(&scene.camera, opts.camera.as_deref())?;
     let perception = Perception::new(&scene.perception);
-    let choice = opts.arm.clone().unwrap_or(arm_choice(scene.arm.driver));
+    let choice = opts.arm.unwrap_or(scene.arm.driver);
     let mut arm_opts = opts.arm_options.clone();
     arm_opts.realtime = !opts.fast;
-    let arm = drivers::open_arm(&choice, scene, &arm_opts)?;
+    let arm = drivers::open_arm(choice, scene, &arm_opts)?;
 
     let net = Network::from_culture(&culture, scene)?;
     let (mut engine, line) = engine::open(net, &EngineOptions::from_scene(scene))?;
@@ -278,7 +262,7 @@ pub fn run_loop(
     notice(&format!(
         "loop: {}, {} arm, {}",
         cam.describe(),
-        arm_name(&choice),
+        choice.name(),
         if opts.fast {
             "as fast as possible"
         } else {
@@ -483,7 +467,7 @@ pub fn run_loop(
         let secs = done as f64 / 1000.0;
         crate::backend::plots::write_plots(dir, data, &backend_summary, &intervals, secs)
             .map_err(anyhow::Error::msg)?;
-        let mut p = crate::plot::LinePlot::new(
+        let mut p = crate::io::plot::LinePlot::new(
             "Closed-loop tracking: where the gripper camera looks, and the target",
             "time (s)",
             "azimuth (deg)",
@@ -499,7 +483,7 @@ pub fn run_loop(
     Ok(LoopSummary {
         engine: engine.kind().to_string(),
         adapter: engine.adapter(),
-        arm: arm_name(&choice).to_string(),
+        arm: choice.name().to_string(),
         camera: cam.describe(),
         neurons: net.neurons(),
         synapses: net.synapses(),

@@ -19,7 +19,7 @@ use serde::Serialize;
 use crate::backend::{Backend, BackendSummary};
 use crate::culture::{self, Culture, file};
 use crate::engine::{self, BatchOutput, EngineOptions, Network, rng};
-use crate::lvm::{LvmWriteOptions, LvmWriter};
+use crate::io::lvm::{LvmWriteOptions, LvmWriter};
 use crate::scene::LoadedScene;
 use crate::stimulus::Stimulus;
 
@@ -45,10 +45,10 @@ pub struct RunOptions {
 
 /// Send the backend's last dish state and what it produced to the recorder.
 fn record_step(
-    rec: &mut dyn crate::record::Sink,
+    rec: &mut dyn crate::io::record::Sink,
     backend: &Backend,
     row: &[f64],
-) -> Result<(), crate::record::RecordError> {
+) -> Result<(), crate::io::record::RecordError> {
     let t = backend.time_s();
     rec.dish_state(t, row)?;
     for &c in backend.last_spikes() {
@@ -108,7 +108,7 @@ pub struct RunSummary {
 /// A dish-state value as the LVM file stores it (LabVIEW's 6-decimal text, read back), so the
 /// live backend sees exactly what a replay of the file will see.
 pub fn as_recorded(v: f64) -> f64 {
-    crate::lvm::recorded_value(v)
+    crate::io::lvm::recorded_value(v)
 }
 
 /// Makes the dish states of an engine's batch: each pad's voltage sum plus the readout noise
@@ -158,7 +158,7 @@ struct Spool {
 
 impl Spool {
     fn create(lvm: &Path, width: usize) -> anyhow::Result<Spool> {
-        let path = crate::files::hidden_sibling(lvm, "rows");
+        let path = crate::io::files::hidden_sibling(lvm, "rows");
         let f = std::fs::File::create(&path)
             .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", path.display()))?;
         Ok(Spool {
@@ -187,7 +187,7 @@ impl Spool {
         self.out.flush()?;
         drop(self.out);
         let (rows, width, spool) = (self.rows, self.width, &self.path);
-        crate::files::write_atomically(lvm, |out| -> anyhow::Result<()> {
+        crate::io::files::write_atomically(lvm, |out| -> anyhow::Result<()> {
             let mut w = LvmWriter::new(out, channels, 0.001, rows, opts)?;
             let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(spool)?);
             let mut bytes = vec![0u8; 8 * width];
@@ -313,7 +313,7 @@ pub fn run(
         backend.collect_plot_data(&culture.layout)?;
     }
     let mut recorder = match &opts.record {
-        Some(p) => Some(crate::record::Recorder::create(p, &net.pad_names)?),
+        Some(p) => Some(crate::io::record::Recorder::create(p, &net.pad_names)?),
         None => None,
     };
     let mut spool = match &opts.lvm {
@@ -399,7 +399,7 @@ pub fn run(
                     .epoch_at(t)
                     .map(|e| e.pads.as_slice())
                     .unwrap_or(&[]);
-                crate::record::Sink::stimulation(rec, t as f64 / 1000.0, pads)?;
+                crate::io::record::Sink::stimulation(rec, t as f64 / 1000.0, pads)?;
                 record_step(rec, &backend, &row)?;
             }
             if let Some(w) = spool.as_mut() {
@@ -553,7 +553,7 @@ pub fn replay(
 ) -> anyhow::Result<ReplaySummary> {
     let scene = &loaded.scene;
     let layout = crate::culture::layout_for(loaded)?;
-    let mut reader = crate::lvm::LvmReader::open(path)?;
+    let mut reader = crate::io::lvm::LvmReader::open(path)?;
     if (reader.delta_x() - 0.001).abs() > 1e-9 {
         anyhow::bail!(
             "{}: Delta_X is {} s; dish states come at 1 kHz (0.001 s)",
@@ -595,7 +595,7 @@ pub fn replay(
     let mut amps: Vec<f32> = Vec::new();
     let names: Vec<String> = layout.electrodes.iter().map(|e| e.name.clone()).collect();
     let mut recorder = match record {
-        Some(p) => Some(crate::record::Recorder::create(p, &names)?),
+        Some(p) => Some(crate::io::record::Recorder::create(p, &names)?),
         None => None,
     };
     let mut row = Vec::new();

@@ -1,0 +1,7 @@
+//! What each command does, as thin drivers over [`crate::session`]: [`run`] (a scene's schedule,
+//! headless), [`replay`] (an LVM recording through the backend), [`closed_loop`] (camera →
+//! culture → arm), [`bench`] (engine speed over neuron counts).
+
+pub mod bench;
+pub mod closed_loop;
+pub mod run;
