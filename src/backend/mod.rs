@@ -21,7 +21,6 @@ use biquad::{Biquad, Coefficients, DirectForm2Transposed, ToHertz, Type};
 use serde::Serialize;
 
 use crate::culture::{Layout, LayoutError};
-use crate::drivers::arm::{Arm, SimArm};
 use crate::scene::{Polarity, Scene};
 
 /// Dish states per second.
@@ -351,9 +350,6 @@ pub struct BackendSummary {
     pub commands: Vec<Command>,
     pub total_motion: Vec<(f64, f64)>,
     pub final_total_motion: f64,
-    /// Base yaw of the arm at every decoder instant, `[t_s, degrees]`.
-    pub arm_yaw_deg: Vec<(f64, f64)>,
-    pub final_arm_yaw_deg: f64,
 }
 
 /// What the plots need, collected while running (bounded: envelopes per 100 ms bin, at most
@@ -375,13 +371,17 @@ pub struct PlotData {
 /// Most detected spikes kept for the raster plot.
 pub const MAX_SPIKES_KEPT: usize = 2_000_000;
 
-/// What the decoder saw and did at one of its instants.
+/// What the decoder saw and decided at one of its instants; the session carries the command
+/// out (the arm moves for one control period), the backend only decides.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
     pub t_s: f64,
+    /// The activation vector V.
     pub v: Vec<f64>,
+    /// The command issued, if a template won by more than the dead band.
     pub command: Option<String>,
-    pub arm: crate::drivers::arm::ArmState,
+    /// How long the command lasts: one control period, s.
+    pub period_s: f64,
 }
 
 /// The whole chain.
@@ -401,8 +401,6 @@ pub struct Backend {
     scratch: Vec<f64>,
     spikes: Vec<usize>,
     v: Vec<f64>,
-    arm: Box<dyn Arm>,
-    arm_yaw: Vec<(f64, f64)>,
     plot: Option<PlotData>,
     decision: Option<Decision>,
 }
@@ -459,32 +457,9 @@ impl Backend {
             scratch: Vec::with_capacity(n),
             spikes: Vec::new(),
             v: Vec::new(),
-            arm: Box::new(SimArm::new(&scene.arm)),
-            arm_yaw: Vec::new(),
             plot: None,
             decision: None,
         })
-    }
-
-    /// The arm's current state.
-    pub fn arm_state(&self) -> crate::drivers::arm::ArmState {
-        self.arm.state()
-    }
-
-    /// The arm's latched fault, if any.
-    pub fn arm_fault(&self) -> Option<String> {
-        self.arm.fault()
-    }
-
-    /// Stop the arm now (end of a run, Ctrl-C).
-    pub fn stop_arm(&mut self) {
-        self.arm.stop();
-    }
-
-    /// Drive this arm instead of the simulated one.
-    pub fn with_arm(mut self, arm: Box<dyn Arm>) -> Self {
-        self.arm = arm;
-        self
     }
 
     /// Collect what `--plots` draws.
@@ -566,14 +541,11 @@ impl Backend {
                 self.motion += motion_of(c);
             }
             self.total_motion.push((t_s, self.motion));
-            let period = self.period_steps as f64 / RATE_HZ;
-            let arm = self.arm.command(issued.as_deref(), period);
-            self.arm_yaw.push((t_s, arm.joints_deg[0]));
             self.decision = Some(Decision {
                 t_s,
                 v: self.v.clone(),
                 command: issued.clone(),
-                arm,
+                period_s: self.period_steps as f64 / RATE_HZ,
             });
             if let Some(p) = self.plot.as_mut() {
                 let mean = |idx: &[usize]| {
@@ -600,8 +572,6 @@ impl Backend {
             commands: self.commands.clone(),
             total_motion: self.total_motion.clone(),
             final_total_motion: self.motion,
-            arm_yaw_deg: self.arm_yaw.clone(),
-            final_arm_yaw_deg: self.arm.state().joints_deg[0],
         }
     }
 }

@@ -13,7 +13,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{ArgGroup, Args, Subcommand};
 
-use super::SceneArgs;
+use super::args::SceneArgs;
 use crate::drivers::manus::protocol::{self, MotionBox};
 use crate::drivers::manus::{EmulatorConfig, Event, ManusConfig, ManusDriver, Report};
 

@@ -23,19 +23,19 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::sync::atomic::AtomicBool;
 
 use serde::Serialize;
 
-use crate::backend::{Backend, BackendSummary};
+use crate::backend::BackendSummary;
 use crate::camera::{self, Perceived, Perception};
-use crate::commands::run::{DishStates, RunOptions, culture_for};
-use crate::drivers::{self, ArmOptions};
-use crate::engine::{self, BatchOutput, EngineOptions, Network};
+use crate::drivers::ArmOptions;
 use crate::io::record::Sink;
-use crate::scene::{ArmDriver, LoadedScene, StimTarget};
-use crate::stimulus::{ScheduledEpoch, Stimulus};
+use crate::scene::{ArmDriver, LoadedScene, PadSet};
+use crate::session::{
+    ArmRecord, Histogram, Latency, Pacer, Realtime, Rig, RigOptions, SessionError, Stats,
+};
+use crate::stimulus::ScheduledEpoch;
 
 /// How to run the loop.
 #[derive(Default)]
@@ -55,7 +55,7 @@ pub struct LoopOptions {
     pub sinks: Vec<Box<dyn Sink>>,
     /// Raised to stop early (Ctrl-C).
     pub stop: Option<Arc<AtomicBool>>,
-    /// Write the plots (the backend's four, and `tracking.png`) into this folder.
+    /// Write the plots (the backend's four, and `tracking`) into this folder.
     pub plots: Option<PathBuf>,
 }
 
@@ -100,25 +100,6 @@ fn close_interval(
     }
 }
 
-/// Wall-clock pacing of a real-time loop.
-#[derive(Debug, Clone, Serialize)]
-pub struct Realtime {
-    /// Steps of batches that finished after the next batch was due.
-    pub deadline_misses: u64,
-    pub max_lag_ms: f64,
-    pub mean_lag_ms: f64,
-    /// Steps run.
-    pub steps: u64,
-}
-
-/// Median and maximum of a latency, ms (`null` when nothing was measured).
-#[derive(Debug, Clone, Serialize)]
-pub struct Latency {
-    pub median: Option<f64>,
-    pub max: Option<f64>,
-    pub count: u64,
-}
-
 #[derive(Debug, Clone, Serialize)]
 pub struct Latencies {
     pub frame_to_stimulation: Latency,
@@ -137,11 +118,9 @@ pub struct LoopSummary {
     pub seed: u64,
     /// `"realtime"` or `"fast"`.
     pub mode: String,
-    pub bio_seconds: f64,
-    pub wall_seconds: f64,
-    pub realtime_factor: f64,
-    pub spikes_total: u64,
-    pub mean_rate_hz: f64,
+    /// Steps, rates, faults, raster drops, timing.
+    #[serde(flatten)]
+    pub stats: Stats,
     pub frames: u64,
     /// Fraction of the frames that stimulated the left / right pads.
     pub stimulated_left_fraction: f64,
@@ -161,122 +140,58 @@ pub struct LoopSummary {
     pub interrupted: bool,
     #[serde(flatten)]
     pub backend: BackendSummary,
-}
-
-/// A latency histogram in 0.1 ms bins up to 100 s (bounded memory however long the run).
-struct Histogram {
-    bins: Vec<u64>,
-    count: u64,
-    max: f64,
-}
-
-impl Histogram {
-    const BIN_MS: f64 = 0.1;
-    const BINS: usize = 1_000_000;
-
-    fn new() -> Self {
-        Self {
-            bins: Vec::new(),
-            count: 0,
-            max: f64::NEG_INFINITY,
-        }
-    }
-
-    fn add(&mut self, ms: f64, n: u64) {
-        if n == 0 || !ms.is_finite() {
-            return;
-        }
-        let ms = ms.max(0.0);
-        let b = ((ms / Self::BIN_MS) as usize).min(Self::BINS - 1);
-        if self.bins.len() <= b {
-            self.bins.resize(b + 1, 0);
-        }
-        self.bins[b] += n;
-        self.count += n;
-        self.max = self.max.max(ms);
-    }
-
-    fn latency(&self) -> Latency {
-        if self.count == 0 {
-            return Latency {
-                median: None,
-                max: None,
-                count: 0,
-            };
-        }
-        let half = self.count.div_ceil(2);
-        let mut seen = 0;
-        let mut median = 0.0;
-        for (b, &n) in self.bins.iter().enumerate() {
-            seen += n;
-            if seen >= half {
-                median = (b as f64 + 0.5) * Self::BIN_MS;
-                break;
-            }
-        }
-        Latency {
-            median: Some(median.min(self.max)),
-            max: Some(self.max),
-            count: self.count,
-        }
-    }
+    #[serde(flatten)]
+    pub arm_record: ArmRecord,
 }
 
 /// Run the closed loop.
 pub fn run_loop(
     loaded: &LoadedScene,
-    mut opts: LoopOptions,
+    opts: LoopOptions,
     notice: &mut dyn FnMut(&str),
-) -> anyhow::Result<LoopSummary> {
+) -> Result<LoopSummary, SessionError> {
     let scene = &loaded.scene;
     let duration_s = opts.duration_s.unwrap_or(scene.closed_loop.duration_s);
     if !(duration_s > 0.0 && duration_s.is_finite()) {
-        anyhow::bail!("--duration {duration_s}: must be a positive number of seconds");
+        return Err(SessionError::Invalid(format!(
+            "--duration {duration_s}: must be a positive number of seconds"
+        )));
     }
     let total_steps = (duration_s * 1000.0).round() as u64;
-    let (culture, _) = culture_for(
-        loaded,
-        &RunOptions {
-            culture: opts.culture.clone(),
-            ..Default::default()
-        },
-    )?;
-    // The waveform only: perception decides where and when.
-    let stimulus = Stimulus::from_scene(loaded, &culture.layout)?;
-    let waveform = stimulus.waveform.clone();
-    let layout = &culture.layout;
-    let sides = [
-        layout.pads(&crate::scene::PadSet::Named("left".into()), "left")?,
-        layout.pads(&crate::scene::PadSet::Named("right".into()), "right")?,
-    ];
     let mut cam = camera::open(&scene.camera, opts.camera.as_deref())?;
     let perception = Perception::new(&scene.perception);
-    let choice = opts.arm.unwrap_or(scene.arm.driver);
-    let mut arm_opts = opts.arm_options.clone();
-    arm_opts.realtime = !opts.fast;
-    let arm = drivers::open_arm(choice, scene, &arm_opts)?;
-
-    let net = Network::from_culture(&culture, scene)?;
-    let (mut engine, line) = engine::open(net, &EngineOptions::from_scene(scene))?;
-    notice(&line);
+    let mut arm_options = opts.arm_options.clone();
+    arm_options.realtime = !opts.fast;
+    let mut rig = Rig::open(
+        loaded,
+        RigOptions {
+            culture: opts.culture.clone(),
+            arm: opts.arm,
+            arm_options,
+            lvm: None,
+            sinks: opts.sinks,
+            plots: opts.plots.is_some(),
+        },
+        notice,
+    )?;
     notice(&format!(
         "loop: {}, {} arm, {}",
         cam.describe(),
-        choice.name(),
+        rig.arm.name(),
         if opts.fast {
             "as fast as possible"
         } else {
             "paced by the wall clock"
         }
     ));
-    let net = engine.network().clone();
-    let pads = net.pads();
-    let dish = DishStates::new(loaded, &culture);
-    let to_readout_only = scene.stimulus.target == StimTarget::Readout;
-    let mut backend = Backend::new(scene, layout)?.with_arm(arm);
-    if opts.plots.is_some() {
-        backend.collect_plot_data(layout)?;
-    }
+    // The stimulus waveform only: perception decides where and when.
+    let waveform = rig.stimulus.waveform.clone();
+    let layout = &rig.culture.layout;
+    let sides = [
+        layout.pads(&PadSet::Named("left".into()), "left")?,
+        layout.pads(&PadSet::Named("right".into()), "right")?,
+    ];
+    let pads = rig.pads();
     let mut intervals: Vec<ScheduledEpoch> = Vec::new();
     let mut open_interval: Option<(u64, [bool; 2])> = None;
     // The pads stimulated now (changes only with a frame's decision).
@@ -296,48 +211,32 @@ pub fn run_loop(
     // Detected spikes since the last decoder instant, by the loop-clock time they happened.
     let mut spikes_since: Vec<(f64, u64)> = Vec::new();
     let mut camera_az = Vec::new();
-
     let mut amps: Vec<f32> = Vec::new();
-    let mut zero: Vec<f32> = Vec::new();
-    let mut out = BatchOutput::default();
-    let mut row = vec![0f64; pads];
-    let (mut spikes, mut done) = (0u64, 0u64);
-    let (mut lag_sum, mut lag_max, mut lag_n, mut missed) = (0.0f64, 0.0f64, 0u64, 0u64);
-    let stopped = || {
-        opts.stop
-            .as_ref()
-            .is_some_and(|f| f.load(Ordering::Relaxed))
-    };
-    let t0 = Instant::now();
-    let wall_ms = |t0: Instant| t0.elapsed().as_secs_f64() * 1000.0;
-    let fast = opts.fast;
-    let mut result: anyhow::Result<()> = Ok(());
-    while done < total_steps && !stopped() {
+    let mut pacer = Pacer::start(!opts.fast, opts.stop.clone());
+    let mut done = 0u64;
+    let mut result: Result<(), SessionError> = Ok(());
+    'run: while done < total_steps && !pacer.stopped() {
         let b0 = done;
         let n = batch.min(total_steps - done);
         // Camera frames due by the start of this batch (sim time); the latest one decides.
         while next_frame as f64 * frame_period_s * 1000.0 <= b0 as f64 {
             let t_frame = next_frame as f64 * frame_period_s;
             next_frame += 1;
-            let frame = match cam.capture(t_frame, &backend.arm_state()) {
+            let frame = match cam.capture(t_frame, &rig.chain.arm_state()) {
                 Ok(f) => f,
                 Err(e) => {
                     result = Err(e.into());
-                    break;
+                    break 'run;
                 }
             };
-            let captured = if fast { t_frame * 1000.0 } else { wall_ms(t0) };
+            let captured = pacer.clock_ms(t_frame * 1000.0);
             let p: Perceived = perception.perceive(&frame.image);
             frames += 1;
             frames_stim[0] += p.left as u64;
             frames_stim[1] += p.right as u64;
-            for sink in opts.sinks.iter_mut() {
-                if let Err(e) = sink
-                    .camera_frame(&frame)
-                    .and_then(|_| sink.perception(t_frame, &p))
-                {
-                    result = Err(e.into());
-                }
+            if let Err(e) = rig.chain.outputs().frame(&frame, t_frame, &p) {
+                result = Err(e);
+                break 'run;
             }
             let want = [p.left, p.right];
             for s in 0..2 {
@@ -353,20 +252,10 @@ pub fn run_loop(
             }
             on = want;
         }
-        if result.is_err() {
-            break;
-        }
         // Real time: wait until this batch's last step has happened on the wall clock.
-        if !fast {
-            let due = Duration::from_millis(b0 + n);
-            let el = t0.elapsed();
-            if el < due {
-                std::thread::sleep(due - el);
-            }
-        }
+        pacer.wait_until_step(b0 + n);
         if let Some(captured) = pending_change.take() {
-            let start = if fast { b0 as f64 } else { wall_ms(t0) };
-            frame_lat.add(start - captured, 1);
+            frame_lat.add(pacer.clock_ms(b0 as f64) - captured, 1);
         }
         // This batch's stimulus per pad.
         amps.clear();
@@ -384,32 +273,17 @@ pub fn run_loop(
                 }
             }
         }
-        let stepped = if to_readout_only {
-            zero.clear();
-            zero.resize(amps.len(), 0.0);
-            engine.step_batch(&zero, n as usize, &mut out)
-        } else {
-            engine.step_batch(&amps, n as usize, &mut out)
-        };
-        if let Err(e) = stepped {
-            result = Err(e.into());
-            break;
-        }
-        spikes += out.spikes_total();
-        for k in 0..n as usize {
-            let t = out.first_step + k as u64;
-            dish.fill(&out, k, &amps[k * pads..(k + 1) * pads], &mut row);
-            backend.push_stimulated(&row, &amps[k * pads..(k + 1) * pads]);
-            let n_sp = backend.last_spikes().len() as u64;
+        let pads_now = stim_pads.as_slice();
+        let stepped = rig.advance(&amps, n as usize, &|_| pads_now, &mut |ev| {
+            let n_sp = ev.detected.len() as u64;
             if n_sp > 0 {
                 // The spike happened at the end of step t, on the loop's clock.
-                spikes_since.push(((t + 1) as f64, n_sp));
+                spikes_since.push(((ev.t + 1) as f64, n_sp));
             }
-            let sent_at = |t0: Instant| if fast { (t + 1) as f64 } else { wall_ms(t0) };
-            if let Some(d) = backend.last_decision() {
-                camera_az.push((d.t_s, d.arm.camera_azimuth_deg()));
+            if let Some((d, arm)) = &ev.decision {
+                camera_az.push((d.t_s, arm.camera_azimuth_deg()));
                 if d.command.is_some() {
-                    let sent = sent_at(t0);
+                    let sent = pacer.clock_ms((ev.t + 1) as f64);
                     for &(at, c) in &spikes_since {
                         // In real time a spike "happened" when its step was due on the wall
                         // clock: the loop's start plus its simulated time.
@@ -418,55 +292,28 @@ pub fn run_loop(
                 }
                 spikes_since.clear();
             }
-            for sink in opts.sinks.iter_mut() {
-                let t_s = backend.time_s();
-                let mut r = sink.dish_state(t_s, &row);
-                for &c in backend.last_spikes() {
-                    r = r.and_then(|_| sink.spike(t_s, c));
-                }
-                if let Some(d) = backend.last_decision() {
-                    r = r.and_then(|_| sink.decision(d.t_s, &d.v, d.command.as_deref(), &d.arm));
-                }
-                r = r.and_then(|_| sink.stimulation(t_s, &stim_pads));
-                if let Err(e) = r {
-                    result = Err(e.into());
-                }
-            }
-        }
-        done += n;
-        if !fast {
-            let lag = wall_ms(t0) - (b0 + n) as f64;
-            lag_sum += lag;
-            lag_n += 1;
-            lag_max = lag_max.max(lag);
-            if lag > n as f64 {
-                missed += n;
-            }
-        }
-        if result.is_err() {
+        });
+        if let Err(e) = stepped {
+            result = Err(e);
             break;
         }
+        done += n;
+        pacer.batch_done(b0, n);
     }
-    let wall = t0.elapsed().as_secs_f64();
-    let arm_fault = backend.arm_fault();
+    let wall = pacer.wall_seconds();
     // Whatever happened, the arm stops and the outputs are finished.
-    backend.stop_arm();
-    for sink in opts.sinks.drain(..) {
-        if let Err(e) = sink.finish() {
-            result = result.and(Err(e.into()));
-        }
-    }
+    let (end, finished) = rig.finish();
     result?;
+    finished?;
     close_interval(&mut intervals, &mut open_interval, done, &sides);
     let interrupted = done < total_steps;
-    let bio = (done as f64 / 1000.0).max(1e-3);
-    let final_az = backend.arm_state().camera_azimuth_deg();
+    let final_az = end.chain.final_arm.camera_azimuth_deg();
     let target = scene.camera.target_azimuth_deg;
-    let backend_summary = backend.summary();
-    if let (Some(dir), Some(data)) = (&opts.plots, backend.plot_data()) {
+    let stats = end.stats(wall);
+    if let (Some(dir), Some(data)) = (&opts.plots, end.chain.backend.plot_data()) {
         let secs = done as f64 / 1000.0;
-        crate::backend::plots::write_plots(dir, data, &backend_summary, &intervals, secs)
-            .map_err(anyhow::Error::msg)?;
+        crate::backend::plots::write_plots(dir, data, &end.chain.summary, &intervals, secs)
+            .map_err(SessionError::Plot)?;
         let mut p = crate::io::plot::LinePlot::new(
             "Closed-loop tracking: where the gripper camera looks, and the target",
             "time (s)",
@@ -478,39 +325,22 @@ pub fn run_loop(
         p.add("target", vec![(0.0, target), (secs, target)]);
         p.bands = crate::backend::plots::bands(&intervals);
         p.save(&dir.join("tracking.png"))
-            .map_err(anyhow::Error::msg)?;
+            .map_err(SessionError::Plot)?;
     }
     Ok(LoopSummary {
-        engine: engine.kind().to_string(),
-        adapter: engine.adapter(),
-        arm: choice.name().to_string(),
+        engine: end.engine.kind().to_string(),
+        adapter: end.engine.adapter(),
+        arm: end.arm.name().to_string(),
         camera: cam.describe(),
-        neurons: net.neurons(),
-        synapses: net.synapses(),
-        seed: culture.seed,
-        mode: if fast { "fast" } else { "realtime" }.to_string(),
-        bio_seconds: bio,
-        wall_seconds: wall,
-        realtime_factor: if wall > 0.0 {
-            bio / wall
-        } else {
-            f64::INFINITY
-        },
-        spikes_total: spikes,
-        mean_rate_hz: spikes as f64 / (net.neurons().max(1) as f64 * bio),
+        neurons: end.net.neurons(),
+        synapses: end.net.synapses(),
+        seed: end.culture.seed,
+        mode: if opts.fast { "fast" } else { "realtime" }.to_string(),
+        stats,
         frames,
         stimulated_left_fraction: frames_stim[0] as f64 / frames.max(1) as f64,
         stimulated_right_fraction: frames_stim[1] as f64 / frames.max(1) as f64,
-        realtime: Realtime {
-            deadline_misses: missed,
-            max_lag_ms: if lag_n > 0 { lag_max } else { 0.0 },
-            mean_lag_ms: if lag_n > 0 {
-                lag_sum / lag_n as f64
-            } else {
-                0.0
-            },
-            steps: done,
-        },
+        realtime: pacer.report(done),
         latency_ms: Latencies {
             frame_to_stimulation: frame_lat.latency(),
             spike_to_command: spike_lat.latency(),
@@ -519,27 +349,9 @@ pub fn run_loop(
         final_camera_azimuth_deg: final_az,
         tracking_error_deg: camera::wrap_deg(target - final_az),
         camera_azimuth_deg: camera_az,
-        arm_fault,
+        arm_fault: end.chain.arm_fault,
         interrupted,
-        backend: backend_summary,
+        backend: end.chain.summary,
+        arm_record: end.chain.arm,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn histogram_median_and_max() {
-        let mut h = Histogram::new();
-        assert!(h.latency().median.is_none());
-        for ms in [1.0, 2.0, 3.0, 100.0] {
-            h.add(ms, 1);
-        }
-        h.add(2.0, 3);
-        let l = h.latency();
-        assert_eq!(l.count, 7);
-        assert!((l.median.unwrap() - 2.05).abs() < 1e-9, "{l:?}");
-        assert_eq!(l.max, Some(100.0));
-    }
 }

@@ -4,4 +4,5 @@
 
 pub mod bench;
 pub mod closed_loop;
+pub mod replay;
 pub mod run;

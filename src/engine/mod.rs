@@ -138,8 +138,8 @@ pub struct ReadoutEntry {
     pub weight: f32,
 }
 
-/// Which engine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+/// Which engine (`--engine` of `neuron` and `bench`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum EngineKind {
     Cpu,

@@ -1,2 +1,307 @@
-//! The session layer: one rig (culture → network → engine → dish states → backend → sinks),
-//! built once and stepped the same way for every command.
+//! The session layer: the chain every command runs, built in one place and stepped one way.
+//!
+//! ```text
+//! Rig::open:  culture (file or plating + growth) → Stimulus → Network → Engine (engine::open)
+//!             → DishStates → Chain { Backend, Arm, Outputs (LVM spool, MCAP, live view) }
+//! Rig::advance(amps, n):  engine.step_batch → RunStats → for each step: DishStates::fill
+//!             → Chain::push (backend decides, the arm moves, Outputs::step) → the caller's hook
+//! ```
+//!
+//! `run` steps a [`Rig`] through the scene's schedule as fast as it can; `loop` steps it in
+//! batches paced by a [`pacing::Pacer`], choosing the stimulation from camera frames; `replay`
+//! feeds a recording's rows into a [`chain::Chain`] without an engine; `bench` opens engines
+//! through [`open_network`] and [`open_engine`]. Each ends through [`Rig::finish`] /
+//! [`chain::Chain::finish`]: the arm stops and every file is finished, whatever happened.
+
+pub mod chain;
+pub mod dish;
+pub mod emit;
+pub mod pacing;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+pub use chain::{ArmRecord, Chain, ChainEnd, StepEvent};
+pub use dish::{DishStates, ReadoutNoise};
+pub use emit::{LvmTarget, Outputs, RunStats, Stats};
+pub use pacing::{Histogram, Latency, Pacer, Realtime};
+
+use crate::backend::{Backend, BackendError};
+use crate::camera::CameraError;
+use crate::culture::file::{self, CultureFileError};
+use crate::culture::{self, BuildError, Culture, LayoutError};
+use crate::drivers::ArmOptions;
+use crate::engine::{self, BatchOutput, Engine, EngineError, EngineOptions, Network, NetworkError};
+use crate::io::live::LiveError;
+use crate::io::lvm::{LvmError, LvmWriteOptions};
+use crate::io::record::{RecordError, Sink};
+use crate::scene::{ArmDriver, LoadedScene, StimTarget};
+use crate::stimulus::{Stimulus, StimulusError};
+
+/// Why a session could not start, or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Build(#[from] BuildError),
+    #[error(transparent)]
+    CultureFile(#[from] CultureFileError),
+    #[error(transparent)]
+    Layout(#[from] LayoutError),
+    #[error(transparent)]
+    Stimulus(#[from] StimulusError),
+    #[error(transparent)]
+    Network(#[from] NetworkError),
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    #[error(transparent)]
+    Backend(#[from] BackendError),
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    #[error(transparent)]
+    Live(#[from] LiveError),
+    #[error(transparent)]
+    Lvm(#[from] LvmError),
+    #[error("arm: {0}")]
+    Arm(String),
+    #[error("plots: {0}")]
+    Plot(String),
+    #[error("{what} {}: {source}", path.display())]
+    Io {
+        what: &'static str,
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("writing {} failed: {source} (the pad voltages are kept in {})", lvm.display(), spool.display())]
+    LvmWrite {
+        lvm: PathBuf,
+        spool: PathBuf,
+        source: std::io::Error,
+    },
+    /// Options that do not make a session (a run with no length).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// The culture a session uses: from a culture file, or built from the scene; and the seconds
+/// it took.
+pub fn open_culture(
+    loaded: &LoadedScene,
+    culture_file: Option<&Path>,
+) -> Result<(Culture, f64), SessionError> {
+    let t = Instant::now();
+    let c = match culture_file {
+        Some(path) => file::load(path)?,
+        None => culture::build(loaded)?.culture,
+    };
+    Ok((c, t.elapsed().as_secs_f64()))
+}
+
+/// The network the engines run, from a culture.
+pub fn open_network(loaded: &LoadedScene, culture: &Culture) -> Result<Network, SessionError> {
+    Ok(Network::from_culture(culture, &loaded.scene)?)
+}
+
+/// The engine the options ask for (see [`engine::open`]); its one-line notice goes to `notice`.
+pub fn open_engine(
+    net: Network,
+    opts: &EngineOptions,
+    notice: &mut dyn FnMut(&str),
+) -> Result<Box<dyn Engine>, SessionError> {
+    let (engine, line) = engine::open(net, opts)?;
+    notice(&line);
+    Ok(engine)
+}
+
+/// The electrode names of the scene's layout (channel names of every output).
+pub fn channel_names(loaded: &LoadedScene) -> Result<Vec<String>, SessionError> {
+    Ok(culture::layout_for(loaded)?
+        .electrodes
+        .iter()
+        .map(|e| e.name.clone())
+        .collect())
+}
+
+/// LVM header date and time (`YYYY/MM/DD`, `HH:MM:SS.ffffff`) of now, UTC.
+pub fn lvm_now() -> (String, String) {
+    let stamp = humantime::format_rfc3339_micros(std::time::SystemTime::now()).to_string();
+    // 2026-12-13T09:53:29.123456Z
+    let date = stamp.get(0..10).unwrap_or("1904-01-01").replace('-', "/");
+    let time = stamp.get(11..26).unwrap_or("00:00:00.000000").to_string();
+    (date, time)
+}
+
+/// How to open a rig.
+#[derive(Default)]
+pub struct RigOptions {
+    /// Use this culture file instead of building the scene's culture.
+    pub culture: Option<PathBuf>,
+    /// The arm the decisions drive (the scene's `arm.driver` when absent).
+    pub arm: Option<ArmDriver>,
+    pub arm_options: ArmOptions,
+    /// Write the dish states to this LVM file.
+    pub lvm: Option<PathBuf>,
+    /// Where every message goes (MCAP recording, live view).
+    pub sinks: Vec<Box<dyn Sink>>,
+    /// Collect what `--plots` draws.
+    pub plots: bool,
+}
+
+/// A culture on an engine, with its dish states, backend, arm and outputs.
+pub struct Rig {
+    pub culture: Culture,
+    pub build_seconds: f64,
+    /// The scene's stimulus (waveform and schedule), shared with the caller's hooks.
+    pub stimulus: Arc<Stimulus>,
+    /// The network as the engine runs it.
+    pub net: Network,
+    pub engine: Box<dyn Engine>,
+    pub dish: DishStates,
+    pub chain: Chain,
+    pub stats: RunStats,
+    pub arm: ArmDriver,
+    /// The artefact-only control (`stimulus.target = readout`): no neuron is stimulated; the
+    /// artefact still appears on the pads.
+    readout_only: bool,
+    zero: Vec<f32>,
+    out: BatchOutput,
+    row: Vec<f64>,
+}
+
+impl Rig {
+    /// Build the rig a scene describes.
+    pub fn open(
+        loaded: &LoadedScene,
+        opts: RigOptions,
+        notice: &mut dyn FnMut(&str),
+    ) -> Result<Rig, SessionError> {
+        let scene = &loaded.scene;
+        let (culture, build_seconds) = open_culture(loaded, opts.culture.as_deref())?;
+        let stimulus = Arc::new(Stimulus::from_scene(loaded, &culture.layout)?);
+        let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
+        let arm = crate::drivers::open_arm(arm_choice, scene, &opts.arm_options)
+            .map_err(|e| SessionError::Arm(format!("{e:#}")))?;
+        let net = open_network(loaded, &culture)?;
+        let engine = open_engine(net, &EngineOptions::from_scene(scene), notice)?;
+        let net = engine.network().clone();
+        let dish = DishStates::new(loaded, &culture);
+        let mut backend = Backend::new(scene, &culture.layout)?;
+        if opts.plots {
+            backend.collect_plot_data(&culture.layout)?;
+        }
+        let lvm = opts.lvm.map(|path| {
+            let (date, time) = lvm_now();
+            LvmTarget {
+                path,
+                channels: net.pad_names.clone(),
+                options: LvmWriteOptions {
+                    date,
+                    time,
+                    description: Some(format!(
+                        "culturesim {}: {} neurons, seed {}",
+                        env!("CARGO_PKG_VERSION"),
+                        net.neurons(),
+                        culture.seed
+                    )),
+                    ..Default::default()
+                },
+            }
+        });
+        let outputs = Outputs::new(lvm, opts.sinks, net.pads())?;
+        let pads = net.pads();
+        Ok(Rig {
+            culture,
+            build_seconds,
+            stimulus,
+            net,
+            engine,
+            dish,
+            chain: Chain::new(backend, arm, outputs),
+            stats: RunStats::default(),
+            arm: arm_choice,
+            readout_only: scene.stimulus.target == StimTarget::Readout,
+            zero: Vec::new(),
+            out: BatchOutput::default(),
+            row: vec![0.0; pads],
+        })
+    }
+
+    pub fn pads(&self) -> usize {
+        self.net.pads()
+    }
+
+    /// Run `n` steps with `amps` (`n × pads`: each pad's stimulus at each step): the engine
+    /// steps, its counts go to [`Rig::stats`], and each step's dish state goes through the
+    /// chain (`stim_pads(t)`: the pads stimulated at step t, for the recording), then to
+    /// `on_step`. Returns the engine's batch (spikes per neuron, pad sums).
+    pub fn advance<'s>(
+        &mut self,
+        amps: &[f32],
+        n: usize,
+        stim_pads: &dyn Fn(u64) -> &'s [usize],
+        on_step: &mut dyn FnMut(&StepEvent),
+    ) -> Result<&BatchOutput, SessionError> {
+        let pads = self.net.pads();
+        if self.readout_only {
+            self.zero.clear();
+            self.zero.resize(amps.len(), 0.0);
+            self.engine.step_batch(&self.zero, n, &mut self.out)?;
+        } else {
+            self.engine.step_batch(amps, n, &mut self.out)?;
+        }
+        self.stats.add_batch(&self.out, &self.net.excitatory);
+        for s in 0..n {
+            let t = self.out.first_step + s as u64;
+            let stim = &amps[s * pads..(s + 1) * pads];
+            self.dish.fill(&self.out, s, stim, &mut self.row);
+            let ev = self.chain.push(t, &self.row, stim, stim_pads(t))?;
+            on_step(&ev);
+        }
+        Ok(&self.out)
+    }
+
+    /// The summary numbers of what ran.
+    pub fn stats(&self, wall_seconds: f64) -> Stats {
+        let exc = self.net.excitatory.iter().filter(|&&e| e).count();
+        self.stats.report(self.net.neurons(), exc, wall_seconds)
+    }
+
+    /// Stop the arm and finish every output; what the chain recorded, and the first error
+    /// finishing the outputs.
+    pub fn finish(self) -> (RigEnd, Result<(), SessionError>) {
+        let (chain, finished) = self.chain.finish();
+        let end = RigEnd {
+            culture: self.culture,
+            net: self.net,
+            engine: self.engine,
+            stats: self.stats,
+            build_seconds: self.build_seconds,
+            stimulus: self.stimulus,
+            arm: self.arm,
+            chain,
+        };
+        (end, finished)
+    }
+}
+
+/// What is left of a rig once its outputs are finished.
+pub struct RigEnd {
+    pub culture: Culture,
+    pub net: Network,
+    pub engine: Box<dyn Engine>,
+    pub stats: RunStats,
+    pub build_seconds: f64,
+    pub stimulus: Arc<Stimulus>,
+    pub arm: ArmDriver,
+    pub chain: ChainEnd,
+}
+
+impl RigEnd {
+    /// The summary numbers of what ran.
+    pub fn stats(&self, wall_seconds: f64) -> Stats {
+        let exc = self.net.excitatory.iter().filter(|&&e| e).count();
+        self.stats.report(self.net.neurons(), exc, wall_seconds)
+    }
+}

@@ -1,0 +1,262 @@
+//! The command line's raw flags (clap): one `Args` struct per command, choices as `ValueEnum`s
+//! of the library's own enums (engine, arm), so a bad value is clap's usage error (exit 2)
+//! naming the flag and the values it takes.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use super::arm;
+use crate::engine::EngineKind;
+use crate::scene::{ArmDriver, EngineChoice};
+
+/// culturesim: cultured neuronal networks on multi-electrode arrays, simulated for closed-loop
+/// experiments.
+#[derive(Debug, Parser)]
+#[command(name = "culturesim", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Scene overrides every command takes, applied after the scene file.
+#[derive(Debug, Args, Clone, Default)]
+pub struct SceneArgs {
+    /// Override a scene key, e.g. --set plating.density_per_mm2=800 (repeatable, in order).
+    #[arg(long = "set", value_name = "KEY=VALUE", global = true)]
+    pub set: Vec<String>,
+    /// Seed of every random draw (same as --set run.seed=N, applied last).
+    #[arg(long, value_name = "N", global = true)]
+    pub seed: Option<u64>,
+}
+
+/// What `run` and `replay` write besides their pad voltages.
+#[derive(Debug, Args, Clone, Default)]
+pub struct OutputArgs {
+    /// Write the summary JSON to this file (default: stdout).
+    #[arg(long, value_name = "FILE")]
+    pub summary: Option<PathBuf>,
+    /// Write plots (total motion as in Figure 3, raster, pad traces, activation) here.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Record every message (dish states, spikes, activation, commands, arm, stimulation) to
+    /// an MCAP file.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Plate and grow the culture a scene describes and write it to a culture file.
+    Build(BuildArgs),
+    /// Print the statistics of a culture file, or of the culture a scene file would build.
+    Info(InfoArgs),
+    /// Run a scene headless, as fast as possible: pad voltages to an LVM file, a summary.
+    Run(RunArgs),
+    /// Play an LVM recording through the backend as if it came from a culture.
+    Replay(ReplayArgs),
+    /// Run one isolated, noise-free neuron under constant current and print its spike times.
+    Neuron(NeuronArgs),
+    /// Benchmark the engines over culture sizes (same density, larger dish).
+    Bench(BenchArgs),
+    /// List the GPU adapters wgpu sees.
+    Devices(DevicesArgs),
+    /// Run the closed loop: camera → stimulation → culture → backend → decoder → arm → camera,
+    /// paced by the wall clock (or as fast as possible with --fast).
+    Loop(LoopArgs),
+    /// Bring-up commands for a Manus ARM on a CAN bus: status, fold-out, fold-in, jog.
+    Arm(arm::ArmArgs),
+    /// Print a scene with every key and default written out, after --set and --seed.
+    Scene(PrintSceneArgs),
+}
+
+/// Plate and grow the culture a scene describes and write it to a culture file.
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// Scene file (TOML), e.g. scenes/paper_left_right.toml.
+    pub scene: PathBuf,
+    /// Culture file to write.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+    /// Also draw the culture (adhesion map, cells, connections, electrodes) to a PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub map: Option<PathBuf>,
+    /// Print the culture's statistics as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// Print the statistics of a culture file, or of the culture a scene file would build.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// Culture file (from `build`) or scene file (TOML; built in memory, --set/--seed apply).
+    pub file: PathBuf,
+    /// JSON on stdout instead of text.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// Run a scene headless, as fast as possible: pad voltages to an LVM file, a summary.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scene file (TOML).
+    pub scene: PathBuf,
+    /// Use this culture file instead of building the scene's culture.
+    #[arg(long, value_name = "FILE")]
+    pub culture: Option<PathBuf>,
+    /// Biological time to simulate, s (default: the scene's schedule).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Engine (same as --set run.engine=...).
+    #[arg(long, value_enum)]
+    pub engine: Option<EngineChoice>,
+    /// Write the 60 pad voltages to this LVM file (1 ms per row, volts).
+    #[arg(long, value_name = "FILE.lvm")]
+    pub lvm: Option<PathBuf>,
+    #[command(flatten)]
+    pub outputs: OutputArgs,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// Play an LVM recording through the backend as if it came from a culture.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording (channels named by electrode).
+    pub lvm: PathBuf,
+    /// Scene for the backend and the electrode layout (default: the built-in defaults, the
+    /// paper's settings).
+    #[arg(long, value_name = "SCENE")]
+    pub scene: Option<PathBuf>,
+    /// Pace the dish states to the wall clock (1 ms each) instead of as fast as possible.
+    #[arg(long)]
+    pub realtime: bool,
+    #[command(flatten)]
+    pub outputs: OutputArgs,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// Run one isolated, noise-free neuron under constant current and print its spike times.
+#[derive(Debug, Args)]
+pub struct NeuronArgs {
+    /// Neuron type: rs, fs, ib, ch, lts, tc, rz (Izhikevich) or lif.
+    #[arg(long = "type", value_name = "TYPE")]
+    pub neuron_type: String,
+    /// Constant input current (model units; Izhikevich's I).
+    #[arg(long, allow_negative_numbers = true)]
+    pub current: f32,
+    /// Duration, ms (= steps).
+    #[arg(long = "duration-ms", value_name = "T")]
+    pub duration_ms: u64,
+    /// Engine.
+    #[arg(long, value_enum, default_value_t = EngineChoice::Cpu)]
+    pub engine: EngineChoice,
+    /// {"spike_times_ms": [...]} on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Plot the membrane voltage to a PNG.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<PathBuf>,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// Benchmark the engines over culture sizes (same density, larger dish).
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Scene whose culture is scaled (default: the paper scene).
+    #[arg(long, value_name = "SCENE")]
+    pub scene: Option<PathBuf>,
+    /// Neuron counts, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1000,10000,100000,1000000"
+    )]
+    pub neurons: Vec<usize>,
+    /// Engines, comma-separated: cpu, gpu (default: cpu, and gpu where a hardware adapter
+    /// exists).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub engine: Vec<EngineKind>,
+    /// Biological seconds simulated per measurement.
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    pub duration: f64,
+    /// JSON list on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// List the GPU adapters wgpu sees.
+#[derive(Debug, Args)]
+pub struct DevicesArgs {
+    /// JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// Run the closed loop: camera → stimulation → culture → backend → decoder → arm → camera,
+/// paced by the wall clock (or as fast as possible with --fast).
+#[derive(Debug, Args)]
+pub struct LoopArgs {
+    /// Scene file (TOML), e.g. scenes/closed_loop_tracking.toml.
+    pub scene: PathBuf,
+    /// Use this culture file instead of building the scene's culture.
+    #[arg(long, value_name = "FILE")]
+    pub culture: Option<PathBuf>,
+    /// Engine (default: the scene's run.engine).
+    #[arg(long, value_enum)]
+    pub engine: Option<EngineChoice>,
+    /// Arm: sim (simulated), manus-sim (the Manus driver against its emulator) or manus
+    /// (a real arm on --can IFACE); default: the scene's arm.driver.
+    #[arg(long, value_enum)]
+    pub arm: Option<ArmDriver>,
+    /// SocketCAN interface of a real Manus ARM, e.g. can0.
+    #[arg(long, value_name = "IFACE")]
+    pub can: Option<String>,
+    /// Log every CAN frame in candump's log format.
+    #[arg(long, value_name = "FILE")]
+    pub can_log: Option<PathBuf>,
+    /// Camera: sim, dir:PATH (a folder of images) or v4l:DEVICE (needs the v4l feature);
+    /// default: the scene's camera.source.
+    #[arg(long, value_name = "SPEC")]
+    pub camera: Option<String>,
+    /// Length, s (default: the scene's loop.duration_s).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// As fast as possible, with the same logic and results as real time.
+    #[arg(long)]
+    pub fast: bool,
+    /// Record every message (dish states, spikes, activation, commands, arm, stimulation,
+    /// camera frames, perception) to an MCAP file.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// Write plots (total motion, raster, pad traces, activation, tracking) here.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Serve the running loop over the Foxglove WebSocket protocol.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// Write the summary JSON to this file (default: stdout).
+    #[arg(long, value_name = "FILE")]
+    pub summary: Option<PathBuf>,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}
+
+/// Print a scene with every key and default written out, after --set and --seed.
+#[derive(Debug, Args)]
+pub struct PrintSceneArgs {
+    /// Scene file (TOML); the built-in defaults when absent.
+    pub scene: Option<PathBuf>,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+}

@@ -1,0 +1,174 @@
+//! `run`, `replay` and `loop`: the commands that step a session, with their one-line reports
+//! and exit codes (1 when a run was interrupted, had neuron faults, or the arm faulted).
+
+use std::process::ExitCode;
+
+use anyhow::{Result, bail};
+use clap::ValueEnum;
+
+use super::args::{LoopArgs, ReplayArgs, RunArgs, SceneArgs};
+use super::{load, note, stop_on_signal, write_summary};
+use crate::commands::closed_loop::{LoopOptions, run_loop};
+use crate::commands::replay::{ReplayOptions, replay as replay_lvm};
+use crate::commands::run::{RunOptions, run as run_scene};
+use crate::io::record::{Recorder, Sink};
+use crate::scene::EngineChoice;
+use crate::session::Stats;
+
+/// The scene overrides of `run`/`loop` with `--engine` as `run.engine`, after checking
+/// `--duration`.
+fn with_engine(
+    args: &SceneArgs,
+    engine: Option<EngineChoice>,
+    duration: Option<f64>,
+) -> Result<SceneArgs> {
+    let mut args = args.clone();
+    if let Some(e) = engine.and_then(|e| e.to_possible_value()) {
+        args.set.push(format!("run.engine={}", e.get_name()));
+    }
+    if let Some(d) = duration
+        && !(d > 0.0 && d.is_finite() && d <= 1e7)
+    {
+        bail!("--duration {d}: must be a positive number of seconds");
+    }
+    Ok(args)
+}
+
+/// Exit code 1 (with a line saying why) for neuron faults.
+fn faults_code(stats: &Stats) -> ExitCode {
+    if stats.faults > 0 {
+        note(&format!(
+            "{} neuron faults (state left the finite range and was reset)",
+            stats.faults
+        ));
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// `culturesim run`.
+pub fn run(a: RunArgs) -> Result<ExitCode> {
+    let args = with_engine(&a.scene_args, a.engine, a.duration)?;
+    let loaded = load(Some(&a.scene), &args)?;
+    let opts = RunOptions {
+        culture: a.culture,
+        duration_s: a.duration,
+        lvm: a.lvm,
+        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        stop: Some(stop_on_signal()),
+        plots: a.outputs.plots.clone(),
+        record: a.outputs.record.clone(),
+    };
+    let s = run_scene(&loaded, &opts, &mut |line| note(line))?;
+    let st = &s.stats;
+    note(&format!(
+        "ran {:.1} s of culture ({} neurons, {} synapses) in {:.2} s: {:.1}x real time, \
+         {} spikes, {:.2} Hz mean",
+        st.bio_seconds,
+        s.neurons,
+        s.synapses,
+        st.wall_seconds,
+        st.realtime_factor,
+        st.spikes_total,
+        st.mean_rate_hz
+    ));
+    write_summary(&s, a.outputs.summary.as_deref())?;
+    if s.interrupted {
+        note(&format!(
+            "interrupted after {:.3} s of culture; files are complete up to there",
+            st.bio_seconds
+        ));
+        return Ok(ExitCode::from(1));
+    }
+    Ok(faults_code(st))
+}
+
+/// `culturesim replay`.
+pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
+    let loaded = load(a.scene.as_deref(), &a.scene_args)?;
+    let opts = ReplayOptions {
+        realtime: a.realtime,
+        stop: Some(stop_on_signal()),
+        plots: a.outputs.plots.clone(),
+        record: a.outputs.record.clone(),
+    };
+    let s = replay_lvm(&loaded, &a.lvm, &opts)?;
+    note(&format!(
+        "replayed {} dish states ({:.1} s) in {:.2} s: {} commands, total motion {}",
+        s.dish_states,
+        s.seconds,
+        s.wall_seconds,
+        s.backend.commands.len(),
+        s.backend.final_total_motion
+    ));
+    write_summary(&s, a.outputs.summary.as_deref())?;
+    Ok(if s.interrupted {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// `culturesim loop`.
+pub fn closed_loop(a: LoopArgs) -> Result<ExitCode> {
+    let args = with_engine(&a.scene_args, a.engine, a.duration)?;
+    let loaded = load(Some(&a.scene), &args)?;
+    let names = crate::session::channel_names(&loaded)?;
+    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    if let Some(p) = &a.record {
+        sinks.push(Box::new(Recorder::create(p, &names)?));
+    }
+    if let Some(addr) = &a.live {
+        let server = crate::io::live::LiveServer::start(addr, &names)?;
+        note(&format!(
+            "live: Foxglove WebSocket server on ws://{}",
+            server.local_addr()
+        ));
+        sinks.push(Box::new(server));
+    }
+    let opts = LoopOptions {
+        culture: a.culture,
+        duration_s: a.duration,
+        fast: a.fast,
+        arm: a.arm,
+        arm_options: crate::drivers::ArmOptions {
+            can: a.can,
+            can_log: a.can_log,
+            realtime: !a.fast,
+        },
+        camera: a.camera,
+        sinks,
+        stop: Some(stop_on_signal()),
+        plots: a.plots,
+    };
+    let s = run_loop(&loaded, opts, &mut |line| note(line))?;
+    note(&format!(
+        "loop ran {:.1} s ({}) in {:.2} s: {} frames, {} commands, camera at {:.1}°, \
+         target at {:.1}° (error {:.1}°), {} deadline misses",
+        s.stats.bio_seconds,
+        s.mode,
+        s.stats.wall_seconds,
+        s.frames,
+        s.backend.commands.len(),
+        s.final_camera_azimuth_deg,
+        s.target_azimuth_deg,
+        s.tracking_error_deg,
+        s.realtime.deadline_misses
+    ));
+    write_summary(&s, a.summary.as_deref())?;
+    if let Some(f) = &s.arm_fault {
+        note(&format!("the arm faulted and stopped moving: {f}"));
+    }
+    if s.interrupted {
+        note(&format!(
+            "interrupted after {:.3} s; the arm was stopped and the files are complete",
+            s.stats.bio_seconds
+        ));
+        return Ok(ExitCode::from(1));
+    }
+    if s.arm_fault.is_some() {
+        return Ok(ExitCode::from(1));
+    }
+    Ok(faults_code(&s.stats))
+}

@@ -1,0 +1,153 @@
+//! `neuron`, `bench` and `devices`: one isolated neuron, engine speed, the GPU adapters.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Result, bail};
+
+use super::args::{BenchArgs, DevicesArgs, NeuronArgs};
+use super::{load, no_scene_args, note, stdout};
+use crate::engine::{self, EngineKind, single};
+
+/// `culturesim neuron`: one noise-free neuron under constant current.
+pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
+    no_scene_args("neuron", &a.scene_args)?;
+    let t: single::SingleType = a.neuron_type.parse().map_err(anyhow::Error::msg)?;
+    if !a.current.is_finite() {
+        bail!("--current must be a finite number");
+    }
+    if a.duration_ms == 0 || a.duration_ms > 100_000_000 {
+        bail!("--duration-ms must be within [1, 100000000]");
+    }
+    let r = single::run_single(t, a.current, a.duration_ms, a.engine)?;
+    if a.json {
+        let v = serde_json::json!({ "spike_times_ms": r.spike_times_ms });
+        stdout(&format!("{v}\n"))?;
+    } else {
+        let times: Vec<String> = r.spike_times_ms.iter().map(|t| t.to_string()).collect();
+        stdout(&format!(
+            "{} spikes in {} ms ({}): {}\n",
+            r.spike_times_ms.len(),
+            a.duration_ms,
+            r.adapter,
+            times.join(" ")
+        ))?;
+    }
+    if let Some(path) = a.plot {
+        let mut p = crate::io::plot::LinePlot::new(
+            &format!("{} neuron, I = {}", a.neuron_type, a.current),
+            "time (ms)",
+            "v (mV)",
+        );
+        p.add(
+            "v",
+            r.trace_mv
+                .iter()
+                .enumerate()
+                .map(|(k, &v)| ((k + 1) as f64, v))
+                .collect(),
+        );
+        p.marks = r.spike_times_ms.iter().map(|&t| t as f64).collect();
+        p.save(&path).map_err(anyhow::Error::msg)?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `culturesim bench`: engines over culture sizes.
+pub fn bench(a: BenchArgs) -> Result<ExitCode> {
+    if !(a.duration > 0.0 && a.duration <= 1e5) {
+        bail!(
+            "--duration {}: must be within (0, 100000] seconds",
+            a.duration
+        );
+    }
+    if a.neurons.is_empty() || a.neurons.iter().any(|&n| n == 0 || n > engine::MAX_NEURONS) {
+        bail!(
+            "--neurons: each count must be within [1, {}]",
+            engine::MAX_NEURONS
+        );
+    }
+    let kinds: Vec<EngineKind> = if a.engine.is_empty() {
+        let mut k = vec![EngineKind::Cpu];
+        if engine::gpu::hardware_adapter().is_some() {
+            k.push(EngineKind::Gpu);
+        }
+        k
+    } else {
+        a.engine.clone()
+    };
+    let path = a
+        .scene
+        .unwrap_or_else(|| PathBuf::from(crate::scene::DEFAULT_SCENE_PATH));
+    let loaded = load(Some(&path), &a.scene_args)?;
+    let rows =
+        crate::commands::bench::bench(&loaded, &a.neurons, &kinds, a.duration, &mut |l| note(l))?;
+    if a.json {
+        stdout(&format!("{}\n", serde_json::to_string_pretty(&rows)?))?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut t = String::from(
+        "engine   neurons    synapses  build s   steps/s   x real time  syn events/s  rate Hz\n",
+    );
+    for r in &rows {
+        t.push_str(&format!(
+            "{:<6} {:>9} {:>11} {:>8.2} {:>9.0} {:>12.2} {:>13.3e} {:>8.2}\n",
+            r.engine,
+            r.neurons,
+            r.synapses,
+            r.build_seconds,
+            r.steps_per_s,
+            r.realtime_factor,
+            r.synaptic_events_per_s,
+            r.mean_rate_hz
+        ));
+        if let Some(s) = &r.stage_seconds_per_bio_s {
+            t.push_str(&format!(
+                "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, \
+                 readout {:.4} s\n",
+                s.inject, s.integrate, s.deliver, s.readout
+            ));
+        }
+    }
+    stdout(&t)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `culturesim devices`: the adapters wgpu sees.
+pub fn devices(a: DevicesArgs) -> Result<ExitCode> {
+    no_scene_args("devices", &a.scene_args)?;
+    let list = engine::gpu::list_adapters();
+    if a.json {
+        stdout(&format!("{}\n", serde_json::to_string_pretty(&list)?))?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    if list.is_empty() {
+        stdout(
+            "no GPU adapters (on Linux without a GPU, install mesa-vulkan-drivers for llvmpipe)\n",
+        )?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut text = String::new();
+    for (i, a) in list.iter().enumerate() {
+        text.push_str(&format!(
+            "{i}: {} [{} {}] driver {} {}\n   shader_int64 {}, passthrough_shaders {} (strict \
+             float: {}), max storage binding {} MiB, max buffer {} MiB\n",
+            a.name,
+            a.backend,
+            a.device_type,
+            a.driver,
+            a.driver_info,
+            a.shader_int64,
+            a.passthrough_shaders,
+            if a.passthrough_shaders && a.backend == "Vulkan" {
+                "yes"
+            } else {
+                "no"
+            },
+            a.max_storage_buffer_binding_size >> 20,
+            a.max_buffer_size >> 20
+        ));
+    }
+    stdout(&text)?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,118 @@
+//! The chain after the dish states: backend → decision → arm, and every output. The backend
+//! decides (spikes, activation, a command per control period); the chain carries the command
+//! out on the arm and sends the step's messages down the one output path ([`Outputs::step`]).
+//! The same for a simulated culture (`run`, `loop`) and a recording (`replay`).
+
+use serde::Serialize;
+
+use super::SessionError;
+use super::emit::Outputs;
+use crate::backend::{Backend, BackendSummary, Decision};
+use crate::drivers::arm::{Arm, ArmState};
+
+/// Backend, arm and outputs.
+pub struct Chain {
+    pub backend: Backend,
+    arm: Box<dyn Arm>,
+    arm_yaw: Vec<(f64, f64)>,
+    outputs: Outputs,
+}
+
+/// What one dish state produced.
+pub struct StepEvent<'a> {
+    /// The dish state's step (0-based; it ends at `t + 1` ms).
+    pub t: u64,
+    /// Channels the detector found a spike on.
+    pub detected: &'a [usize],
+    /// The decoder's decision, at the end of a control period, and the arm's state after it.
+    pub decision: Option<(&'a Decision, ArmState)>,
+}
+
+/// The arm's record of a session (key names are a contract, see the README).
+#[derive(Debug, Clone, Serialize)]
+pub struct ArmRecord {
+    /// Base yaw of the arm at every decoder instant, `[t_s, degrees]`.
+    pub arm_yaw_deg: Vec<(f64, f64)>,
+    pub final_arm_yaw_deg: f64,
+}
+
+/// How a chain ended: the backend's and the arm's records, and the arm's latched fault.
+pub struct ChainEnd {
+    pub backend: Backend,
+    pub summary: BackendSummary,
+    pub arm: ArmRecord,
+    pub final_arm: ArmState,
+    pub arm_fault: Option<String>,
+}
+
+impl Chain {
+    pub fn new(backend: Backend, arm: Box<dyn Arm>, outputs: Outputs) -> Chain {
+        Chain {
+            backend,
+            arm,
+            arm_yaw: Vec::new(),
+            outputs,
+        }
+    }
+
+    /// Push the dish state of step `t` (`stim`: each pad's stimulus then; `stim_pads`: the pads
+    /// stimulated, for the recording) through the backend; a decision moves the arm for one
+    /// control period; the step's messages go to every output.
+    pub fn push(
+        &mut self,
+        t: u64,
+        row: &[f64],
+        stim: &[f32],
+        stim_pads: &[usize],
+    ) -> Result<StepEvent<'_>, SessionError> {
+        self.backend.push_stimulated(row, stim);
+        let decision = match self.backend.last_decision() {
+            Some(d) => {
+                let arm = self.arm.command(d.command.as_deref(), d.period_s);
+                self.arm_yaw.push((d.t_s, arm.joints_deg[0]));
+                Some((d, arm))
+            }
+            None => None,
+        };
+        self.outputs.step(
+            self.backend.time_s(),
+            row,
+            stim_pads,
+            self.backend.last_spikes(),
+            decision.as_ref().map(|(d, a)| (*d, a)),
+        )?;
+        Ok(StepEvent {
+            t,
+            detected: self.backend.last_spikes(),
+            decision,
+        })
+    }
+
+    pub fn outputs(&mut self) -> &mut Outputs {
+        &mut self.outputs
+    }
+
+    pub fn arm_state(&self) -> ArmState {
+        self.arm.state()
+    }
+
+    /// Stop the arm, then finish every output (whatever failed before); the records, and the
+    /// first error finishing the outputs.
+    pub fn finish(mut self) -> (ChainEnd, Result<(), SessionError>) {
+        let arm_fault = self.arm.fault();
+        self.arm.stop();
+        let finished = self.outputs.finish();
+        let final_arm = self.arm.state();
+        let end = ChainEnd {
+            summary: self.backend.summary(),
+            backend: self.backend,
+            arm: ArmRecord {
+                arm_yaw_deg: self.arm_yaw,
+                final_arm_yaw_deg: final_arm.joints_deg[0],
+            },
+            final_arm,
+            arm_fault,
+        };
+        (end, finished)
+    }
+}
