@@ -143,10 +143,12 @@ fn bad_loop_arguments_are_clear_errors() {
         &culturesim(&["loop", TRACKING, "--fast", "--camera", "usb:0"]),
         "--camera usb:0",
     );
-    assert_bad_input(
-        &culturesim(&["loop", TRACKING, "--fast", "--arm", "ur5"]),
-        "--arm ur5",
-    );
+    // clap's usage error for a value outside the `ValueEnum`: names the value, the flag and
+    // the values it takes.
+    let o = culturesim(&["loop", TRACKING, "--fast", "--arm", "ur5"]);
+    assert_bad_input(&o, "'ur5'");
+    assert_bad_input(&o, "--arm");
+    assert_bad_input(&o, "manus-sim");
     assert_bad_input(
         &culturesim(&[
             "loop",

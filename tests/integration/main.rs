@@ -16,4 +16,5 @@ mod models;
 mod parity;
 mod regression;
 mod scenes;
+mod sessions;
 mod shaders;

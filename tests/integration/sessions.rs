@@ -1,0 +1,180 @@
+//! The session layer that `run`, `replay` and `loop` share. What is pinned:
+//! - a `run` summary is the same, key for key, on the GPU engine (`strict`) and on the CPU
+//!   engine — the engine's counts, the excitatory/inhibitory rates, every epoch's rates,
+//!   `raster_dropped`, the backend's and the arm's records; only the keys that describe the
+//!   machine (`engine`, `adapter`, `build_seconds`, `wall_seconds`, `realtime_factor`) differ;
+//! - a `loop --fast` summary likewise (and the latencies, which `--fast` measures on the
+//!   simulated clock);
+//! - replaying a run's own LVM gives the run's whole backend and arm record;
+//! - every summary counts neuron faults, and a run or loop with faults exits 1.
+
+use serde_json::Value;
+
+use crate::common::*;
+
+/// Keys that describe the machine or the wall clock, not the simulation.
+const MACHINE_KEYS: [&str; 5] = [
+    "engine",
+    "adapter",
+    "build_seconds",
+    "wall_seconds",
+    "realtime_factor",
+];
+
+/// The summary without the machine's keys.
+fn simulated(mut v: Value) -> Value {
+    let m = v.as_object_mut().expect("a summary is an object");
+    for k in MACHINE_KEYS {
+        m.remove(k);
+    }
+    v
+}
+
+/// The first key whose values differ, with both sides.
+fn first_difference(a: &Value, b: &Value) -> Option<String> {
+    let (a, b) = (a.as_object()?, b.as_object()?);
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter().find_map(|k| {
+        let (x, y) = (a.get(k), b.get(k));
+        (x != y).then(|| {
+            let show = |v: Option<&Value>| {
+                let s = v.map_or("(absent)".to_string(), |v| v.to_string());
+                s.chars().take(300).collect::<String>()
+            };
+            format!("key `{k}`: cpu {} | gpu {}", show(x), show(y))
+        })
+    })
+}
+
+fn run_summary(engine: &str, extra: &[&str]) -> Value {
+    let mut args = vec![
+        "run",
+        "scenes/paper_left_right.toml",
+        "--engine",
+        engine,
+        "--duration",
+        "7",
+        "--seed",
+        "3",
+    ];
+    args.extend_from_slice(extra);
+    json_of(&culturesim(&args))
+}
+
+#[test]
+fn a_gpu_run_summary_is_the_cpu_run_summary() {
+    let cpu = run_summary("cpu", &[]);
+    let gpu = run_summary("gpu", &[]);
+    assert_eq!(gpu["engine"], "gpu", "{gpu}");
+    assert!(cpu["rate_exc_hz"].as_f64().unwrap() > 0.0, "{cpu}");
+    assert_eq!(cpu["raster_dropped"], 0);
+    // The epochs cover the stimulation from 5 s.
+    assert_eq!(cpu["epochs"].as_array().unwrap().len(), 2);
+    let (cpu, gpu) = (simulated(cpu), simulated(gpu));
+    if let Some(d) = first_difference(&cpu, &gpu) {
+        panic!("run summaries differ: {d}");
+    }
+}
+
+#[test]
+fn a_gpu_loop_summary_is_the_cpu_loop_summary() {
+    let run = |engine: &str| {
+        json_of(&culturesim(&[
+            "loop",
+            "scenes/closed_loop_tracking.toml",
+            "--fast",
+            "--engine",
+            engine,
+            "--duration",
+            "6",
+        ]))
+    };
+    let (cpu, gpu) = (run("cpu"), run("gpu"));
+    assert_eq!(gpu["engine"], "gpu");
+    assert!(!cpu["commands"].as_array().unwrap().is_empty(), "{cpu}");
+    let (cpu, gpu) = (simulated(cpu), simulated(gpu));
+    if let Some(d) = first_difference(&cpu, &gpu) {
+        panic!("loop summaries differ: {d}");
+    }
+}
+
+#[test]
+fn replaying_a_runs_lvm_gives_its_whole_backend_and_arm_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let lvm = dir.path().join("run.lvm");
+    let run = run_summary("cpu", &["--lvm", path_str(&lvm)]);
+    let replay = json_of(&culturesim(&[
+        "replay",
+        path_str(&lvm),
+        "--scene",
+        "scenes/paper_left_right.toml",
+        "--seed",
+        "3",
+    ]));
+    assert_eq!(replay["dish_states"], 7000);
+    for key in [
+        "channel_spike_counts",
+        "commands",
+        "total_motion",
+        "final_total_motion",
+        "arm_yaw_deg",
+        "final_arm_yaw_deg",
+    ] {
+        assert_eq!(run[key], replay[key], "{key}");
+    }
+}
+
+#[test]
+fn faults_are_counted_by_run_and_loop_and_exit_1() {
+    // A stimulus far beyond any membrane's range sends the stimulated cells' state out of the
+    // finite range: each is reset and counted.
+    let huge = "stimulus.amplitude_mv=1e30";
+    let o = culturesim(&[
+        "run",
+        "scenes/paper_left_right.toml",
+        "--engine",
+        "cpu",
+        "--duration",
+        "6",
+        "--set",
+        huge,
+    ]);
+    assert_eq!(code(&o), 1, "{}", stderr(&o));
+    let s: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(s["faults"].as_u64().unwrap() > 0, "{s}");
+    assert!(stderr(&o).contains("neuron faults"));
+    let o = culturesim(&[
+        "loop",
+        "scenes/closed_loop_tracking.toml",
+        "--fast",
+        "--engine",
+        "cpu",
+        "--duration",
+        "2",
+        "--set",
+        huge,
+    ]);
+    assert_eq!(code(&o), 1, "{}", stderr(&o));
+    let s: Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert!(s["faults"].as_u64().unwrap() > 0, "{s}");
+    // The loop summary carries the same engine counts as a run's.
+    for key in ["steps", "spikes_total", "rate_exc_hz", "rate_inh_hz", "raster_dropped"] {
+        assert!(s.get(key).is_some(), "loop summary lacks {key}: {s}");
+    }
+}
+
+#[test]
+fn an_unstimulated_loop_has_no_faults() {
+    let s = json_of(&culturesim(&[
+        "loop",
+        "scenes/closed_loop_tracking.toml",
+        "--fast",
+        "--engine",
+        "cpu",
+        "--duration",
+        "1",
+    ]));
+    assert_eq!(s["faults"], 0);
+}
