@@ -24,12 +24,30 @@ pub const BACKLOG: usize = 1024;
 /// How long stopping waits for client connections to close.
 const STOP_WAIT: Duration = Duration::from_secs(2);
 
-/// Why the live server did not start.
+/// Why the live server did not start: names the address asked for and the step that failed.
+/// The display is `live server on ADDR: …` for every variant; the underlying error is in the
+/// display, not `source()`, as in [`RecordError`].
 #[derive(Debug, thiserror::Error)]
-#[error("live server on {addr}: {message}")]
-pub struct LiveError {
-    pub addr: String,
-    pub message: String,
+pub enum LiveError {
+    /// `addr` is not `HOST:PORT`, or its host does not resolve.
+    #[error("live server on {addr}: not a HOST:PORT address ({error})")]
+    Address { addr: String, error: std::io::Error },
+    /// `addr` resolved to no address at all.
+    #[error("live server on {addr}: the address resolves to nothing")]
+    Unresolved { addr: String },
+    /// The channel of `topic` could not be declared.
+    #[error("live server on {addr}: channel {topic}: {error}")]
+    Channel {
+        addr: String,
+        topic: &'static str,
+        error: foxglove::FoxgloveError,
+    },
+    /// The WebSocket server did not start (e.g. the port is taken).
+    #[error("live server on {addr}: {error}")]
+    Start {
+        addr: String,
+        error: foxglove::FoxgloveError,
+    },
 }
 
 /// The WebSocket channels under a [`LiveServer`].
@@ -78,15 +96,16 @@ impl LiveServer {
     /// Call it from a plain thread: the server runs on the `foxglove` crate's own runtime, and
     /// starting it from inside an async (tokio) runtime would panic in that crate.
     pub fn start(addr: &str, electrode_names: &[String]) -> Result<LiveServer, LiveError> {
-        let err = |m: String| LiveError {
-            addr: addr.to_string(),
-            message: m,
-        };
         let resolved = addr
             .to_socket_addrs()
-            .map_err(|e| err(format!("not a HOST:PORT address ({e})")))?
+            .map_err(|error| LiveError::Address {
+                addr: addr.to_string(),
+                error,
+            })?
             .next()
-            .ok_or_else(|| err("the address resolves to nothing".into()))?;
+            .ok_or_else(|| LiveError::Unresolved {
+                addr: addr.to_string(),
+            })?;
         // The server binds "{host}:{port}", so an IPv6 host needs its brackets.
         let host = match resolved {
             SocketAddr::V4(a) => a.ip().to_string(),
@@ -105,7 +124,11 @@ impl LiveServer {
                     topic.schema(),
                 ))
                 .build_raw()
-                .map_err(|e| err(format!("channel {}: {e}", topic.name())))?;
+                .map_err(|error| LiveError::Channel {
+                    addr: addr.to_string(),
+                    topic: topic.name(),
+                    error,
+                })?;
             channels.push(ch);
         }
         let handle = foxglove::WebSocketServer::new()
@@ -114,7 +137,10 @@ impl LiveServer {
             .message_backlog_size(BACKLOG)
             .context(&context)
             .start_blocking()
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|error| LiveError::Start {
+                addr: addr.to_string(),
+                error,
+            })?;
         let addr = SocketAddr::new(resolved.ip(), handle.port());
         Ok(LiveServer {
             out: LiveOut { channels },
