@@ -1,20 +1,78 @@
 //! The binary's commands: build, info (text and JSON, of a culture file or a scene), scene,
 //! --map, and exit codes for bad input.
 
+use std::path::Path;
+use std::process::Output;
+
 use crate::common::*;
+
+/// The scene most tests build.
+const SCENE: &str = "scenes/paper_left_right.toml";
+
+/// A `culturesim` command line: a subcommand with its common arguments, then the flags a test
+/// is about, then [`Cli::run`].
+struct Cli {
+    args: Vec<String>,
+}
+
+impl Cli {
+    /// Exactly these arguments (a command line that is wrong on purpose).
+    fn raw(args: &[&str]) -> Cli {
+        Cli {
+            args: args.iter().map(|a| a.to_string()).collect(),
+        }
+    }
+
+    /// `build SCENE -o OUT`.
+    fn build(scene: impl AsRef<Path>, out: &Path) -> Cli {
+        Cli::raw(&["build", path_str(scene.as_ref()), "-o", path_str(out)])
+    }
+
+    /// `info TARGET` (a culture file or a scene).
+    fn info(target: impl AsRef<Path>) -> Cli {
+        Cli::raw(&["info", path_str(target.as_ref())])
+    }
+
+    fn flag(mut self, name: &str, value: &str) -> Cli {
+        self.args.extend([name.to_string(), value.to_string()]);
+        self
+    }
+
+    /// `--set KEY=VALUE`.
+    fn set(self, assignment: &str) -> Cli {
+        self.flag("--set", assignment)
+    }
+
+    /// `--seed N` (text, so that bad seeds can be passed).
+    fn seed(self, seed: &str) -> Cli {
+        self.flag("--seed", seed)
+    }
+
+    /// `--map PNG`.
+    fn map(self, png: &Path) -> Cli {
+        self.flag("--map", path_str(png))
+    }
+
+    /// `--json`.
+    fn json(mut self) -> Cli {
+        self.args.push("--json".into());
+        self
+    }
+
+    /// Run the binary from the repository root.
+    fn run(&self) -> Output {
+        let args: Vec<&str> = self.args.iter().map(String::as_str).collect();
+        culturesim(&args)
+    }
+}
 
 #[test]
 fn build_then_info_json_has_the_contract_keys() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("paper.culture");
-    let o = culturesim(&[
-        "build",
-        "scenes/paper_left_right.toml",
-        "-o",
-        path_str(&out),
-    ]);
+    let o = Cli::build(SCENE, &out).run();
     assert_eq!(code(&o), 0, "{}", stderr(&o));
-    let o = culturesim(&["info", path_str(&out), "--json"]);
+    let o = Cli::info(&out).json().run();
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
     for key in [
@@ -41,22 +99,18 @@ fn build_then_info_json_has_the_contract_keys() {
     let syn = v["synapses"].as_f64().unwrap();
     assert!((mean - syn / alive as f64).abs() < 1e-9);
     // Text output says the same numbers.
-    let o = culturesim(&["info", path_str(&out)]);
+    let o = Cli::info(&out).run();
     assert_eq!(code(&o), 0);
     assert!(stdout(&o).contains(&format!("{alive}")));
 }
 
 #[test]
 fn info_of_a_scene_builds_it_in_memory_with_overrides() {
-    let o = culturesim(&[
-        "info",
-        "scenes/paper_left_right.toml",
-        "--json",
-        "--set",
-        "plating.density_per_mm2=500",
-        "--seed",
-        "3",
-    ]);
+    let o = Cli::info(SCENE)
+        .json()
+        .set("plating.density_per_mm2=500")
+        .seed("3")
+        .run();
     let v = json_of(&o);
     assert_eq!(v["seed"], 3);
     let plated = v["cells_plated"].as_f64().unwrap();
@@ -68,15 +122,7 @@ fn build_json_and_map() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m.culture");
     let png = dir.path().join("m.png");
-    let o = culturesim(&[
-        "build",
-        "scenes/paper_left_right.toml",
-        "-o",
-        path_str(&out),
-        "--map",
-        path_str(&png),
-        "--json",
-    ]);
+    let o = Cli::build(SCENE, &out).map(&png).json().run();
     let v = json_of(&o);
     assert!(v["synapses"].as_u64().unwrap() > 10_000);
     let img = image::open(&png).expect("map is a PNG").to_rgb8();
@@ -90,74 +136,45 @@ fn build_json_and_map() {
 fn bad_input_exits_2_with_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.culture");
-    let o = path_str(&out);
-    let s = "scenes/paper_left_right.toml";
+    let build = || Cli::build(SCENE, &out);
+    assert_bad_input(&build().set("plating.density_per_mm2=5000").run(), "1102.2");
     assert_bad_input(
-        &culturesim(&["build", s, "-o", o, "--set", "plating.density_per_mm2=5000"]),
-        "1102.2",
-    );
-    assert_bad_input(
-        &culturesim(&["build", s, "-o", o, "--set", "plating.survival=1.5"]),
+        &build().set("plating.survival=1.5").run(),
         "plating.survival",
     );
-    assert_bad_input(
-        &culturesim(&["build", s, "-o", o, "--set", "growth.model=spiral"]),
-        "growth.model",
-    );
-    assert_bad_input(
-        &culturesim(&["build", s, "-o", o, "--set", "nonsense"]),
-        "KEY=VALUE",
-    );
-    assert_bad_input(
-        &culturesim(&["build", "missing.toml", "-o", o]),
-        "missing.toml",
-    );
-    assert_bad_input(&culturesim(&["build", s, "-o", o, "--seed", "-4"]), "-4");
-    assert_bad_input(&culturesim(&["build", s]), "--output");
-    assert_bad_input(&culturesim(&["frobnicate"]), "frobnicate");
+    assert_bad_input(&build().set("growth.model=spiral").run(), "growth.model");
+    assert_bad_input(&build().set("nonsense").run(), "KEY=VALUE");
+    assert_bad_input(&Cli::build("missing.toml", &out).run(), "missing.toml");
+    assert_bad_input(&build().seed("-4").run(), "-4");
+    assert_bad_input(&Cli::raw(&["build", SCENE]).run(), "--output");
+    assert_bad_input(&Cli::raw(&["frobnicate"]).run(), "frobnicate");
     // A scene with a syntax error names the file and line.
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[plating]\nsurvival = 0.5\ndensity_per_mm2 = \n").unwrap();
-    assert_bad_input(&culturesim(&["build", path_str(&bad), "-o", o]), "line 3");
+    assert_bad_input(&Cli::build(&bad, &out).run(), "line 3");
     // A scene whose value is out of range names file:line.
     std::fs::write(&bad, "[plating]\n\nsurvival = 1.5\n").unwrap();
-    assert_bad_input(
-        &culturesim(&["build", path_str(&bad), "-o", o]),
-        "bad.toml:3",
-    );
+    assert_bad_input(&Cli::build(&bad, &out).run(), "bad.toml:3");
     // Pads that the layout lacks.
     assert_bad_input(
-        &culturesim(&[
-            "build",
-            s,
-            "-o",
-            o,
-            "--set",
-            "stimulus.epochs.1.pads=[\"12\", \"99\"]",
-        ]),
+        &build().set("stimulus.epochs.1.pads=[\"12\", \"99\"]").run(),
         "no electrode named `99`",
     );
     // An image that is not an image.
     let notpng = dir.path().join("fake.png");
     std::fs::write(&notpng, b"not a png at all").unwrap();
     assert_bad_input(
-        &culturesim(&[
-            "build",
-            s,
-            "-o",
-            o,
-            "--set",
-            "plating.adhesion=image",
-            "--set",
-            &format!("plating.image=\"{}\"", path_str(&notpng)),
-        ]),
+        &build()
+            .set("plating.adhesion=image")
+            .set(&format!("plating.image=\"{}\"", path_str(&notpng)))
+            .run(),
         "plating.image",
     );
     // --set on an already built culture.
     let good = dir.path().join("good.culture");
-    assert_eq!(code(&culturesim(&["build", s, "-o", path_str(&good)])), 0);
+    assert_eq!(code(&Cli::build(SCENE, &good).run()), 0);
     assert_bad_input(
-        &culturesim(&["info", path_str(&good), "--set", "plating.survival=0.3"]),
+        &Cli::info(&good).set("plating.survival=0.3").run(),
         "culture file",
     );
     assert!(!out.exists(), "a failed build wrote its output");
@@ -178,7 +195,7 @@ fn layout_file_loads_and_its_errors_are_named() {
         "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
     )
     .unwrap();
-    let o = culturesim(&["info", path_str(&scene), "--json"]);
+    let o = Cli::info(&scene).json().run();
     let v = json_of(&o);
     assert_eq!(v["electrodes"], 2);
     // Duplicate names, outside the dish, unknown reference.
@@ -187,31 +204,31 @@ fn layout_file_loads_and_its_errors_are_named() {
         "[[electrode]]\nname = \"A\"\nx_um = 0.0\ny_um = 0.0\n[[electrode]]\nname = \"A\"\nx_um = 1.0\ny_um = 0.0\n",
     )
     .unwrap();
-    assert_bad_input(&culturesim(&["info", path_str(&scene)]), "twice");
+    assert_bad_input(&Cli::info(&scene).run(), "twice");
     std::fs::write(
         &layout,
         "[[electrode]]\nname = \"A\"\nx_um = 9000.0\ny_um = 0.0\n",
     )
     .unwrap();
-    assert_bad_input(&culturesim(&["info", path_str(&scene)]), "outside the dish");
+    assert_bad_input(&Cli::info(&scene).run(), "outside the dish");
     std::fs::write(
         &layout,
         "[[electrode]]\nname = \"A\"\nx_um = 0.0\ny_um = 0.0\n",
     )
     .unwrap();
     assert_bad_input(
-        &culturesim(&["info", path_str(&scene), "--set", "electrodes.reference=Z"]),
+        &Cli::info(&scene).set("electrodes.reference=Z").run(),
         "electrodes.reference",
     );
     std::fs::write(&layout, "[[electrode]]\nnom = \"A\"\n").unwrap();
-    assert_bad_input(&culturesim(&["info", path_str(&scene)]), "layout.toml");
+    assert_bad_input(&Cli::info(&scene).run(), "layout.toml");
 }
 
 #[test]
 fn closed_stdout_is_not_a_panic() {
     use std::process::{Command, Stdio};
     let mut child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
-        .args(["scene", "scenes/paper_left_right.toml"])
+        .args(&Cli::raw(&["scene", SCENE]).args)
         .current_dir(root())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
