@@ -19,7 +19,7 @@ use crate::backend::Decision;
 use crate::camera::{Frame, Perceived};
 use crate::drivers::arm::ArmState;
 use crate::engine::BatchOutput;
-use crate::io::lvm::{LvmWriteOptions, LvmWriter};
+use crate::io::lvm::{LvmWriteError, LvmWriteOptions, LvmWriter};
 use crate::io::record::Sink;
 
 /// The engine's counts over a session.
@@ -206,8 +206,8 @@ impl Spool {
         let flushed = self.out.flush();
         drop(self.out);
         let (rows, width, spool, lvm) = (self.rows, self.width, &self.path, &self.target.path);
-        let written = flushed.and_then(|()| {
-            crate::io::files::write_atomically(lvm, |out| -> std::io::Result<()> {
+        let written = flushed.map_err(LvmWriteError::from).and_then(|()| {
+            crate::io::files::write_atomically(lvm, |out| -> Result<(), LvmWriteError> {
                 let t = &self.target;
                 let mut w = LvmWriter::new(out, &t.channels, 0.001, rows, &t.options)?;
                 let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(spool)?);

@@ -78,7 +78,7 @@ pub enum SessionError {
     LvmWrite {
         lvm: PathBuf,
         spool: PathBuf,
-        source: std::io::Error,
+        source: crate::io::lvm::LvmWriteError,
     },
     /// Options that do not make a session (a run with no length).
     #[error("{0}")]

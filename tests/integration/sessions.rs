@@ -160,7 +160,13 @@ fn faults_are_counted_by_run_and_loop_and_exit_1() {
     let s: Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert!(s["faults"].as_u64().unwrap() > 0, "{s}");
     // The loop summary carries the same engine counts as a run's.
-    for key in ["steps", "spikes_total", "rate_exc_hz", "rate_inh_hz", "raster_dropped"] {
+    for key in [
+        "steps",
+        "spikes_total",
+        "rate_exc_hz",
+        "rate_inh_hz",
+        "raster_dropped",
+    ] {
         assert!(s.get(key).is_some(), "loop summary lacks {key}: {s}");
     }
 }
