@@ -7,8 +7,9 @@
 //! `shared/reference/lvm_format.md` §4. Other layouts load from a TOML file of `[[electrode]]`
 //! tables (`name`, `x_um`, `y_um` relative to the dish centre).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
+use glam::{DVec2, Vec2};
 use serde::Deserialize;
 
 use crate::scene::{Dish, Electrodes, LayoutKind, PadSet};
@@ -17,8 +18,8 @@ use crate::scene::{Dish, Electrodes, LayoutKind, PadSet};
 #[derive(Debug, Clone, PartialEq)]
 pub struct Electrode {
     pub name: String,
-    pub x_um: f32,
-    pub y_um: f32,
+    /// Centre, µm in dish coordinates (f32, as the culture file stores it).
+    pub pos_um: Vec2,
     pub diameter_um: f32,
 }
 
@@ -35,12 +36,38 @@ pub struct Layout {
 /// Why a layout could not be made (bad input: exit code 2).
 #[derive(Debug, thiserror::Error)]
 pub enum LayoutError {
-    #[error("electrodes.file: cannot read {path}: {message}")]
-    File { path: String, message: String },
+    #[error("electrodes.file: cannot read (none): layout = \"file\" needs electrodes.file")]
+    NoFile,
+    #[error("electrodes.file: cannot read {}: {error}", path.display())]
+    File {
+        path: PathBuf,
+        error: LayoutFileError,
+    },
     #[error("electrodes.reference: no electrode named `{0}` in the layout")]
     Reference(String),
     #[error("{key}: no electrode named `{name}` in the layout")]
     UnknownPad { key: String, name: String },
+}
+
+/// What is wrong with a layout file.
+#[derive(Debug, thiserror::Error)]
+pub enum LayoutFileError {
+    #[error(transparent)]
+    Read(#[from] std::io::Error),
+    #[error(transparent)]
+    Toml(#[from] toml::de::Error),
+    #[error("no [[electrode]] entries")]
+    NoElectrodes,
+    #[error("electrode {index} (`{name}`): coordinates and diameter must be finite, diameter > 0")]
+    BadNumbers { index: usize, name: String },
+    #[error(
+        "electrode {index}: the name must be non-empty ASCII without tabs, commas or newlines"
+    )]
+    BadName { index: usize },
+    #[error("electrode name `{0}` appears twice")]
+    DuplicateName(String),
+    #[error("electrode `{name}` at ({x_um}, {y_um}) µm from the centre lies outside the dish")]
+    OutsideDish { name: String, x_um: f64, y_um: f64 },
 }
 
 #[derive(Deserialize)]
@@ -86,22 +113,17 @@ impl Layout {
                 .into_iter()
                 .map(|name| {
                     let b = name.as_bytes();
-                    let col = (b[0] - b'0') as f64;
-                    let row = (b[1] - b'0') as f64;
+                    let grid = DVec2::new((b[0] - b'0') as f64, (b[1] - b'0') as f64);
+                    // Column/row 4.5 is the grid's centre, placed at the dish's centre.
+                    let pos = centre + (grid - 4.5) * e.pitch_um;
                     Electrode {
-                        x_um: (centre + (col - 4.5) * e.pitch_um) as f32,
-                        y_um: (centre + (row - 4.5) * e.pitch_um) as f32,
+                        pos_um: pos.as_vec2(),
                         diameter_um: e.diameter_um as f32,
                         name,
                     }
                 })
                 .collect(),
-            (LayoutKind::File, None) => {
-                return Err(LayoutError::File {
-                    path: "(none)".into(),
-                    message: "layout = \"file\" needs electrodes.file".into(),
-                });
-            }
+            (LayoutKind::File, None) => return Err(LayoutError::NoFile),
             (LayoutKind::File, Some(path)) => load_layout_file(path, dish, e)?,
         };
         let reference = if e.reference.is_empty() {
@@ -132,7 +154,7 @@ impl Layout {
             .electrodes
             .iter()
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| {
-                (lo.min(e.x_um), hi.max(e.x_um))
+                (lo.min(e.pos_um.x), hi.max(e.pos_um.x))
             });
         (lo + hi) / 2.0
     }
@@ -149,10 +171,10 @@ impl Layout {
                 (0..self.electrodes.len()).filter(|&i| keep(i)).collect()
             }
             PadSet::Named(n) if n == "left" => (0..self.electrodes.len())
-                .filter(|&i| keep(i) && self.electrodes[i].x_um < cx)
+                .filter(|&i| keep(i) && self.electrodes[i].pos_um.x < cx)
                 .collect(),
             PadSet::Named(n) if n == "right" => (0..self.electrodes.len())
-                .filter(|&i| keep(i) && self.electrodes[i].x_um > cx)
+                .filter(|&i| keep(i) && self.electrodes[i].pos_um.x > cx)
                 .collect(),
             PadSet::Named(n) => {
                 return Err(LayoutError::UnknownPad {
@@ -179,44 +201,43 @@ fn load_layout_file(
     dish: &Dish,
     e: &Electrodes,
 ) -> Result<Vec<Electrode>, LayoutError> {
-    let err = |message: String| LayoutError::File {
-        path: path.display().to_string(),
-        message,
+    let err = |error: LayoutFileError| LayoutError::File {
+        path: path.to_path_buf(),
+        error,
     };
-    let text = std::fs::read_to_string(path).map_err(|x| err(x.to_string()))?;
-    let file: LayoutFile = toml::from_str(&text).map_err(|x| err(x.to_string()))?;
+    let text = std::fs::read_to_string(path).map_err(|x| err(x.into()))?;
+    let file: LayoutFile = toml::from_str(&text).map_err(|x| err(x.into()))?;
     if file.electrode.is_empty() {
-        return Err(err("no [[electrode]] entries".into()));
+        return Err(err(LayoutFileError::NoElectrodes));
     }
     let centre = dish.size_um / 2.0;
     let mut out: Vec<Electrode> = Vec::with_capacity(file.electrode.len());
     for (i, el) in file.electrode.into_iter().enumerate() {
         let d = el.diameter_um.unwrap_or(e.diameter_um);
         if !(el.x_um.is_finite() && el.y_um.is_finite() && d.is_finite() && d > 0.0) {
-            return Err(err(format!(
-                "electrode {i} (`{}`): coordinates and diameter must be finite, diameter > 0",
-                el.name
-            )));
+            return Err(err(LayoutFileError::BadNumbers {
+                index: i,
+                name: el.name,
+            }));
         }
         if el.name.is_empty() || !el.name.is_ascii() || el.name.contains(['\t', ',', '\r', '\n']) {
-            return Err(err(format!(
-                "electrode {i}: the name must be non-empty ASCII without tabs, commas or newlines"
-            )));
+            return Err(err(LayoutFileError::BadName { index: i }));
         }
         if out.iter().any(|o| o.name == el.name) {
-            return Err(err(format!("electrode name `{}` appears twice", el.name)));
+            return Err(err(LayoutFileError::DuplicateName(el.name)));
         }
-        let (x, y) = (centre + el.x_um, centre + el.y_um);
-        if !(0.0..=dish.size_um).contains(&x) || !(0.0..=dish.size_um).contains(&y) {
-            return Err(err(format!(
-                "electrode `{}` at ({}, {}) µm from the centre lies outside the dish",
-                el.name, el.x_um, el.y_um
-            )));
+        let pos = centre + DVec2::new(el.x_um, el.y_um);
+        let inside = |v: f64| (0.0..=dish.size_um).contains(&v);
+        if !inside(pos.x) || !inside(pos.y) {
+            return Err(err(LayoutFileError::OutsideDish {
+                name: el.name,
+                x_um: el.x_um,
+                y_um: el.y_um,
+            }));
         }
         out.push(Electrode {
             name: el.name,
-            x_um: x as f32,
-            y_um: y as f32,
+            pos_um: pos.as_vec2(),
             diameter_um: d as f32,
         });
     }
@@ -235,7 +256,7 @@ mod tests {
         assert_eq!(l.electrodes[59].name, "87");
         // 23 = column 2, row 3: centred x = 200 - 700, y = 400 - 700.
         let e = &l.electrodes[l.index_of("23").unwrap()];
-        assert_eq!((e.x_um - 1250.0, e.y_um - 1250.0), (-500.0, -300.0));
+        assert_eq!((e.pos_um.x - 1250.0, e.pos_um.y - 1250.0), (-500.0, -300.0));
         assert_eq!(l.reference, l.index_of("15"));
         let left = l.pads(&PadSet::Named("left".into()), "k").unwrap();
         let right = l.pads(&PadSet::Named("right".into()), "k").unwrap();

@@ -26,6 +26,8 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use glam::Vec2;
+
 use super::{CellKind, Cells, Csr, Culture, Electrode, Layout};
 
 pub const MAGIC: [u8; 8] = *b"CULTSIM\x1a";
@@ -55,6 +57,10 @@ pub enum CultureFileError {
         stored: u32,
         found: u32,
     },
+    #[error("{path}: electrode name `{name}` is longer than the 255 bytes a culture file holds")]
+    NameTooLong { path: PathBuf, name: String },
+    #[error("{path}: the scene is {bytes} bytes, more than the 4 GiB a culture file holds")]
+    SceneTooLong { path: PathBuf, bytes: usize },
     #[error("{path}: malformed culture at byte {offset}: {detail}")]
     Malformed {
         path: PathBuf,
@@ -123,8 +129,9 @@ fn write_payload<W: Write>(w: &mut W, c: &Culture) -> std::io::Result<()> {
     w.write_all(&(c.scene_toml.len() as u32).to_le_bytes())?;
     w.write_all(c.scene_toml.as_bytes())?;
     w.write_all(&(c.cells.len() as u64).to_le_bytes())?;
-    write_f32s(w, &c.cells.x_um)?;
-    write_f32s(w, &c.cells.y_um)?;
+    // All x, then all y: the file keeps the structure-of-arrays layout of version 1.
+    write_f32s(w, c.cells.pos_um.iter().map(|p| p.x))?;
+    write_f32s(w, c.cells.pos_um.iter().map(|p| p.y))?;
     let kinds: Vec<u8> = c.cells.kind.iter().map(|&k| k as u8).collect();
     w.write_all(&kinds)?;
     w.write_all(&(c.layout.electrodes.len() as u32).to_le_bytes())?;
@@ -134,14 +141,14 @@ fn write_payload<W: Write>(w: &mut W, c: &Culture) -> std::io::Result<()> {
     for e in &c.layout.electrodes {
         w.write_all(&[e.name.len() as u8])?;
         w.write_all(e.name.as_bytes())?;
-        w.write_all(&e.x_um.to_le_bytes())?;
-        w.write_all(&e.y_um.to_le_bytes())?;
+        w.write_all(&e.pos_um.x.to_le_bytes())?;
+        w.write_all(&e.pos_um.y.to_le_bytes())?;
         w.write_all(&e.diameter_um.to_le_bytes())?;
     }
     w.write_all(&(c.synapses.synapses() as u64).to_le_bytes())?;
     write_u32s(w, &c.synapses.row_ptr)?;
     write_u32s(w, &c.synapses.target)?;
-    write_f32s(w, &c.synapses.weight)?;
+    write_f32s(w, c.synapses.weight.iter().copied())?;
     let mut buf = Vec::with_capacity(c.synapses.delay_ms.len() * 2);
     for d in &c.synapses.delay_ms {
         buf.extend_from_slice(&d.to_le_bytes());
@@ -149,12 +156,18 @@ fn write_payload<W: Write>(w: &mut W, c: &Culture) -> std::io::Result<()> {
     w.write_all(&buf)
 }
 
-fn write_f32s<W: Write>(w: &mut W, v: &[f32]) -> std::io::Result<()> {
-    for chunk in v.chunks(1 << 16) {
-        let bytes: Vec<u8> = chunk.iter().flat_map(|x| x.to_le_bytes()).collect();
-        w.write_all(&bytes)?;
+/// Little-endian f32s, written in blocks of 64 Ki values (one allocation, few writes).
+fn write_f32s<W: Write>(w: &mut W, v: impl IntoIterator<Item = f32>) -> std::io::Result<()> {
+    const BLOCK: usize = 4 << 16;
+    let mut bytes = Vec::with_capacity(BLOCK);
+    for x in v {
+        bytes.extend_from_slice(&x.to_le_bytes());
+        if bytes.len() == BLOCK {
+            w.write_all(&bytes)?;
+            bytes.clear();
+        }
     }
-    Ok(())
+    w.write_all(&bytes)
 }
 
 fn write_u32s<W: Write>(w: &mut W, v: &[u32]) -> std::io::Result<()> {
@@ -171,16 +184,21 @@ pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
         path: path.to_path_buf(),
         error,
     };
-    let names_ok = culture
+    if let Some(e) = culture
         .layout
         .electrodes
         .iter()
-        .all(|e| e.name.len() <= u8::MAX as usize);
-    if !names_ok || culture.scene_toml.len() > u32::MAX as usize {
-        return Err(CultureFileError::Malformed {
+        .find(|e| e.name.len() > u8::MAX as usize)
+    {
+        return Err(CultureFileError::NameTooLong {
             path: path.to_path_buf(),
-            offset: 0,
-            detail: "electrode names must be at most 255 bytes".into(),
+            name: e.name.clone(),
+        });
+    }
+    if culture.scene_toml.len() > u32::MAX as usize {
+        return Err(CultureFileError::SceneTooLong {
+            path: path.to_path_buf(),
+            bytes: culture.scene_toml.len(),
         });
     }
     crate::io::files::write_atomically(path, |out| -> std::io::Result<()> {
@@ -413,10 +431,11 @@ impl<'a> Reader<'a> {
             let name = std::str::from_utf8(name)
                 .map_err(|_| self.malformed(format!("electrode {i}: name is not UTF-8")))?
                 .to_string();
+            let x = self.f32("electrode x_um")?;
+            let y = self.f32("electrode y_um")?;
             electrodes.push(Electrode {
                 name,
-                x_um: self.f32("electrode x_um")?,
-                y_um: self.f32("electrode y_um")?,
+                pos_um: Vec2::new(x, y),
                 diameter_um: self.f32("electrode diameter_um")?,
             });
         }
@@ -463,7 +482,10 @@ impl<'a> Reader<'a> {
             dish_um,
             site_um,
             cells_plated,
-            cells: Cells { x_um, y_um, kind },
+            cells: Cells {
+                pos_um: x_um.into_iter().zip(y_um).map(Vec2::from).collect(),
+                kind,
+            },
             synapses: Csr {
                 row_ptr,
                 target,

@@ -21,6 +21,7 @@
 //! No self-connections, no duplicate pairs. Each row is sorted by target. Every neuron draws
 //! from its own random stream, so the result does not depend on the number of threads.
 
+use glam::Vec2;
 use rand::RngExt;
 use rand_distr::{Distribution, Poisson};
 use rayon::prelude::*;
@@ -90,7 +91,7 @@ pub fn grow(
     let rows: Vec<Vec<Edge>> = match growth.model {
         GrowthModel::Gaussian => {
             let cutoff = growth.cutoff_um() as f32;
-            let hash = SpatialHash::new(&cells.x_um, &cells.y_um, dish_um, cutoff / 2.0);
+            let hash = SpatialHash::new(&cells.pos_um, dish_um, cutoff / 2.0);
             (0..n)
                 .into_par_iter()
                 .map_init(Vec::new, |scratch, i| {
@@ -102,7 +103,7 @@ pub fn grow(
         }
         GrowthModel::RandomWalk => {
             let r = growth.contact_radius_um as f32;
-            let hash = SpatialHash::new(&cells.x_um, &cells.y_um, dish_um, r.max(1.0) * 2.0);
+            let hash = SpatialHash::new(&cells.pos_um, dish_um, r.max(1.0) * 2.0);
             (0..n)
                 .into_par_iter()
                 .map(|i| {
@@ -130,11 +131,10 @@ fn gaussian_row(
     if k == 0 {
         return Vec::new();
     }
-    let (x, y) = (cells.x_um[i], cells.y_um[i]);
     let mu = g.peak_distance_um as f32;
     let inv_2s2 = 1.0 / (2.0 * (g.sigma_um * g.sigma_um) as f32);
     let p0 = g.peak_probability as f32;
-    hash.for_each_within(x, y, g.cutoff_um() as f32, |j, d2| {
+    hash.for_each_within(cells.pos_um[i], g.cutoff_um() as f32, |j, d2| {
         if j as usize == i {
             return;
         }
@@ -166,15 +166,16 @@ fn walk_row(
     k: usize,
     rng: &mut rand_chacha::ChaCha8Rng,
 ) -> Vec<Edge> {
-    const DIRS: [(f32, f32); 8] = [
-        (1.0, 0.0),
-        (1.0, 1.0),
-        (0.0, 1.0),
-        (-1.0, 1.0),
-        (-1.0, 0.0),
-        (-1.0, -1.0),
-        (0.0, -1.0),
-        (1.0, -1.0),
+    // The 8 directions of the walk: unit steps along the axes, √2 along the diagonals.
+    const DIRS: [Vec2; 8] = [
+        Vec2::new(1.0, 0.0),
+        Vec2::new(1.0, 1.0),
+        Vec2::new(0.0, 1.0),
+        Vec2::new(-1.0, 1.0),
+        Vec2::new(-1.0, 0.0),
+        Vec2::new(-1.0, -1.0),
+        Vec2::new(0.0, -1.0),
+        Vec2::new(1.0, -1.0),
     ];
     let mut out: Vec<Edge> = Vec::new();
     if k == 0 {
@@ -186,22 +187,20 @@ fn walk_row(
         WalkStop::OutDegree => 1,
         WalkStop::FirstContact => g.walk_max_walks,
     };
-    let (x0, y0) = (cells.x_um[i], cells.y_um[i]);
+    let soma = cells.pos_um[i];
     'walks: for _ in 0..walks {
-        let (mut x, mut y) = (x0, y0);
+        let mut tip = soma;
         for _ in 0..g.walk_max_steps {
-            let (dx, dy) = DIRS[rng.random_range(0..8usize)];
-            x += dx * step;
-            y += dy * step;
-            if !(0.0..dish_um).contains(&x) || !(0.0..dish_um).contains(&y) {
+            tip += DIRS[rng.random_range(0..8usize)] * step;
+            if !(0.0..dish_um).contains(&tip.x) || !(0.0..dish_um).contains(&tip.y) {
                 // The axon left the dish surface: this walk ends.
                 continue 'walks;
             }
             let mut contact = false;
-            hash.for_each_within(x, y, radius, |j, _| {
+            hash.for_each_within(tip, radius, |j, _| {
                 if j as usize != i && out.len() < k && !out.iter().any(|&(t, _)| t == j) {
-                    let (ddx, ddy) = (cells.x_um[j as usize] - x0, cells.y_um[j as usize] - y0);
-                    out.push((j, (ddx * ddx + ddy * ddy).sqrt()));
+                    // Soma–soma distance, not the walk's path (see the module doc).
+                    out.push((j, (cells.pos_um[j as usize] - soma).length()));
                     contact = true;
                 }
             });

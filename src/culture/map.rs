@@ -62,8 +62,8 @@ pub fn render(culture: &Culture, map: &AdhesionMap, px: u32) -> RgbImage {
                 pre += 1;
             }
             let post = s.target[k] as usize;
-            let a = to_px(culture.cells.x_um[pre], culture.cells.y_um[pre]);
-            let b = to_px(culture.cells.x_um[post], culture.cells.y_um[post]);
+            let a = to_px(culture.cells.pos_um[pre].x, culture.cells.pos_um[pre].y);
+            let b = to_px(culture.cells.pos_um[post].x, culture.cells.pos_um[post].y);
             draw_antialiased_line_segment_mut(
                 &mut img,
                 (a.0 as i32, a.1 as i32),
@@ -76,7 +76,7 @@ pub fn render(culture: &Culture, map: &AdhesionMap, px: u32) -> RgbImage {
     // Cells: a soma is about 10 µm across, at least one pixel.
     let r = ((5.0 * scale).round() as i32).max(0);
     for i in 0..culture.cells.len() {
-        let (x, y) = to_px(culture.cells.x_um[i], culture.cells.y_um[i]);
+        let (x, y) = to_px(culture.cells.pos_um[i].x, culture.cells.pos_um[i].y);
         let colour = match culture.cells.kind[i] {
             CellKind::Excitatory => EXC,
             CellKind::Inhibitory => INH,
@@ -92,7 +92,7 @@ pub fn render(culture: &Culture, map: &AdhesionMap, px: u32) -> RgbImage {
     // Electrodes.
     let text_scale = if px >= 1500 { 2 } else { 1 };
     for e in &culture.layout.electrodes {
-        let (x, y) = to_px(e.x_um, e.y_um);
+        let (x, y) = to_px(e.pos_um.x, e.pos_um.y);
         let c = (x as i32, y as i32);
         draw_hollow_circle_mut(
             &mut img,

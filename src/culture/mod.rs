@@ -15,6 +15,8 @@ pub mod streams;
 
 use std::time::Instant;
 
+use glam::Vec2;
+
 pub use electrodes::{Electrode, Layout, LayoutError};
 pub use growth::{Csr, GrowthError};
 pub use plating::{AdhesionMap, PlatingError};
@@ -29,11 +31,12 @@ pub enum CellKind {
     Inhibitory = 1,
 }
 
-/// The surviving cells, structure of arrays (the layout the GPU uses). Positions in µm.
+/// The surviving cells, one entry per cell in each field.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Cells {
-    pub x_um: Vec<f32>,
-    pub y_um: Vec<f32>,
+    /// Soma positions, µm in dish coordinates (origin top-left, x right, y down). f32, as the
+    /// culture file stores them.
+    pub pos_um: Vec<Vec2>,
     pub kind: Vec<CellKind>,
 }
 

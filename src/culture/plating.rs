@@ -5,8 +5,9 @@
 //! drawings' orientation). The site grid is `n × n` sites of `dish.site_um`, centred on the dish;
 //! maps are row-major (`row · n + col`, row = y).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
+use glam::DVec2;
 use rand::{Rng, RngExt};
 
 use super::{CellKind, Cells, streams};
@@ -24,8 +25,15 @@ pub struct AdhesionMap {
 /// Why plating failed (bad input: exit code 2).
 #[derive(Debug, thiserror::Error)]
 pub enum PlatingError {
-    #[error("plating.image: cannot read {path}: {message}")]
-    Image { path: String, message: String },
+    #[error("plating.image: cannot read {}: {error}", path.display())]
+    Image {
+        path: PathBuf,
+        error: image::ImageError,
+    },
+    #[error("plating.image: cannot read {}: the image is empty", path.display())]
+    EmptyImage { path: PathBuf },
+    #[error("plating.image: cannot read (none): adhesion = \"image\" needs plating.image")]
+    NoImage,
     #[error(
         "plating.density_per_mm2: {density} cells/mm² is more than this adhesion map can hold: \
          the maximum is {max:.1} cells/mm² (only {usable} of {sites} sites have a non-zero \
@@ -138,19 +146,21 @@ pub fn plasma_map(n: usize, roughness: f64, rng: &mut impl Rng) -> AdhesionMap {
 /// The red channel of an image (0 → probability 0, 255 → 1), resampled to `n × n` sites (image
 /// top = dish top).
 pub fn image_map(path: &Path, n: usize) -> Result<AdhesionMap, PlatingError> {
-    let err = |message: String| PlatingError::Image {
-        path: path.display().to_string(),
-        message,
+    let err = |error: image::ImageError| PlatingError::Image {
+        path: path.to_path_buf(),
+        error,
     };
     let img = image::ImageReader::open(path)
-        .map_err(|e| err(e.to_string()))?
+        .map_err(|e| err(e.into()))?
         .with_guessed_format()
-        .map_err(|e| err(e.to_string()))?
+        .map_err(|e| err(e.into()))?
         .decode()
-        .map_err(|e| err(e.to_string()))?
+        .map_err(err)?
         .to_rgb8();
     if img.width() == 0 || img.height() == 0 {
-        return Err(err("the image is empty".into()));
+        return Err(PlatingError::EmptyImage {
+            path: path.to_path_buf(),
+        });
     }
     let resized = image::imageops::resize(
         &img,
@@ -173,10 +183,7 @@ pub fn adhesion_map(
     let n = dish.sites_per_side();
     match (plating.adhesion, image_path) {
         (AdhesionSource::Image, Some(path)) => image_map(path, n),
-        (AdhesionSource::Image, None) => Err(PlatingError::Image {
-            path: "(none)".into(),
-            message: "adhesion = \"image\" needs plating.image".into(),
-        }),
+        (AdhesionSource::Image, None) => Err(PlatingError::NoImage),
         (AdhesionSource::Plasma, _) => Ok(plasma_map(
             n,
             plating.roughness,
@@ -255,9 +262,10 @@ pub fn plate(
         if u_live >= plating.survival {
             continue;
         }
-        let (row, col) = (i / n, i % n);
-        cells.x_um.push((offset + (col as f64 + u_x) * site) as f32);
-        cells.y_um.push((offset + (row as f64 + u_y) * site) as f32);
+        // Site corner plus the uniform offset inside it, in f64, rounded once to the stored f32.
+        let site_index = DVec2::new((i % n) as f64, (i / n) as f64);
+        let pos = offset + (site_index + DVec2::new(u_x, u_y)) * site;
+        cells.pos_um.push(pos.as_vec2());
         cells.kind.push(if u_type < excitatory_fraction {
             CellKind::Excitatory
         } else {

@@ -62,12 +62,12 @@ pub fn stats(c: &Culture) -> CultureStats {
         if c.cells.kind[i] == CellKind::Excitatory {
             exc_syn += d;
         }
-        let (xi, yi) = (c.cells.x_um[i] as f64, c.cells.y_um[i] as f64);
+        // In f64, so the sum over tens of thousands of synapses keeps its digits.
+        let pi = c.cells.pos_um[i].as_dvec2();
         for k in row {
             let j = s.target[k] as usize;
             in_degree[j] += 1;
-            let (dx, dy) = (c.cells.x_um[j] as f64 - xi, c.cells.y_um[j] as f64 - yi);
-            let len = (dx * dx + dy * dy).sqrt();
+            let len = (c.cells.pos_um[j].as_dvec2() - pi).length();
             length_sum += len;
             let bin = (len / LENGTH_BIN_UM) as usize;
             if bin >= hist.len() {
@@ -95,9 +95,8 @@ pub fn stats(c: &Culture) -> CultureStats {
         .map(|e| {
             (0..n)
                 .filter(|&i| {
-                    let dx = c.cells.x_um[i] as f64 - e.x_um as f64;
-                    let dy = c.cells.y_um[i] as f64 - e.y_um as f64;
-                    dx * dx + dy * dy <= radius * radius
+                    (c.cells.pos_um[i].as_dvec2() - e.pos_um.as_dvec2()).length_squared()
+                        <= radius * radius
                 })
                 .count()
         })

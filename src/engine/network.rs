@@ -121,16 +121,11 @@ impl Network {
         let mut stim_entries = Vec::new();
         let mut readout_ptr = vec![0u32];
         let mut readout_entries = Vec::new();
-        let hash = SpatialHash::new(
-            &culture.cells.x_um,
-            &culture.cells.y_um,
-            culture.dish_um,
-            radius.max(1.0),
-        );
+        let hash = SpatialHash::new(&culture.cells.pos_um, culture.dish_um, radius.max(1.0));
         for (p, e) in layout.electrodes.iter().enumerate() {
             if Some(p) != layout.reference {
                 let mut near: Vec<(u32, f32)> = Vec::new();
-                hash.for_each_within(e.x_um, e.y_um, radius, |i, d2| {
+                hash.for_each_within(e.pos_um, radius, |i, d2| {
                     let w = pad_weight(d2.sqrt(), radius);
                     if w > 0.0 {
                         near.push((i, w));

@@ -66,15 +66,15 @@ fn cells_sit_inside_their_sites_on_the_dish() {
     let c = build(scene_with(&[])).culture;
     let offset = (2500.0 - 83.0 * 30.0) / 2.0;
     for i in 0..c.cells.len() {
-        let (x, y) = (c.cells.x_um[i], c.cells.y_um[i]);
+        let (x, y) = (c.cells.pos_um[i].x, c.cells.pos_um[i].y);
         assert!(x >= offset && x < 2500.0 - offset && y >= offset && y < 2500.0 - offset);
     }
     // At most one cell per site.
     let mut sites: Vec<(i32, i32)> = (0..c.cells.len())
         .map(|i| {
             (
-                ((c.cells.x_um[i] - offset) / 30.0) as i32,
-                ((c.cells.y_um[i] - offset) / 30.0) as i32,
+                ((c.cells.pos_um[i].x - offset) / 30.0) as i32,
+                ((c.cells.pos_um[i].y - offset) / 30.0) as i32,
             )
         })
         .collect();
@@ -90,8 +90,8 @@ fn lengths(c: &Culture) -> Vec<f64> {
     for i in 0..c.cells.len() {
         for k in s.row(i) {
             let j = s.target[k] as usize;
-            let dx = (c.cells.x_um[j] - c.cells.x_um[i]) as f64;
-            let dy = (c.cells.y_um[j] - c.cells.y_um[i]) as f64;
+            let dx = (c.cells.pos_um[j].x - c.cells.pos_um[i].x) as f64;
+            let dy = (c.cells.pos_um[j].y - c.cells.pos_um[i].y) as f64;
             out.push((dx * dx + dy * dy).sqrt());
         }
     }
@@ -143,8 +143,8 @@ fn sparse_culture_has_lower_out_degree_as_the_gaussian_predicts() {
     for i in 0..n {
         for j in 0..n {
             if i != j {
-                let dx = (c.cells.x_um[j] - c.cells.x_um[i]) as f64;
-                let dy = (c.cells.y_um[j] - c.cells.y_um[i]) as f64;
+                let dx = (c.cells.pos_um[j].x - c.cells.pos_um[i].x) as f64;
+                let dy = (c.cells.pos_um[j].y - c.cells.pos_um[i].y) as f64;
                 let d = (dx * dx + dy * dy).sqrt();
                 if d <= 600.0 {
                     expected += p(d);
@@ -205,7 +205,7 @@ fn black_half_of_an_image_plates_no_cells() {
     assert!(c.cells.len() > 500);
     // Only the border site column can catch the resampling filter's blur.
     let left = (0..c.cells.len())
-        .filter(|&i| c.cells.x_um[i] < 1250.0 - 30.0)
+        .filter(|&i| c.cells.pos_um[i].x < 1250.0 - 30.0)
         .count();
     assert_eq!(left, 0, "cells in the black half");
     // The right half holds 41 or 42 columns of 83 sites: 400 cells/mm² is within it, 800 is not.
@@ -237,8 +237,8 @@ fn random_walk_connects_mostly_to_neighbours() {
             if i == j {
                 continue;
             }
-            let dx = (c.cells.x_um[j] - c.cells.x_um[i]) as f64;
-            let dy = (c.cells.y_um[j] - c.cells.y_um[i]) as f64;
+            let dx = (c.cells.pos_um[j].x - c.cells.pos_um[i].x) as f64;
+            let dy = (c.cells.pos_um[j].y - c.cells.pos_um[i].y) as f64;
             let d = (dx * dx + dy * dy).sqrt();
             for (k, &(lo, hi)) in shells.iter().enumerate() {
                 if d >= lo && d < hi {

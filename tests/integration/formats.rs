@@ -45,7 +45,7 @@ fn same_seed_same_bytes_other_seed_other_culture() {
     assert_ne!(a, c);
     let ca = file::parse(&a, Path::new("a")).unwrap();
     let cc = file::parse(&c, Path::new("c")).unwrap();
-    assert_ne!(ca.cells.x_um, cc.cells.x_um);
+    assert_ne!(ca.cells.pos_um, cc.cells.pos_um);
     assert_ne!(ca.synapses.target, cc.synapses.target);
     // Random walk is deterministic too.
     let w1 = built_bytes(

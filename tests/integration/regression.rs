@@ -11,12 +11,12 @@ fn default_scene_seed_1_is_pinned() {
     let st = stats(&c);
     let digest = {
         let mut h = crc32fast::Hasher::new();
-        for v in c
-            .cells
-            .x_um
+        let pos = &c.cells.pos_um;
+        for v in pos
             .iter()
-            .chain(&c.cells.y_um)
-            .chain(&c.synapses.weight)
+            .map(|p| p.x)
+            .chain(pos.iter().map(|p| p.y))
+            .chain(c.synapses.weight.iter().copied())
         {
             h.update(&v.to_le_bytes());
         }
