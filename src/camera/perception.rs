@@ -158,5 +158,4 @@ mod tests {
         let d = p.perceive(&frame(101, 10, 50..51));
         assert_eq!((d.left_fraction, d.right_fraction), (0.0, 0.0));
     }
-
 }

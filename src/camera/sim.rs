@@ -80,9 +80,10 @@ impl SimCamera {
         RgbImage::from_fn(w, h, |x, y| {
             let ray = DVec2::new(az[x as usize], el[y as usize]);
             // The last disc drawn wins where discs overlap (distractors in front of the target).
-            let hit = rel.iter().rev().find(|d| {
-                (ray - d.direction_deg).length_squared() <= d.radius_deg * d.radius_deg
-            });
+            let hit = rel
+                .iter()
+                .rev()
+                .find(|d| (ray - d.direction_deg).length_squared() <= d.radius_deg * d.radius_deg);
             match hit {
                 Some(d) => Rgb(d.rgb),
                 None => {
@@ -177,5 +178,4 @@ mod tests {
         let blue = img.pixels().filter(|px| px.0 == [30, 60, 220]).count();
         assert!(blue > 50, "{blue}");
     }
-
 }

@@ -60,9 +60,7 @@ pub enum LayoutFileError {
     NoElectrodes,
     #[error("electrode {index} (`{name}`): coordinates and diameter must be finite, diameter > 0")]
     BadNumbers { index: usize, name: String },
-    #[error(
-        "electrode {index}: the name must be non-empty ASCII without tabs, commas or newlines"
-    )]
+    #[error("electrode {index}: the name must be non-empty ASCII without tabs, commas or newlines")]
     BadName { index: usize },
     #[error("electrode name `{0}` appears twice")]
     DuplicateName(String),

@@ -190,15 +190,18 @@ fn a_pads_readout_reflects_only_neurons_within_its_radius() {
             &net.readout_entries[net.readout_ptr[p] as usize..net.readout_ptr[p + 1] as usize];
         for r in entries {
             let i = r.neuron as usize;
-            let d =
-                ((c.cells.pos_um[i].x - e.pos_um.x).powi(2) + (c.cells.pos_um[i].y - e.pos_um.y).powi(2)).sqrt();
+            let d = ((c.cells.pos_um[i].x - e.pos_um.x).powi(2)
+                + (c.cells.pos_um[i].y - e.pos_um.y).powi(2))
+            .sqrt();
             assert!(d <= radius, "pad {} senses a neuron {d} µm away", e.name);
             assert!((r.weight - (1.0 - d / radius)).abs() < 1e-5);
         }
         // Every neuron inside the radius (except exactly on it) is sensed.
         let inside = (0..c.cells.len())
             .filter(|&i| {
-                ((c.cells.pos_um[i].x - e.pos_um.x).powi(2) + (c.cells.pos_um[i].y - e.pos_um.y).powi(2)).sqrt()
+                ((c.cells.pos_um[i].x - e.pos_um.x).powi(2)
+                    + (c.cells.pos_um[i].y - e.pos_um.y).powi(2))
+                .sqrt()
                     < radius
             })
             .count();
@@ -213,7 +216,9 @@ fn a_pads_readout_reflects_only_neurons_within_its_radius() {
     let e0 = &c.layout.electrodes[p0];
     let far = (0..c.cells.len())
         .find(|&i| {
-            ((c.cells.pos_um[i].x - e0.pos_um.x).powi(2) + (c.cells.pos_um[i].y - e0.pos_um.y).powi(2)).sqrt()
+            ((c.cells.pos_um[i].x - e0.pos_um.x).powi(2)
+                + (c.cells.pos_um[i].y - e0.pos_um.y).powi(2))
+            .sqrt()
                 > 3.0 * radius + 200.0
         })
         .unwrap();
