@@ -7,7 +7,7 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use culturesim::culture;
-use culturesim::engine::cpu::{self, NeuronSoa, NoiseCache};
+use culturesim::engine::cpu::{self, IntegrateWork, NeuronSoa};
 use culturesim::engine::{COUNTER_STEPS, Network, StepParams};
 use culturesim::scene::{LoadedScene, load_scene};
 
@@ -39,8 +39,7 @@ fn stages(c: &mut Criterion) {
         let mut counters = vec![0u32; COUNTER_STEPS + 1];
         let mut spikes = vec![0u32; nn];
         let mut raster = vec![0u32; 2 * raster_cap as usize];
-        let mut flags = vec![0u8; nn];
-        let mut noise = NoiseCache::default();
+        let mut work = IntegrateWork::new(nn);
         let stim = vec![30.0f32; net.pads()];
         let mut out = vec![0i32; net.pads()];
         let mut step = 0u32;
@@ -72,9 +71,7 @@ fn stages(c: &mut Criterion) {
                     &mut counters,
                     &mut spikes,
                     &mut raster,
-                    &mut flags,
-                    &mut noise,
-                    None,
+                    &mut work,
                 );
                 step = step.wrapping_add(1);
             })

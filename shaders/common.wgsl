@@ -1,6 +1,6 @@
 // Shared by every stage (prepended after the generated prelude of constants).
 // Rust twins: engine::{SimParams, StepParams, NeuronParams, StimEntry, ReadoutEntry} in
-// src/engine/mod.rs; the random generator and polynomial functions in src/engine/rng.rs.
+// src/engine/layout.rs (with the constants the generated prelude writes); the random generator and polynomial functions in src/engine/rng.rs.
 // Every float expression is written in the same order as its Rust twin.
 
 struct SimParams {

@@ -7,9 +7,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::culture;
-use crate::engine::cpu::CpuEngine;
-use crate::engine::gpu::GpuEngine;
-use crate::engine::{BatchOutput, Engine, EngineKind, EngineOptions, Network};
+use crate::engine::{self, BatchOutput, Engine, EngineKind, EngineOptions, Network};
 use crate::scene::LoadedScene;
 
 /// One (engine, size) measurement. JSON key names are a contract (see the README).
@@ -31,13 +29,7 @@ pub struct BenchRow {
     pub stage_seconds_per_bio_s: Option<StageTimes>,
 }
 
-#[derive(Debug, Clone, Serialize)]
-pub struct StageTimes {
-    pub inject: f64,
-    pub integrate: f64,
-    pub deliver: f64,
-    pub readout: f64,
-}
+pub use crate::engine::StageTimes;
 
 /// Measure `engines` at every size in `neurons`.
 pub fn bench(
@@ -55,31 +47,19 @@ pub fn bench(
         let c = culture::build(&loaded)?.culture;
         let build_seconds = t.elapsed().as_secs_f64();
         let net = Network::from_culture(&c, &loaded.scene)?;
-        let opts = EngineOptions::from_scene(&loaded.scene);
+        let opts = EngineOptions {
+            timing: true,
+            ..EngineOptions::from_scene(&loaded.scene)
+        };
         for &kind in engines {
-            let raster = opts.raster_for(&net);
-            let mut engine: Box<dyn Engine> = match kind {
-                EngineKind::Cpu => {
-                    let mut e = CpuEngine::new(net.clone(), raster);
-                    e.timing = true;
-                    Box::new(e)
-                }
-                EngineKind::Gpu => {
-                    match GpuEngine::with_timing(
-                        net.clone(),
-                        opts.gpu_float,
-                        opts.batch_steps,
-                        raster,
-                        true,
-                    ) {
-                        Ok(e) => Box::new(e),
-                        Err(e) => {
-                            notice(&format!("bench: skipping gpu at {n} neurons: {e}"));
-                            continue;
-                        }
+            let mut engine: Box<dyn Engine> =
+                match engine::open(net.clone(), &opts.clone().on(kind)) {
+                    Ok((e, _)) => e,
+                    Err(e) => {
+                        notice(&format!("bench: skipping {kind} at {n} neurons: {e}"));
+                        continue;
                     }
-                }
-            };
+                };
             let row = measure(
                 engine.as_mut(),
                 &net,
@@ -123,15 +103,7 @@ fn measure(
     }
     let wall = t.elapsed().as_secs_f64();
     let bio = total as f64 / 1000.0;
-    let stage = stage_times(engine).map(|s| {
-        let b = base_stage.unwrap_or([0.0; 4]);
-        StageTimes {
-            inject: (s[0] - b[0]) / bio,
-            integrate: (s[1] - b[1]) / bio,
-            deliver: (s[2] - b[2]) / bio,
-            readout: (s[3] - b[3]) / bio,
-        }
-    });
+    let stage = stage_times(engine).map(|s| s.since(&base_stage.unwrap_or_default(), bio));
     Ok(BenchRow {
         engine: engine.kind().to_string(),
         adapter: engine.adapter(),
@@ -148,6 +120,6 @@ fn measure(
     })
 }
 
-fn stage_times(engine: &dyn Engine) -> Option<[f64; 4]> {
+fn stage_times(engine: &dyn Engine) -> Option<StageTimes> {
     engine.stage_seconds()
 }

@@ -1,7 +1,9 @@
 //! Engines: the culture uploaded and stepped, 1 ms per step, in batches.
 //!
 //! One design, two engines. Each step runs four stages, named once and used three times
-//! (`shaders/<stage>.wgsl`, the GPU host code, the CPU function [`cpu::inject`] etc.):
+//! (`shaders/<stage>.wgsl`, the GPU host code, the CPU function [`cpu::inject`] etc.; the one
+//! table of them is [`stages::STAGES`]; the structs and constants shared with WGSL are in
+//! [`layout`]):
 //!
 //! 1. `inject` — stimulation: each pad's amplitude this step, times each nearby neuron's
 //!    distance weight, added as fixed-point input current to the neuron's slot of this step in
@@ -24,119 +26,17 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod layout;
 pub mod model;
 pub mod network;
 pub mod rng;
 pub mod shader;
 pub mod single;
-pub mod spin;
+pub mod stages;
 
+pub use layout::*;
 pub use network::{Network, NetworkError};
-
-use bytemuck::{Pod, Zeroable};
-
-/// Threads per workgroup of every stage (WGSL: `WORKGROUP`).
-pub const WORKGROUP: u32 = 64;
-/// Fixed-point scale of input current: 1 unit = 2⁻¹⁶ (WGSL: `CURRENT_SCALE`).
-pub const CURRENT_SCALE: f32 = 65536.0;
-/// Fixed-point scale of pad voltages: 1 unit = 2⁻¹⁰ mV (WGSL: `READOUT_SCALE`).
-pub const READOUT_SCALE: f32 = 1024.0;
-/// Membrane voltage recorded on a spike's step, mV (the spike's peak).
-pub const V_PEAK: f32 = 30.0;
-/// Counters buffer: [0] raster entries (may exceed the raster's capacity), [1] faults (a neuron
-/// whose state left the finite range and was reset), [2 + s] spikes of batch step s.
-pub const COUNTER_RASTER: usize = 0;
-pub const COUNTER_FAULTS: usize = 1;
-pub const COUNTER_STEPS: usize = 2;
-/// Most synaptic targets a packed synapse word can name (24 bits), and most delay (8 bits).
-pub const MAX_NEURONS: usize = 1 << 24;
-pub const MAX_DELAY_MS: u32 = 255;
-
-/// Model selector in [`SimParams::model`].
-pub const MODEL_IZHIKEVICH: u32 = 0;
-pub const MODEL_LIF: u32 = 1;
-
-/// Run-wide parameters (uniform). WGSL twin: `SimParams` in `shaders/common.wgsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct SimParams {
-    pub n_neurons: u32,
-    pub n_pads: u32,
-    /// Delay ring slots (a power of two above the largest delay).
-    pub ring_slots: u32,
-    pub model: u32,
-    /// Noise stream key.
-    pub key0: u32,
-    pub key1: u32,
-    pub n_stim_entries: u32,
-    /// Raster capacity, entries of (batch step, neuron).
-    pub raster_capacity: u32,
-    pub lif_v_rest: f32,
-    pub lif_v_reset: f32,
-    pub lif_v_threshold: f32,
-    pub lif_decay: f32,
-    /// R·(1 − k): input current to mV per step.
-    pub lif_gain: f32,
-    pub lif_refractory: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
-}
-
-/// Per-step parameters; the GPU engine keeps one per batch step, `STEP_PARAMS_STRIDE` bytes
-/// apart, bound with a dynamic uniform offset. WGSL twin: `StepParams`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct StepParams {
-    /// Global step number (wraps at 2³²; the ring has a power-of-two size, so slots stay right).
-    pub step: u32,
-    /// Index of this step within its batch.
-    pub batch_step: u32,
-    pub _pad: [u32; 2],
-}
-
-/// Distance between per-step blocks (the strictest `min_uniform_buffer_offset_alignment`).
-pub const STEP_PARAMS_STRIDE: u64 = 256;
-
-impl StepParams {
-    pub fn new(step: u32, batch_step: u32) -> Self {
-        Self {
-            step,
-            batch_step,
-            _pad: [0; 2],
-        }
-    }
-}
-
-/// One neuron's parameters. WGSL twin: `NeuronParams`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct NeuronParams {
-    pub a: f32,
-    pub b: f32,
-    pub c: f32,
-    pub d: f32,
-    /// SD of the background noise current (0 = none).
-    pub noise_scale: f32,
-    pub _pad: [u32; 3],
-}
-
-/// A neuron reached by a pad's stimulation. WGSL twin: `StimEntry`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct StimEntry {
-    pub neuron: u32,
-    pub pad: u32,
-    pub weight: f32,
-    pub _pad: u32,
-}
-
-/// A neuron sensed by a pad. WGSL twin: `ReadoutEntry`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct ReadoutEntry {
-    pub neuron: u32,
-    pub weight: f32,
-}
+pub use stages::{Stage, StageTimes};
 
 /// Which engine.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -188,11 +88,50 @@ impl BatchOutput {
 /// Saved simulation state (resumable on either engine).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimState {
+    /// Global step of the next step.
     pub step: u64,
-    /// `3n` floats: v, u, v_out.
-    pub state: Vec<f32>,
-    /// `ring_slots × n` fixed-point inputs.
+    /// Membrane voltage of every neuron, mV (for LIF cells, the LIF voltage).
+    pub v: Vec<f32>,
+    /// Recovery variable of every neuron (for LIF cells, refractory steps left).
+    pub u: Vec<f32>,
+    /// The voltage the last step recorded (a spike's +30 mV peak on its step), mV.
+    pub v_out: Vec<f32>,
+    /// `ring_slots × n` fixed-point inputs (2⁻¹⁶).
     pub ring: Vec<i32>,
+}
+
+impl SimState {
+    /// From the engines' packed state buffer (`v`, then `u`, then `v_out`, `n` each: the layout
+    /// of the shaders' `state` binding).
+    pub(crate) fn from_packed(step: u64, packed: &[f32], ring: Vec<i32>) -> SimState {
+        let n = packed.len() / 3;
+        SimState {
+            step,
+            v: packed[..n].to_vec(),
+            u: packed[n..2 * n].to_vec(),
+            v_out: packed[2 * n..3 * n].to_vec(),
+            ring,
+        }
+    }
+
+    /// The packed state buffer, after checking that the state fits a network of `n` neurons
+    /// and `ring_slots` slots.
+    pub(crate) fn packed_for(&self, n: usize, ring_slots: u32) -> Result<Vec<f32>, EngineError> {
+        if self.v.len() != n
+            || self.u.len() != n
+            || self.v_out.len() != n
+            || self.ring.len() != ring_slots as usize * n
+        {
+            return Err(EngineError::Invalid(
+                "the saved state belongs to another network".into(),
+            ));
+        }
+        let mut packed = Vec::with_capacity(3 * n);
+        packed.extend_from_slice(&self.v);
+        packed.extend_from_slice(&self.u);
+        packed.extend_from_slice(&self.v_out);
+        Ok(packed)
+    }
 }
 
 /// Why an engine could not start or step.
@@ -234,9 +173,9 @@ pub trait Engine {
     ) -> Result<(), EngineError>;
     fn save_state(&mut self) -> Result<SimState, EngineError>;
     fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError>;
-    /// Accumulated seconds per stage (inject, integrate, deliver, readout), where the engine
-    /// measures them.
-    fn stage_seconds(&self) -> Option<[f64; 4]> {
+    /// Accumulated seconds per stage, where the engine was opened with timing and can measure
+    /// them.
+    fn stage_seconds(&self) -> Option<StageTimes> {
         None
     }
 }
@@ -270,6 +209,9 @@ pub struct EngineOptions {
     pub gpu_float: crate::scene::GpuFloat,
     pub batch_steps: usize,
     pub raster_capacity: u32,
+    /// Time each stage (CPU clock around each stage function; GPU timestamps between
+    /// dispatches, where the adapter has them); read with [`Engine::stage_seconds`].
+    pub timing: bool,
 }
 
 impl EngineOptions {
@@ -279,7 +221,18 @@ impl EngineOptions {
             gpu_float: scene.run.gpu_float,
             batch_steps: scene.run.batch_steps as usize,
             raster_capacity: scene.run.raster_capacity,
+            timing: false,
         }
+    }
+
+    /// These options on exactly this engine (`cpu` or `gpu`, never `auto`'s fallback): a GPU
+    /// that fails to open is then an error.
+    pub fn on(mut self, kind: EngineKind) -> Self {
+        self.choice = match kind {
+            EngineKind::Cpu => crate::scene::EngineChoice::Cpu,
+            EngineKind::Gpu => crate::scene::EngineChoice::Gpu,
+        };
+        self
     }
 
     /// The raster capacity for `net` (the automatic value when 0).
@@ -300,14 +253,17 @@ pub fn open(net: Network, opts: &EngineOptions) -> Result<(Box<dyn Engine>, Stri
     use crate::scene::EngineChoice;
     let raster = opts.raster_for(&net);
     let cpu = |net: Network, why: String| -> (Box<dyn Engine>, String) {
-        let e = cpu::CpuEngine::new(net, raster);
+        let e = cpu::CpuEngine::with_timing(net, raster, opts.timing);
         let line = format!("engine: cpu ({}), {why}", e.adapter());
         (Box::new(e), line)
+    };
+    let gpu = |net: Network| {
+        gpu::GpuEngine::with_timing(net, opts.gpu_float, opts.batch_steps, raster, opts.timing)
     };
     match opts.choice {
         EngineChoice::Cpu => Ok(cpu(net, "as asked".into())),
         EngineChoice::Gpu => {
-            let e = gpu::GpuEngine::new(net, opts.gpu_float, opts.batch_steps, raster)?;
+            let e = gpu(net)?;
             let line = format!("engine: gpu on {}, as asked", e.adapter());
             Ok((Box::new(e), line))
         }
@@ -317,19 +273,17 @@ pub fn open(net: Network, opts: &EngineOptions) -> Result<(Box<dyn Engine>, Stri
                 "because wgpu sees no hardware GPU adapter (use --engine gpu for a software one)"
                     .into(),
             )),
-            Some(a) => {
-                match gpu::GpuEngine::new(net.clone(), opts.gpu_float, opts.batch_steps, raster) {
-                    Ok(e) => {
-                        let line =
-                            format!("engine: gpu on {}, the hardware adapter found", e.adapter());
-                        Ok((Box::new(e), line))
-                    }
-                    Err(err) => Ok(cpu(
-                        net,
-                        format!("because the GPU {} failed to open: {err}", a.name),
-                    )),
+            Some(a) => match gpu(net.clone()) {
+                Ok(e) => {
+                    let line =
+                        format!("engine: gpu on {}, the hardware adapter found", e.adapter());
+                    Ok((Box::new(e), line))
                 }
-            }
+                Err(err) => Ok(cpu(
+                    net,
+                    format!("because the GPU {} failed to open: {err}", a.name),
+                )),
+            },
         },
     }
 }

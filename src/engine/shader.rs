@@ -3,7 +3,8 @@
 //! Each stage's source is: a generated prelude (the constants the host and the shaders share,
 //! written from the Rust constants as exact hexadecimal float literals, so no decimal literal is
 //! ever rounded twice) + `shaders/common.wgsl` (structs, the random generator, the polynomial
-//! functions) + `shaders/<stage>.wgsl`.
+//! functions) + `shaders/<stage>.wgsl`, the latter taken from the one table of stages,
+//! [`super::stages::STAGES`].
 //!
 //! **Float modes.** `relaxed`: the WGSL as wgpu hands it to the driver. Measured on llvmpipe,
 //! its f32 Izhikevich step differs from Rust's in the last bit within the first steps: the
@@ -20,28 +21,14 @@ use rspirv::binary::Assemble;
 use rspirv::dr::{Instruction, Operand};
 use rspirv::spirv::{Decoration, Op};
 
-use super::cpu::{IZH_K0, IZH_K1, IZH_K2, STATE_LIMIT};
 use super::rng::{self, consts as rc};
+use super::stages::Stage;
 use super::{
-    COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, MODEL_LIF, READOUT_SCALE, V_PEAK,
-    WORKGROUP,
+    COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2,
+    MODEL_LIF, READOUT_SCALE, STATE_LIMIT, V_PEAK, WORKGROUP,
 };
 
-/// The four stages, in the order a step runs them.
-pub const STAGES: [&str; 4] = ["inject", "integrate", "deliver", "readout"];
-
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
-
-/// The WGSL source of a stage (without the prelude), if it exists.
-pub fn stage_source(stage: &str) -> Option<&'static str> {
-    Some(match stage {
-        "inject" => include_str!("../../shaders/inject.wgsl"),
-        "integrate" => include_str!("../../shaders/integrate.wgsl"),
-        "deliver" => include_str!("../../shaders/deliver.wgsl"),
-        "readout" => include_str!("../../shaders/readout.wgsl"),
-        _ => return None,
-    })
-}
 
 /// An f32 as an exact WGSL hexadecimal float literal.
 pub fn wgsl_f32(x: f32) -> String {
@@ -107,34 +94,26 @@ pub fn prelude() -> String {
 }
 
 /// The full WGSL of a stage: prelude + common + stage.
-pub fn full_source(stage: &str) -> Option<String> {
-    Some(format!(
-        "{}\n{}\n{}",
-        prelude(),
-        COMMON,
-        stage_source(stage)?
-    ))
+pub fn full_source(stage: Stage) -> String {
+    format!("{}\n{}\n{}", prelude(), COMMON, stage.source())
 }
 
 /// Why a shader could not be compiled.
 #[derive(Debug, thiserror::Error)]
 pub enum ShaderError {
     #[error("shaders/{stage}.wgsl does not parse: {message}")]
-    Parse { stage: String, message: String },
+    Parse { stage: Stage, message: String },
     #[error("shaders/{stage}.wgsl does not validate: {message}")]
-    Validate { stage: String, message: String },
+    Validate { stage: Stage, message: String },
     #[error("shaders/{stage}.wgsl: SPIR-V: {message}")]
-    Spirv { stage: String, message: String },
+    Spirv { stage: Stage, message: String },
 }
 
 /// Parse and validate a stage with naga; returns the module and its info.
-pub fn validate(stage: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), ShaderError> {
-    let src = full_source(stage).ok_or_else(|| ShaderError::Parse {
-        stage: stage.into(),
-        message: "no such stage".into(),
-    })?;
+pub fn validate(stage: Stage) -> Result<(naga::Module, naga::valid::ModuleInfo), ShaderError> {
+    let src = full_source(stage);
     let module = naga::front::wgsl::parse_str(&src).map_err(|e| ShaderError::Parse {
-        stage: stage.into(),
+        stage,
         message: e.emit_to_string(&src),
     })?;
     let info = naga::valid::Validator::new(
@@ -143,7 +122,7 @@ pub fn validate(stage: &str) -> Result<(naga::Module, naga::valid::ModuleInfo), 
     )
     .validate(&module)
     .map_err(|e| ShaderError::Validate {
-        stage: stage.into(),
+        stage,
         message: e.emit_to_string(&src),
     })?;
     Ok((module, info))
@@ -172,12 +151,9 @@ fn is_float_arith(op: Op) -> bool {
 
 /// SPIR-V of a stage with `NoContraction` on every float arithmetic instruction; also returns
 /// how many instructions were decorated.
-pub fn strict_spirv(stage: &str) -> Result<(Vec<u32>, usize), ShaderError> {
+pub fn strict_spirv(stage: Stage) -> Result<(Vec<u32>, usize), ShaderError> {
     let (module, info) = validate(stage)?;
-    let spv_err = |message: String| ShaderError::Spirv {
-        stage: stage.into(),
-        message,
-    };
+    let spv_err = |message: String| ShaderError::Spirv { stage, message };
     let mut options = naga::back::spv::Options {
         lang_version: (1, 0),
         ..Default::default()
@@ -223,6 +199,6 @@ pub fn strict_spirv(stage: &str) -> Result<(Vec<u32>, usize), ShaderError> {
 }
 
 /// Convenience for wgpu: the WGSL source as a `Cow`.
-pub fn wgsl(stage: &str) -> Option<Cow<'static, str>> {
-    full_source(stage).map(Cow::Owned)
+pub fn wgsl(stage: Stage) -> Cow<'static, str> {
+    Cow::Owned(full_source(stage))
 }

@@ -13,9 +13,14 @@ pub enum SingleType {
     Lif,
 }
 
+/// A neuron type `culturesim neuron --type` does not know.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown neuron type `{0}`: use rs, fs, ib, ch, lts, tc, rz or lif")]
+pub struct UnknownNeuronType(pub String);
+
 impl std::str::FromStr for SingleType {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = UnknownNeuronType;
+    fn from_str(s: &str) -> Result<Self, UnknownNeuronType> {
         Ok(match s {
             "rs" => SingleType::Izhikevich(NeuronClass::Rs),
             "fs" => SingleType::Izhikevich(NeuronClass::Fs),
@@ -25,11 +30,7 @@ impl std::str::FromStr for SingleType {
             "tc" => SingleType::Izhikevich(NeuronClass::Tc),
             "rz" => SingleType::Izhikevich(NeuronClass::Rz),
             "lif" => SingleType::Lif,
-            other => {
-                return Err(format!(
-                    "unknown neuron type `{other}`: use rs, fs, ib, ch, lts, tc, rz or lif"
-                ));
-            }
+            other => return Err(UnknownNeuronType(other.to_string())),
         })
     }
 }
@@ -74,6 +75,7 @@ pub fn run_single(
         gpu_float: crate::scene::GpuFloat::Strict,
         batch_steps: batch,
         raster_capacity: batch as u32,
+        timing: false,
     };
     let (mut e, _) = open(net, &opts)?;
     run_on(e.as_mut(), current, duration_ms, batch)

@@ -5,13 +5,13 @@
 
 use std::mem::{offset_of, size_of};
 
-use culturesim::engine::gpu::{Binding, stage_bindings};
-use culturesim::engine::shader::{self, STAGES};
+use culturesim::engine::shader;
+use culturesim::engine::stages::{Binding, Stage};
 use culturesim::engine::{NeuronParams, ReadoutEntry, SimParams, StepParams, StimEntry};
 
 #[test]
 fn every_stage_parses_and_validates() {
-    for stage in STAGES {
+    for stage in Stage::ALL {
         if let Err(e) = shader::validate(stage) {
             panic!("{e}");
         }
@@ -33,7 +33,7 @@ fn struct_layout(module: &naga::Module, name: &str) -> Option<(u32, Vec<(String,
 
 #[test]
 fn shared_structs_match_the_rust_side() {
-    let (module, _) = shader::validate("integrate").unwrap();
+    let (module, _) = shader::validate(Stage::Integrate).unwrap();
     let check = |name: &str, size: usize, offsets: &[(&str, usize)]| {
         let (span, members) =
             struct_layout(&module, name).unwrap_or_else(|| panic!("no struct {name} in WGSL"));
@@ -106,7 +106,7 @@ fn shared_structs_match_the_rust_side() {
 
 #[test]
 fn bindings_match_the_bind_group_layouts() {
-    for stage in STAGES {
+    for stage in Stage::ALL {
         let (module, _) = shader::validate(stage).unwrap();
         let mut found: Vec<(u32, Binding)> = module
             .global_variables
@@ -135,7 +135,8 @@ fn bindings_match_the_bind_group_layouts() {
             })
             .collect();
         found.sort_by_key(|&(b, _)| b);
-        let want: Vec<(u32, Binding)> = stage_bindings(stage)
+        let want: Vec<(u32, Binding)> = stage
+            .bindings()
             .iter()
             .enumerate()
             .map(|(k, &b)| (k as u32, b))
@@ -146,7 +147,7 @@ fn bindings_match_the_bind_group_layouts() {
 
 #[test]
 fn generated_constants_are_the_rust_constants_exactly() {
-    let (module, _) = shader::validate("integrate").unwrap();
+    let (module, _) = shader::validate(Stage::Integrate).unwrap();
     let value = |name: &str| -> f32 {
         let (_, c) = module
             .constants
@@ -185,7 +186,7 @@ fn generated_constants_are_the_rust_constants_exactly() {
 
 #[test]
 fn strict_spirv_decorates_float_arithmetic() {
-    for stage in STAGES {
+    for stage in Stage::ALL {
         let (words, decorated) = shader::strict_spirv(stage).unwrap();
         assert_eq!(words[0], 0x0723_0203, "SPIR-V magic");
         let module = rspirv::dr::load_words(&words).unwrap();
@@ -218,7 +219,7 @@ fn strict_spirv_decorates_float_arithmetic() {
             decorated >= float_ops,
             "{stage}: {decorated} decorated of {float_ops}"
         );
-        if stage == "integrate" {
+        if stage == Stage::Integrate {
             assert!(
                 decorated > 100,
                 "integrate has only {decorated} float operations?"

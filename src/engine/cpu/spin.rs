@@ -7,6 +7,12 @@
 //! microsecond while both threads are hot); between batches the helper parks after a short
 //! spin, so an idle engine burns no CPU. Which thread runs which half never changes a result:
 //! the halves write disjoint neurons.
+//!
+//! **Soundness.** The job cell is shared with the helper without a lock; that is sound because
+//! at most one job is in flight: [`SpinPair::join`] takes `&mut self`, so the one owner of a pair
+//! cannot start a second join (from another thread or re-entrantly from inside `mine`) before
+//! the first has waited for the helper, and the module is crate-private, used by the CPU
+//! engine's `integrate` only.
 
 use std::cell::UnsafeCell;
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -35,8 +41,10 @@ struct Shared {
     job: UnsafeCell<Option<Job>>,
 }
 
-// SAFETY: `job` is written by the owner only while the helper is idle (done == posted) and read
-// by the helper only between seeing a new `posted` (Acquire) and publishing `done` (Release).
+// SAFETY: `job` is written only inside `SpinPair::join`, which holds `&mut SpinPair` (so one
+// writer, never two joins at once) and writes only while the helper is idle (done == posted);
+// the helper reads it only between seeing a new `posted` (Acquire) and publishing `done`
+// (Release).
 unsafe impl Sync for Shared {}
 unsafe impl Send for Shared {}
 
@@ -96,8 +104,9 @@ impl SpinPair {
         })
     }
 
-    /// Run `mine` here and `theirs` on the helper, and return when both are done.
-    pub fn join<A: FnOnce(), B: FnOnce() + Send>(&self, mine: A, theirs: B) {
+    /// Run `mine` here and `theirs` on the helper, and return when both are done. `&mut self`:
+    /// one join at a time (see the module's soundness note).
+    pub fn join<A: FnOnce(), B: FnOnce() + Send>(&mut self, mine: A, theirs: B) {
         let mut theirs = Some(theirs);
         let mut call = move || {
             if let Some(f) = theirs.take() {
@@ -109,8 +118,9 @@ impl SpinPair {
         // this function return (or unwind) before the helper is done with the job.
         let job: Job = unsafe { std::mem::transmute::<&mut (dyn FnMut() + Send), Job>(job) };
         let generation = self.shared.posted.load(Ordering::Relaxed) + 1;
-        // SAFETY: the helper is idle (every earlier job was waited for), so it does not read
-        // the cell now.
+        // SAFETY: the helper is idle (every earlier job was waited for before its join returned,
+        // and `&mut self` rules out a join running beside this one), so it does not read the
+        // cell now.
         unsafe { *self.shared.job.get() = Some(job) };
         self.shared.posted.store(generation, Ordering::Release);
         if let Some(h) = &self.handle {
@@ -179,7 +189,7 @@ mod tests {
 
     #[test]
     fn join_runs_both_halves_every_time() {
-        let pair = SpinPair::new().expect("a thread");
+        let mut pair = SpinPair::new().expect("a thread");
         let mut data = vec![0u64; 1000];
         for round in 1..=2000u64 {
             let (a, b) = data.split_at_mut(500);
@@ -200,7 +210,7 @@ mod tests {
 
     #[test]
     fn a_panicking_half_is_reported_not_lost() {
-        let pair = SpinPair::new().expect("a thread");
+        let mut pair = SpinPair::new().expect("a thread");
         let r = catch_unwind(AssertUnwindSafe(|| pair.join(|| {}, || panic!("boom"))));
         assert!(r.is_err());
         // The pair still works afterwards.

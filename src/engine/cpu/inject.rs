@@ -1,0 +1,29 @@
+//! Stage 1 on the CPU, mirroring `shaders/inject.wgsl`: each stimulated pad's amplitude this
+//! step (mV-equivalent input current), times each nearby neuron's distance weight, added in
+//! fixed point (2⁻¹⁶) to the neuron's ring slot of this step. Integer sums, so the entries' order
+//! (one GPU invocation each) does not matter.
+
+use crate::engine::{CURRENT_SCALE, SimParams, StepParams, StimEntry};
+
+/// Stage 1: stimulation into this step's ring slot. GPU twin: `shaders/inject.wgsl`; arguments
+/// in its binding order (sim, stp, stim_amp, stim_entries, ring).
+pub fn inject(
+    sim: &SimParams,
+    step: &StepParams,
+    stim_amp: &[f32],
+    stim_entries: &[StimEntry],
+    ring: &mut [i32],
+) {
+    let n = sim.n_neurons as usize;
+    let slot = (step.step % sim.ring_slots) as usize;
+    let amps = &stim_amp[step.batch_step as usize * sim.n_pads as usize..];
+    for e in stim_entries {
+        let amp = amps[e.pad as usize];
+        if amp != 0.0 {
+            // `as i32` saturates, as WGSL's i32(f32) conversion clamps.
+            let add = (amp * e.weight * CURRENT_SCALE) as i32;
+            let cell = &mut ring[slot * n + e.neuron as usize];
+            *cell = cell.wrapping_add(add);
+        }
+    }
+}

@@ -1,0 +1,812 @@
+//! Stage 2 on the CPU, mirroring `shaders/integrate.wgsl`: one 1 ms step of every neuron. Input
+//! = this step's ring slot (synaptic and stimulation current, fixed point 2⁻¹⁶, read and
+//! cleared) + background noise (N(0, 1) from [`rng`] times the cell's SD); then one Izhikevich
+//! 2003 step (v in two 0.5 ms half-steps, u from the new v, spike test at 30 mV and reset) or one
+//! LIF step; spikes go to this step's spike list and the batch raster. Voltages in mV.
+//!
+//! Two forms. [`integrate_one`] is the shader's `main` for one neuron, line for line, the
+//! reference to read beside the WGSL. [`integrate`] is the engine's form: a noise pass and a
+//! branch-free neuron pass per block, written so the compiler vectorises them, compiled in copies
+//! for the vector units found at run time, and split across threads; a unit test holds every copy
+//! to [`integrate_one`] bit for bit. Both perform the same IEEE operations in the same order
+//! (Rust never fuses a multiply-add or reassociates by itself), so all forms, and the `strict` GPU
+//! engine, give the same bits.
+
+use rayon::prelude::*;
+
+use super::NeuronSoa;
+use super::spin::SpinPair;
+use crate::engine::{
+    COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2,
+    MODEL_LIF, NeuronParams, STATE_LIMIT, SimParams, StepParams, V_PEAK, rng,
+};
+
+/// Neurons per parallel chunk of `integrate`.
+const CHUNK: usize = 16384;
+
+/// From this many neurons, with two threads, `integrate` splits a step in two between the
+/// calling thread and a spinning helper ([`SpinPair`]) instead of rayon, whose per-step
+/// fork-join costs as much as the work at tens of thousands of neurons (measured on 2 cores:
+/// 8 000 neurons 18 → 12 ms of `integrate` per simulated second, 20 000 75 → 31 ms; from 40 000
+/// up the stage is memory-bound and both ways cost the same). With more threads the pair serves
+/// up to [`PAIR_MAX`] and rayon's chunks the larger cultures.
+pub(crate) const SPLIT_MIN: usize = 4096;
+const PAIR_MAX: usize = 65_536;
+
+/// Neurons per block of the noise pass (kept on the stack, in L1).
+const BLOCK: usize = 256;
+
+/// One neuron's step, as the shader's `main` does it for invocation `i` (comments give the lines
+/// of `shaders/integrate.wgsl`); arguments in the shader's binding order. Run over `i = 0..n` in
+/// order it gives exactly what [`integrate`] gives (the CPU's spike list is in neuron order; the
+/// GPU's in whatever order its atomics run, which `deliver`'s integer sums do not see).
+#[allow(
+    clippy::too_many_arguments,
+    reason = "mirrors the shader's bindings in binding order, plus the invocation index"
+)]
+pub fn integrate_one(
+    sim: &SimParams,
+    stp: &StepParams,
+    neurons: &[NeuronParams],
+    state: &mut [f32],
+    ring: &mut [i32],
+    counters: &mut [u32],
+    spikes: &mut [u32],
+    raster: &mut [u32],
+    i: u32,
+) {
+    let n = sim.n_neurons; // 19
+    if i >= n {
+        return; // 20–22
+    }
+    let (iu, nu) = (i as usize, n as usize);
+    let slot = stp.step % sim.ring_slots; // 23
+    let syn = std::mem::take(&mut ring[slot as usize * nu + iu]); // 24: atomicExchange(…, 0)
+    let p = neurons[iu]; // 25
+    let mut current = syn as f32 * (1.0 / CURRENT_SCALE); // 26: INV_CURRENT_SCALE
+    if p.noise_scale != 0.0 {
+        // 27–29
+        current = current + p.noise_scale * rng::normal((sim.key0, sim.key1), i, stp.step);
+    }
+    let mut v = state[iu]; // 30
+    let mut u = state[nu + iu]; // 31
+    let mut v_out; // 32 (its initial value, v, is overwritten on every path below)
+    let mut flags = 0u32; // 33
+    if sim.model == MODEL_LIF {
+        // 34
+        if u > 0.0 {
+            // 35–38: refractory
+            v = sim.lif_v_reset;
+            u = u - 1.0;
+            v_out = sim.lif_v_reset;
+        } else {
+            // 40
+            let nv = sim.lif_v_rest + (v - sim.lif_v_rest) * sim.lif_decay + current * sim.lif_gain;
+            if !(nv.abs() < STATE_LIMIT) {
+                // 41–45: fault
+                v = sim.lif_v_reset;
+                u = 0.0;
+                v_out = sim.lif_v_reset;
+                flags = 2;
+            } else if nv >= sim.lif_v_threshold {
+                // 46–50: spike
+                v = sim.lif_v_reset;
+                u = sim.lif_refractory as f32;
+                v_out = V_PEAK;
+                flags = 1;
+            } else {
+                // 51–55
+                v = nv;
+                u = 0.0;
+                v_out = nv;
+            }
+        }
+    } else {
+        v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current); // 58
+        v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current); // 59
+        u = u + p.a * (p.b * v - u); // 60
+        let fault = !(v.abs() < STATE_LIMIT && u.abs() < STATE_LIMIT); // 61
+        let spiked = v >= V_PEAK && !fault; // 62
+        v_out = v; // 63
+        if spiked {
+            v_out = V_PEAK; // 64–66
+        }
+        if fault {
+            // 67–71
+            v = p.c;
+            u = p.b * p.c;
+            v_out = p.c;
+            flags = 2;
+        } else if spiked {
+            // 72–75
+            v = p.c;
+            u = u + p.d;
+            flags = 1;
+        }
+    }
+    state[iu] = v; // 78
+    state[nu + iu] = u; // 79
+    state[2 * nu + iu] = v_out; // 80
+    if flags == 2 {
+        counters[COUNTER_FAULTS] += 1; // 81–83
+    }
+    if flags == 1 {
+        // 84–92
+        let s = COUNTER_STEPS + stp.batch_step as usize;
+        let k = counters[s];
+        counters[s] += 1;
+        spikes[k as usize] = i;
+        let r = counters[COUNTER_RASTER];
+        counters[COUNTER_RASTER] = r.saturating_add(1);
+        if r < sim.raster_capacity {
+            raster[2 * r as usize] = stp.batch_step;
+            raster[2 * r as usize + 1] = i;
+        }
+    }
+}
+
+/// The CPU's workspace of `integrate`, built once and reused every step: one flag byte per
+/// neuron (bit 0 spiked, bit 1 fault), the noise cache, and the helper thread of mid-sized steps.
+#[derive(Debug, Default)]
+pub struct IntegrateWork {
+    flags: Vec<u8>,
+    noise: NoiseCache,
+    /// Started by [`IntegrateWork::start_helper`]; `None` runs every step on rayon or here.
+    pair: Option<SpinPair>,
+}
+
+impl IntegrateWork {
+    /// Workspace for `n` neurons, without a helper thread.
+    pub fn new(n: usize) -> IntegrateWork {
+        IntegrateWork {
+            flags: vec![0; n],
+            noise: NoiseCache::default(),
+            pair: None,
+        }
+    }
+
+    /// Start the helper thread where it pays (at least [`SPLIT_MIN`] neurons and two rayon
+    /// threads); without one (or if the system refuses a thread) steps run as before.
+    pub fn start_helper(&mut self, n: usize) {
+        if self.pair.is_none() && n >= SPLIT_MIN && rayon::current_num_threads() >= 2 {
+            self.pair = SpinPair::new();
+        }
+    }
+
+    /// Forget the kept odd halves of the noise pairs (after a restore: the state is another).
+    pub fn forget_noise(&mut self) {
+        self.noise.pair = None;
+    }
+}
+
+/// The odd halves of the noise pairs drawn at the last even step: each Box–Muller draw gives two
+/// normals, the even step's and the odd step's.
+#[derive(Debug, Clone, Default)]
+struct NoiseCache {
+    odd: Vec<f32>,
+    /// The step pair `odd` belongs to.
+    pair: Option<u32>,
+}
+
+/// How a step gets its noise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum NoiseMode {
+    /// Draw the pair, use the even half, keep the odd half.
+    Even,
+    /// Use the odd half kept at the previous step.
+    OddCached,
+    /// Draw the pair and use the odd half (after a restore at an odd step).
+    OddFresh,
+}
+
+/// Which compiled copy of the chunk loop runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Simd {
+    Generic,
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+}
+
+impl Simd {
+    /// Every copy this CPU can run, widest first.
+    fn supported() -> Vec<Simd> {
+        let mut v = Vec::new();
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f")
+                && std::is_x86_feature_detected!("avx512bw")
+                && std::is_x86_feature_detected!("avx512vl")
+                && std::is_x86_feature_detected!("avx512dq")
+            {
+                v.push(Simd::Avx512);
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                v.push(Simd::Avx2);
+            }
+        }
+        v.push(Simd::Generic);
+        v
+    }
+
+    /// The widest copy this CPU runs (feature detection is cached by std).
+    fn best() -> Simd {
+        Simd::supported()[0]
+    }
+}
+
+/// Stage 2: integrate every neuron one step. GPU twin: `shaders/integrate.wgsl`; arguments in
+/// its binding order (sim, stp, neurons, state, ring, counters, spikes, raster), the neuron
+/// parameters as a structure of arrays, then the CPU's workspace.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "mirrors the shader's bindings in binding order, plus CPU workspace"
+)]
+pub fn integrate(
+    sim: &SimParams,
+    stp: &StepParams,
+    neurons: &NeuronSoa,
+    state: &mut [f32],
+    ring: &mut [i32],
+    counters: &mut [u32],
+    spikes: &mut [u32],
+    raster: &mut [u32],
+    work: &mut IntegrateWork,
+) {
+    integrate_with(
+        Simd::best(),
+        sim,
+        stp,
+        neurons,
+        state,
+        ring,
+        counters,
+        spikes,
+        raster,
+        work,
+    )
+}
+
+/// [`integrate`] on a chosen copy of the chunk loop.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "integrate's arguments plus the copy to run"
+)]
+fn integrate_with(
+    simd: Simd,
+    sim: &SimParams,
+    stp: &StepParams,
+    neurons: &NeuronSoa,
+    state: &mut [f32],
+    ring: &mut [i32],
+    counters: &mut [u32],
+    spikes: &mut [u32],
+    raster: &mut [u32],
+    work: &mut IntegrateWork,
+) {
+    let n = sim.n_neurons as usize;
+    let IntegrateWork { flags, noise, pair } = work;
+    flags.resize(n, 0);
+    let slot = (stp.step % sim.ring_slots) as usize;
+    let (v, rest) = state.split_at_mut(n);
+    let (u, v_out) = rest.split_at_mut(n);
+    let ring_slot = &mut ring[slot * n..(slot + 1) * n];
+    let t = stp.step;
+    let mode = if t & 1 == 0 {
+        NoiseMode::Even
+    } else if noise.pair == Some(t >> 1) {
+        NoiseMode::OddCached
+    } else {
+        NoiseMode::OddFresh
+    };
+    noise.odd.resize(n, 0.0);
+    let ctx = StepCtx {
+        simd,
+        sim,
+        p: neurons,
+        key: (sim.key0, sim.key1),
+        t,
+        mode,
+    };
+    let work = |first: usize,
+                v: &mut [f32],
+                u: &mut [f32],
+                v_out: &mut [f32],
+                ring_slot: &mut [i32],
+                flags: &mut [u8],
+                odd: &mut [f32]| {
+        integrate_chunk(
+            &ctx,
+            Chunk {
+                first,
+                v,
+                u,
+                v_out,
+                ring_slot,
+                flags,
+                odd,
+            },
+        )
+    };
+    match pair {
+        // Two halves: here and on the spinning helper.
+        Some(pair) if n >= SPLIT_MIN && (n <= PAIR_MAX || rayon::current_num_threads() <= 2) => {
+            let mid = n / 2;
+            let (v0, v1) = v.split_at_mut(mid);
+            let (u0, u1) = u.split_at_mut(mid);
+            let (vo0, vo1) = v_out.split_at_mut(mid);
+            let (r0, r1) = ring_slot.split_at_mut(mid);
+            let (f0, f1) = flags[..n].split_at_mut(mid);
+            let (o0, o1) = noise.odd[..n].split_at_mut(mid);
+            let work = &work;
+            pair.join(
+                || work(0, v0, u0, vo0, r0, f0, o0),
+                || work(mid, v1, u1, vo1, r1, f1, o1),
+            );
+        }
+        _ if n <= CHUNK => work(0, v, u, v_out, ring_slot, flags, &mut noise.odd),
+        _ => v
+            .par_chunks_mut(CHUNK)
+            .zip(u.par_chunks_mut(CHUNK))
+            .zip(v_out.par_chunks_mut(CHUNK))
+            .zip(ring_slot.par_chunks_mut(CHUNK))
+            .zip(flags.par_chunks_mut(CHUNK))
+            .zip(noise.odd.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(ci, (((((v, u), vo), r), f), o))| work(ci * CHUNK, v, u, vo, r, f, o)),
+    }
+    noise.pair = if mode == NoiseMode::Even {
+        Some(t >> 1)
+    } else {
+        None
+    };
+    compact(sim, stp, &flags[..n], counters, spikes, raster);
+}
+
+/// This step's spike list (for delivery), the batch raster and the fault count from the flags,
+/// in neuron order (the shader's lines 81–92, serialised).
+fn compact(
+    sim: &SimParams,
+    stp: &StepParams,
+    flags: &[u8],
+    counters: &mut [u32],
+    spikes: &mut [u32],
+    raster: &mut [u32],
+) {
+    let mut count = 0usize;
+    let mut faults = 0u32;
+    for (block, fl) in flags.chunks(8).enumerate() {
+        // Skip eight quiet neurons at a time.
+        if fl.len() == 8 && u64::from_ne_bytes(fl.try_into().unwrap_or([1; 8])) == 0 {
+            continue;
+        }
+        for (k, &f) in fl.iter().enumerate() {
+            let i = block * 8 + k;
+            if f & 2 != 0 {
+                faults += 1;
+            } else if f & 1 != 0 {
+                spikes[count] = i as u32;
+                count += 1;
+                let r = counters[COUNTER_RASTER] as usize;
+                if r < sim.raster_capacity as usize {
+                    raster[2 * r] = stp.batch_step;
+                    raster[2 * r + 1] = i as u32;
+                }
+                counters[COUNTER_RASTER] = counters[COUNTER_RASTER].saturating_add(1);
+            }
+        }
+    }
+    counters[COUNTER_FAULTS] += faults;
+    counters[COUNTER_STEPS + stp.batch_step as usize] += count as u32;
+}
+
+/// What every chunk of one `integrate` step shares.
+struct StepCtx<'a> {
+    simd: Simd,
+    sim: &'a SimParams,
+    p: &'a NeuronSoa,
+    key: (u32, u32),
+    t: u32,
+    mode: NoiseMode,
+}
+
+/// One chunk of neurons: `first` and the chunk's slices of state, ring slot and workspace.
+struct Chunk<'a> {
+    first: usize,
+    v: &'a mut [f32],
+    u: &'a mut [f32],
+    v_out: &'a mut [f32],
+    ring_slot: &'a mut [i32],
+    flags: &'a mut [u8],
+    odd: &'a mut [f32],
+}
+
+/// Integrate one chunk of neurons on the copy `ctx.simd` names; every copy performs the same
+/// IEEE operations in the same order (no fused multiply-add), so all give the same bits.
+fn integrate_chunk(ctx: &StepCtx, c: Chunk) {
+    match ctx.simd {
+        // SAFETY: `Simd::supported` lists these copies only where their features were detected.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512 => unsafe { chunk_avx512(ctx, c) },
+        // SAFETY: as above.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 => unsafe { chunk_avx2(ctx, c) },
+        Simd::Generic => chunk_generic(ctx, c),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq")]
+fn chunk_avx512(ctx: &StepCtx, c: Chunk) {
+    chunk_generic(ctx, c)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chunk_avx2(ctx: &StepCtx, c: Chunk) {
+    chunk_generic(ctx, c)
+}
+
+/// The chunk loop: a noise pass (Threefry + Box–Muller per neuron, branch-free), then the
+/// neuron update; both vectorise.
+#[inline(always)]
+fn chunk_generic(ctx: &StepCtx, c: Chunk) {
+    let StepCtx {
+        sim,
+        p,
+        key,
+        t,
+        mode,
+        ..
+    } = *ctx;
+    let Chunk {
+        first,
+        v,
+        u,
+        v_out,
+        ring_slot,
+        flags,
+        odd,
+    } = c;
+    let len = v.len();
+    let mut noise = [0f32; BLOCK];
+    let mut start = 0;
+    while start < len {
+        let m = BLOCK.min(len - start);
+        let g = first + start;
+        let ns = &p.noise_scale[g..g + m];
+        let odd = &mut odd[start..start + m];
+        // ns·z; with ns = 0 this adds ±0 to a synaptic input that is never −0, which leaves it
+        // as the shader's `if (noise_scale != 0)` does.
+        match mode {
+            NoiseMode::Even => {
+                // Two independent streams per iteration: the Threefry rounds are a chain of
+                // dependent operations, and interleaving two chains keeps the vector units busy.
+                let h = m / 2;
+                let (n0, n1) = noise[..2 * h].split_at_mut(h);
+                let (o0, o1) = odd[..2 * h].split_at_mut(h);
+                let (s0, s1) = ns[..2 * h].split_at(h);
+                for k in 0..h {
+                    let (e, o) = rng::normal_pair(key, (g + k) as u32, t >> 1);
+                    let (e2, o2) = rng::normal_pair(key, (g + h + k) as u32, t >> 1);
+                    n0[k] = s0[k] * e;
+                    o0[k] = s0[k] * o;
+                    n1[k] = s1[k] * e2;
+                    o1[k] = s1[k] * o2;
+                }
+                if m % 2 == 1 {
+                    let i = m - 1;
+                    let (e, o) = rng::normal_pair(key, (g + i) as u32, t >> 1);
+                    noise[i] = ns[i] * e;
+                    odd[i] = ns[i] * o;
+                }
+            }
+            NoiseMode::OddCached => noise[..m].copy_from_slice(odd),
+            NoiseMode::OddFresh => {
+                for k in 0..m {
+                    let (_, o) = rng::normal_pair(key, (g + k) as u32, t >> 1);
+                    noise[k] = ns[k] * o;
+                }
+            }
+        }
+        let (v, u, vo) = (
+            &mut v[start..start + m],
+            &mut u[start..start + m],
+            &mut v_out[start..start + m],
+        );
+        let (r, f) = (
+            &mut ring_slot[start..start + m],
+            &mut flags[start..start + m],
+        );
+        if sim.model == MODEL_LIF {
+            for k in 0..m {
+                let current = r[k] as f32 * (1.0 / CURRENT_SCALE) + noise[k];
+                r[k] = 0;
+                let (nv, nu, o, fl) = lif(sim, v[k], u[k], current);
+                v[k] = nv;
+                u[k] = nu;
+                vo[k] = o;
+                f[k] = fl as u8;
+            }
+        } else {
+            let (a, b, c, d) = (
+                &p.a[g..g + m],
+                &p.b[g..g + m],
+                &p.c[g..g + m],
+                &p.d[g..g + m],
+            );
+            for k in 0..m {
+                let current = r[k] as f32 * (1.0 / CURRENT_SCALE) + noise[k];
+                r[k] = 0;
+                let (nv, nu, o, fl) = izhikevich(v[k], u[k], a[k], b[k], c[k], d[k], current);
+                v[k] = nv;
+                u[k] = nu;
+                vo[k] = o;
+                f[k] = fl as u8;
+            }
+        }
+        start += m;
+    }
+}
+
+/// One Izhikevich 2003 step of one neuron: returns (v, u, v_out, flags) with flags bit 0 =
+/// spiked, bit 1 = fault (state left the finite range; the neuron is reset to v = c, u = b·c).
+/// The shader's lines 58–76 with selects for branches, so loops over it vectorise.
+#[inline(always)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the model's parameters and state, one value each, so loops over it vectorise"
+)]
+fn izhikevich(
+    v: f32,
+    u: f32,
+    a: f32,
+    b: f32,
+    c: f32,
+    d: f32,
+    current: f32,
+) -> (f32, f32, f32, u32) {
+    let mut v = v;
+    let mut u = u;
+    v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current);
+    v = v + 0.5 * ((((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u) + current);
+    u = u + a * (b * v - u);
+    let finite = v.abs() < STATE_LIMIT && u.abs() < STATE_LIMIT;
+    let fault = !finite;
+    let spiked = v >= V_PEAK && !fault;
+    let reset = fault | spiked;
+    let v_out = if fault {
+        c
+    } else if spiked {
+        V_PEAK
+    } else {
+        v
+    };
+    let u_spiked = u + d;
+    let u_fault = b * c;
+    let nu = if fault {
+        u_fault
+    } else if spiked {
+        u_spiked
+    } else {
+        u
+    };
+    let nv = if reset { c } else { v };
+    (nv, nu, v_out, spiked as u32 | ((fault as u32) << 1))
+}
+
+/// One LIF step; `u` holds the refractory steps left. Returns (v, u, v_out, flags); the
+/// shader's lines 35–56 with selects, so loops over it vectorise.
+#[inline(always)]
+fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, f32, u32) {
+    let refractory = u > 0.0;
+    let nv = sim.lif_v_rest + (v - sim.lif_v_rest) * sim.lif_decay + current * sim.lif_gain;
+    let finite = nv.abs() < STATE_LIMIT;
+    let fault = !refractory && !finite;
+    let spiked = !refractory && !fault && nv >= sim.lif_v_threshold;
+    let quiet = refractory | fault | spiked;
+    let out_v = if quiet { sim.lif_v_reset } else { nv };
+    let out_u = if refractory {
+        u - 1.0
+    } else if spiked {
+        sim.lif_refractory as f32
+    } else {
+        0.0
+    };
+    let v_out = if spiked { V_PEAK } else { out_v };
+    (out_v, out_u, v_out, spiked as u32 | ((fault as u32) << 1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::MODEL_IZHIKEVICH;
+
+    /// A mix of RS, FS and CH cells, a third without noise.
+    fn neurons(n: usize) -> Vec<NeuronParams> {
+        (0..n)
+            .map(|i| {
+                let (a, b, c, d) = match i % 3 {
+                    0 => (0.02, 0.2, -65.0, 8.0),
+                    1 => (0.1, 0.2, -65.0, 2.0),
+                    _ => (0.02, 0.2, -50.0, 2.0),
+                };
+                let noise_scale = [0.0, 3.2, 1.28][(i / 3) % 3];
+                NeuronParams {
+                    a,
+                    b,
+                    c,
+                    d,
+                    noise_scale,
+                    _pad: [0; 3],
+                }
+            })
+            .collect()
+    }
+
+    fn sim(n: usize, model: u32) -> SimParams {
+        let decay = (-1.0f32 / 10.0).exp();
+        SimParams {
+            n_neurons: n as u32,
+            n_pads: 1,
+            ring_slots: 4,
+            model,
+            key0: 0x1234_5678,
+            key1: 0x9abc_def0,
+            n_stim_entries: 0,
+            // Small, so later steps of a batch overflow the raster.
+            raster_capacity: 600,
+            lif_v_rest: -65.0,
+            lif_v_reset: -70.0,
+            lif_v_threshold: -50.0,
+            lif_decay: decay,
+            lif_gain: 10.0 * (1.0 - decay),
+            lif_refractory: 3,
+            _pad0: 0,
+            _pad1: 0,
+        }
+    }
+
+    /// A reproducible input in fixed point: mostly a few mV, sometimes a strong kick.
+    fn input(i: usize, t: u32) -> i32 {
+        let h = (i as u32 ^ t.wrapping_mul(0x9e37_79b9)).wrapping_mul(0x85eb_ca6b);
+        let h = h ^ (h >> 13);
+        let mv = if h % 11 == 0 {
+            25.0
+        } else {
+            (h % 1000) as f32 / 250.0 - 1.0
+        };
+        (mv * CURRENT_SCALE) as i32
+    }
+
+    /// The same disturbance on both sides: states that leave the finite range (the fault path),
+    /// now and then, on a few neurons.
+    fn disturb(state: &mut [f32], n: usize, t: u32) {
+        if t % 9 == 4 {
+            let j = (t as usize * 131) % n;
+            state[j] = f32::NAN;
+            state[(j + 1) % n] = 1e20;
+            state[n + (j + 2) % n] = -1e31;
+            state[(j + 3) % n] = f32::INFINITY;
+        }
+    }
+
+    /// `steps` steps from `first` in batches of 10: `integrate_with(simd, …)` against
+    /// `integrate_one` over every neuron in order, compared after every step, bit for bit.
+    fn compare(simd: Simd, model: u32, n: usize, first: u32, pair: bool) -> (u64, u64) {
+        let sim = sim(n, model);
+        let params = neurons(n);
+        let soa = NeuronSoa {
+            a: params.iter().map(|p| p.a).collect(),
+            b: params.iter().map(|p| p.b).collect(),
+            c: params.iter().map(|p| p.c).collect(),
+            d: params.iter().map(|p| p.d).collect(),
+            noise_scale: params.iter().map(|p| p.noise_scale).collect(),
+        };
+        let mut state: Vec<f32> = (0..n)
+            .map(|i| -65.0 + (i % 7) as f32)
+            .chain((0..n).map(|i| {
+                if model == MODEL_LIF {
+                    (i % 2) as f32
+                } else {
+                    -13.0
+                }
+            }))
+            .chain(std::iter::repeat_n(-65.0, n))
+            .collect();
+        let mut ring = vec![0i32; sim.ring_slots as usize * n];
+        let mut work = IntegrateWork::new(n);
+        if pair {
+            work.pair = SpinPair::new();
+            assert!(work.pair.is_some(), "no helper thread");
+        }
+        let (mut state_r, mut ring_r) = (state.clone(), ring.clone());
+        let (mut spikes, mut spikes_r) = (vec![0u32; n], vec![0u32; n]);
+        let batch = 10usize;
+        let (mut total_spikes, mut total_faults) = (0u64, 0u64);
+        for b0 in (0..60u32).step_by(batch) {
+            let mut counters = vec![0u32; COUNTER_STEPS + batch];
+            let mut raster = vec![0u32; 2 * sim.raster_capacity as usize];
+            let (mut counters_r, mut raster_r) = (counters.clone(), raster.clone());
+            for s in 0..batch as u32 {
+                let t = first + b0 + s;
+                let stp = StepParams::new(t, s);
+                let slot = (t % sim.ring_slots) as usize;
+                for i in 0..n {
+                    ring[slot * n + i] = input(i, t);
+                    ring_r[slot * n + i] = input(i, t);
+                }
+                disturb(&mut state, n, t);
+                disturb(&mut state_r, n, t);
+                integrate_with(
+                    simd,
+                    &sim,
+                    &stp,
+                    &soa,
+                    &mut state,
+                    &mut ring,
+                    &mut counters,
+                    &mut spikes,
+                    &mut raster,
+                    &mut work,
+                );
+                for i in 0..n as u32 {
+                    integrate_one(
+                        &sim,
+                        &stp,
+                        &params,
+                        &mut state_r,
+                        &mut ring_r,
+                        &mut counters_r,
+                        &mut spikes_r,
+                        &mut raster_r,
+                        i,
+                    );
+                }
+                let what = format!("{simd:?}, model {model}, {n} neurons, pair {pair}, step {t}");
+                if let Some(k) = (0..3 * n).find(|&k| state[k].to_bits() != state_r[k].to_bits()) {
+                    panic!(
+                        "{what}: state[{k}] (neuron {}, {}) is {} vectorised, {} integrate_one",
+                        k % n,
+                        ["v", "u", "v_out"][k / n],
+                        state[k],
+                        state_r[k]
+                    );
+                }
+                assert_eq!(ring, ring_r, "{what}: ring");
+                assert_eq!(counters, counters_r, "{what}: counters");
+                let count = counters[COUNTER_STEPS + s as usize] as usize;
+                assert_eq!(spikes[..count], spikes_r[..count], "{what}: spike list");
+                assert_eq!(raster, raster_r, "{what}: raster");
+            }
+            total_spikes += counters[COUNTER_STEPS..]
+                .iter()
+                .map(|&c| c as u64)
+                .sum::<u64>();
+            total_faults += counters[COUNTER_FAULTS] as u64;
+            assert!(
+                counters[COUNTER_RASTER] > sim.raster_capacity || n < 1000,
+                "the raster never overflowed"
+            );
+        }
+        (total_spikes, total_faults)
+    }
+
+    #[test]
+    fn every_simd_copy_matches_integrate_one_bit_for_bit() {
+        let copies = Simd::supported();
+        eprintln!("copies tested: {copies:?}");
+        for simd in copies {
+            for model in [MODEL_IZHIKEVICH, MODEL_LIF] {
+                // One chunk (odd length, odd start: the fresh odd-step noise path first), rayon's
+                // chunks, and the two halves of the spinning pair.
+                for (n, first, pair) in [(3001, 7, false), (20_001, 0, false), (20_001, 3, true)] {
+                    let (spikes, faults) = compare(simd, model, n, first, pair);
+                    assert!(spikes > 100, "{simd:?} model {model}: {spikes} spikes");
+                    assert!(faults > 0, "{simd:?} model {model}: no faults");
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,229 @@
+//! The CPU engine: the four stages as plain Rust functions of the shaders' names, each in its own
+//! file mirroring `shaders/<stage>.wgsl` function by function, arguments in binding order
+//! ([`inject`], [`integrate`], [`deliver`], [`readout`]; the neuron parameters are held as a
+//! structure of arrays, the CPU's layout of the shader's `array<NeuronParams>`).
+//!
+//! `integrate` runs over chunks of neurons in parallel (rayon, or a spinning helper thread for
+//! mid-sized cultures, see `spin`) and is written so the compiler vectorises it; it never
+//! reorders float operations (Rust has no fast-math), so the vectorised, threaded and scalar
+//! forms give the same bits, and so does the `strict` GPU engine. `deliver` adds integer
+//! weights, so its order (and thread count) does not matter either.
+
+mod deliver;
+mod inject;
+mod integrate;
+mod readout;
+pub(crate) mod spin;
+
+pub use deliver::deliver;
+pub use inject::inject;
+pub use integrate::{IntegrateWork, integrate, integrate_one};
+pub use readout::readout;
+
+/// The Izhikevich constants and the fault limit, where they were first published (they live
+/// with the other constants shared with WGSL in [`crate::engine::layout`]).
+pub use crate::engine::layout::{IZH_K0, IZH_K1, IZH_K2, STATE_LIMIT};
+
+use std::time::Instant;
+
+use super::{
+    BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, Engine, EngineError, EngineKind,
+    Network, SimParams, SimState, Stage, StageTimes, StepParams,
+};
+
+/// Neuron parameters as a structure of arrays.
+#[derive(Debug, Clone, Default)]
+pub struct NeuronSoa {
+    pub a: Vec<f32>,
+    pub b: Vec<f32>,
+    pub c: Vec<f32>,
+    pub d: Vec<f32>,
+    pub noise_scale: Vec<f32>,
+}
+
+impl NeuronSoa {
+    pub fn from_network(net: &Network) -> Self {
+        let p = &net.neurons;
+        Self {
+            a: p.iter().map(|x| x.a).collect(),
+            b: p.iter().map(|x| x.b).collect(),
+            c: p.iter().map(|x| x.c).collect(),
+            d: p.iter().map(|x| x.d).collect(),
+            noise_scale: p.iter().map(|x| x.noise_scale).collect(),
+        }
+    }
+}
+
+/// The CPU engine: state and workspace built once, stepped in batches.
+pub struct CpuEngine {
+    net: Network,
+    sim: SimParams,
+    soa: NeuronSoa,
+    /// v, u, v_out (`n` each): the layout of the shaders' `state` binding.
+    state: Vec<f32>,
+    ring: Vec<i32>,
+    counters: Vec<u32>,
+    spikes: Vec<u32>,
+    raster: Vec<u32>,
+    work: IntegrateWork,
+    step: u64,
+    /// Accumulated seconds per stage, kept when `timing` is on.
+    stage_seconds: StageTimes,
+    timing: bool,
+}
+
+impl CpuEngine {
+    /// Upload `net`; `raster_capacity` bounds the spikes kept per batch.
+    pub fn new(net: Network, raster_capacity: u32) -> CpuEngine {
+        Self::with_timing(net, raster_capacity, false)
+    }
+
+    /// As [`CpuEngine::new`]; with `timing`, the clock is read around each stage function
+    /// (`Engine::stage_seconds`).
+    pub fn with_timing(net: Network, raster_capacity: u32, timing: bool) -> CpuEngine {
+        let n = net.neurons();
+        let sim = net.sim_params(raster_capacity);
+        CpuEngine {
+            soa: NeuronSoa::from_network(&net),
+            state: net.initial_state(),
+            ring: vec![0; net.ring_slots as usize * n],
+            counters: Vec::new(),
+            spikes: vec![0; n],
+            raster: vec![0; 2 * raster_capacity as usize],
+            work: IntegrateWork::new(n),
+            step: 0,
+            stage_seconds: StageTimes::default(),
+            timing,
+            sim,
+            net,
+        }
+    }
+}
+
+/// Adds the time since the last lap to a stage, when timing.
+struct Laps {
+    on: bool,
+    clock: Instant,
+}
+
+impl Laps {
+    fn lap(&mut self, stage: Stage, acc: &mut StageTimes) {
+        if self.on {
+            let now = Instant::now();
+            *acc.get_mut(stage) += (now - self.clock).as_secs_f64();
+            self.clock = now;
+        }
+    }
+}
+
+impl Engine for CpuEngine {
+    fn kind(&self) -> EngineKind {
+        EngineKind::Cpu
+    }
+
+    fn adapter(&self) -> String {
+        format!("CPU, {} threads", rayon::current_num_threads())
+    }
+
+    fn network(&self) -> &Network {
+        &self.net
+    }
+
+    fn step(&self) -> u64 {
+        self.step
+    }
+
+    fn step_batch(
+        &mut self,
+        stim: &[f32],
+        steps: usize,
+        out: &mut BatchOutput,
+    ) -> Result<(), EngineError> {
+        let pads = self.net.pads();
+        super::check_stim(stim, steps, pads)?;
+        self.work.start_helper(self.net.neurons());
+        self.counters.clear();
+        self.counters.resize(COUNTER_STEPS + steps, 0);
+        out.first_step = self.step;
+        out.steps = steps;
+        out.pads = pads;
+        out.readout.clear();
+        out.readout.resize(steps * pads, 0);
+        let mut laps = Laps {
+            on: self.timing,
+            clock: Instant::now(),
+        };
+        let mut acc = self.stage_seconds;
+        for s in 0..steps {
+            let sp = StepParams::new(self.step as u32, s as u32);
+            let amps = &stim[s * pads..(s + 1) * pads];
+            // The GPU engine skips the dispatch on an unstimulated step too.
+            if amps.iter().any(|&a| a != 0.0) {
+                inject(&self.sim, &sp, stim, &self.net.stim_entries, &mut self.ring);
+            }
+            laps.lap(Stage::Inject, &mut acc);
+            integrate(
+                &self.sim,
+                &sp,
+                &self.soa,
+                &mut self.state,
+                &mut self.ring,
+                &mut self.counters,
+                &mut self.spikes,
+                &mut self.raster,
+                &mut self.work,
+            );
+            laps.lap(Stage::Integrate, &mut acc);
+            deliver(
+                &self.sim,
+                &sp,
+                &self.counters,
+                &self.spikes,
+                &self.net.row_ptr,
+                &self.net.syn,
+                &self.net.weights,
+                &mut self.ring,
+            );
+            laps.lap(Stage::Deliver, &mut acc);
+            readout(
+                &self.sim,
+                &sp,
+                &self.state,
+                &self.net.readout_ptr,
+                &self.net.readout_entries,
+                &mut out.readout,
+            );
+            laps.lap(Stage::Readout, &mut acc);
+            self.step += 1;
+        }
+        self.stage_seconds = acc;
+        let entries =
+            (self.counters[COUNTER_RASTER] as usize).min(self.sim.raster_capacity as usize);
+        out.spikes = super::sorted_spikes(&self.raster, entries);
+        out.raster_dropped = (self.counters[COUNTER_RASTER] as u64).saturating_sub(entries as u64);
+        out.faults = self.counters[COUNTER_FAULTS] as u64;
+        out.spike_counts = self.counters[COUNTER_STEPS..COUNTER_STEPS + steps].to_vec();
+        Ok(())
+    }
+
+    fn stage_seconds(&self) -> Option<StageTimes> {
+        self.timing.then_some(self.stage_seconds)
+    }
+
+    fn save_state(&mut self) -> Result<SimState, EngineError> {
+        Ok(SimState::from_packed(
+            self.step,
+            &self.state,
+            self.ring.clone(),
+        ))
+    }
+
+    fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError> {
+        let packed = state.packed_for(self.net.neurons(), self.net.ring_slots)?;
+        self.state.copy_from_slice(&packed);
+        self.ring.copy_from_slice(&state.ring);
+        self.step = state.step;
+        self.work.forget_noise();
+        Ok(())
+    }
+}

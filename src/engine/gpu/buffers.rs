@@ -1,0 +1,196 @@
+//! The GPU engine's buffers, created once per engine: the network (read-only), the simulation
+//! state and delay ring, the per-batch outputs (counters, raster, pad voltages), the per-step
+//! uniforms, the stage-time queries and the one staging buffer every read-back goes through.
+//! [`Sizes`] computes every buffer's size once, and checks them against the device's limits
+//! (a culture too large is an error naming the buffer, not a wgpu panic).
+
+use std::borrow::Cow;
+
+use wgpu::util::DeviceExt;
+
+use crate::engine::{COUNTER_STEPS, EngineError, Network, STEP_PARAMS_STRIDE, SimParams};
+
+/// Timestamps per step when timing: before inject, integrate, deliver, readout, and after.
+pub(super) const STAMPS: u32 = 5;
+
+/// Raster entries read back with every batch (more take a second copy).
+pub(super) const INLINE_RASTER: u32 = 1 << 16;
+
+/// Storage buffer usage.
+const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+    .union(wgpu::BufferUsages::COPY_DST)
+    .union(wgpu::BufferUsages::COPY_SRC);
+
+/// Byte sizes of the buffers that depend on the culture and the batch.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Sizes {
+    pub ring: u64,
+    pub state: u64,
+    pub counters: u64,
+    pub pad_out: u64,
+    pub raster: u64,
+    /// The resolved timestamps of a full batch (0 when not timing).
+    pub stamps: u64,
+}
+
+impl Sizes {
+    pub fn new(net: &Network, max_batch: usize, raster_capacity: u32, timing: bool) -> Sizes {
+        let n = net.neurons() as u64;
+        let batch = max_batch as u64;
+        Sizes {
+            ring: net.ring_slots as u64 * n * 4,
+            state: 3 * n * 4,
+            counters: (COUNTER_STEPS as u64 + batch) * 4,
+            pad_out: batch * net.pads() as u64 * 4,
+            raster: 2 * raster_capacity as u64 * 4,
+            stamps: if timing { batch * STAMPS as u64 * 8 } else { 0 },
+        }
+    }
+
+    /// The staging buffer holds the largest read-back: a batch's outputs (counters, pad
+    /// voltages, raster, timestamps) or a saved state (v, u, v_out and the ring); their sum is
+    /// enough for either.
+    pub fn staging(&self) -> u64 {
+        self.stamps + self.counters + self.pad_out + self.raster + self.state + self.ring
+    }
+
+    /// Every buffer against the device's largest binding and buffer.
+    pub fn check(&self, net: &Network, limits: &wgpu::Limits) -> Result<(), EngineError> {
+        let limit = limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size);
+        let n = net.neurons() as u64;
+        for (what, bytes) in [
+            ("delay ring", self.ring),
+            ("synapse list", net.syn.len() as u64 * 4),
+            ("weight list", net.weights.len() as u64 * 4),
+            ("neuron state", self.state),
+            ("neuron parameters", n * 32),
+            ("raster", self.raster),
+            ("read-back buffer", self.staging()),
+        ] {
+            if bytes > limit {
+                return Err(EngineError::TooLarge {
+                    what: what.into(),
+                    needed: bytes,
+                    limit,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Every buffer of the engine; the stages bind them in their shaders' binding order (see
+/// `pipelines`).
+pub(super) struct Buffers {
+    pub sim: wgpu::Buffer,
+    /// One `StepParams` per batch step, `STEP_PARAMS_STRIDE` apart.
+    pub step_params: wgpu::Buffer,
+    pub neurons: wgpu::Buffer,
+    /// v, u, v_out (`n` each).
+    pub state: wgpu::Buffer,
+    pub ring: wgpu::Buffer,
+    pub counters: wgpu::Buffer,
+    pub spikes: wgpu::Buffer,
+    pub raster: wgpu::Buffer,
+    pub row_ptr: wgpu::Buffer,
+    pub syn: wgpu::Buffer,
+    pub weights: wgpu::Buffer,
+    pub stim_amp: wgpu::Buffer,
+    pub stim_entries: wgpu::Buffer,
+    pub readout_ptr: wgpu::Buffer,
+    pub readout_entries: wgpu::Buffer,
+    pub pad_out: wgpu::Buffer,
+    pub staging: wgpu::Buffer,
+    /// Query set and resolve buffer when timing stages.
+    pub queries: Option<(wgpu::QuerySet, wgpu::Buffer)>,
+}
+
+impl Buffers {
+    /// Create and fill every buffer for `net`.
+    pub fn create(
+        device: &wgpu::Device,
+        net: &Network,
+        sim: &SimParams,
+        sizes: &Sizes,
+        max_batch: usize,
+    ) -> Buffers {
+        // Empty arrays still need a binding: pad them to one element.
+        let init = |label: &str, bytes: &[u8], usage: wgpu::BufferUsages| {
+            let data: Cow<[u8]> = if bytes.is_empty() {
+                Cow::Owned(vec![0u8; 16])
+            } else {
+                Cow::Borrowed(bytes)
+            };
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: &data,
+                usage,
+            })
+        };
+        let zeroed = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16).next_multiple_of(4),
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        let uniform = wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST;
+        let queries = (sizes.stamps > 0).then(|| {
+            (
+                device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("stage times"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: max_batch as u32 * STAMPS,
+                }),
+                zeroed(
+                    "stage times",
+                    sizes.stamps,
+                    wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                ),
+            )
+        });
+        Buffers {
+            sim: init("sim", bytemuck::bytes_of(sim), uniform),
+            step_params: zeroed(
+                "step params",
+                STEP_PARAMS_STRIDE * max_batch as u64,
+                uniform,
+            ),
+            neurons: init("neurons", bytemuck::cast_slice(&net.neurons), STORAGE),
+            state: init("state", bytemuck::cast_slice(&net.initial_state()), STORAGE),
+            ring: zeroed("ring", sizes.ring, STORAGE),
+            counters: zeroed("counters", sizes.counters, STORAGE),
+            spikes: zeroed("spikes", net.neurons() as u64 * 4, STORAGE),
+            raster: zeroed("raster", sizes.raster, STORAGE),
+            row_ptr: init("row_ptr", bytemuck::cast_slice(&net.row_ptr), STORAGE),
+            syn: init("syn", bytemuck::cast_slice(&net.syn), STORAGE),
+            weights: init("weights", bytemuck::cast_slice(&net.weights), STORAGE),
+            stim_amp: zeroed("stim_amp", sizes.pad_out, STORAGE),
+            stim_entries: init(
+                "stim_entries",
+                bytemuck::cast_slice(&net.stim_entries),
+                STORAGE,
+            ),
+            readout_ptr: init(
+                "readout_ptr",
+                bytemuck::cast_slice(&net.readout_ptr),
+                STORAGE,
+            ),
+            readout_entries: init(
+                "readout_entries",
+                bytemuck::cast_slice(&net.readout_entries),
+                STORAGE,
+            ),
+            pad_out: zeroed("pad_out", sizes.pad_out, STORAGE),
+            staging: zeroed(
+                "staging",
+                sizes.staging(),
+                wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            ),
+            queries,
+        }
+    }
+}

@@ -1,0 +1,191 @@
+//! The GPU engine's compute pipelines and bind groups, one per stage of [`STAGES`], created once:
+//! each stage's bind group layout comes from its row of the table, its buffers in its shader's
+//! binding order, and its module in the float mode asked for (`strict`: naga's SPIR-V with
+//! `NoContraction` on every float operation, loaded through passthrough; `relaxed`: the WGSL).
+
+use std::borrow::Cow;
+
+use super::buffers::Buffers;
+use crate::engine::stages::{Binding, STAGES, Stage};
+use crate::engine::{EngineError, StepParams, WORKGROUP, shader};
+use crate::scene::GpuFloat;
+
+/// One stage, ready to dispatch.
+pub(super) struct StagePipeline {
+    pub pipeline: wgpu::ComputePipeline,
+    pub bind_group: wgpu::BindGroup,
+}
+
+/// The four stages' pipelines, indexed by `Stage as usize`.
+pub(super) struct Pipelines(Vec<StagePipeline>);
+
+impl Pipelines {
+    /// Every stage's pipeline and bind group; a validation error of any is returned.
+    pub fn create(
+        device: &wgpu::Device,
+        float_mode: GpuFloat,
+        buffers: &Buffers,
+    ) -> Result<Pipelines, EngineError> {
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let stages = STAGES
+            .iter()
+            .map(|d| make(device, float_mode, d.stage, buffers))
+            .collect::<Result<Vec<_>, _>>();
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(EngineError::Gpu(format!("pipeline creation failed: {e}")));
+        }
+        Ok(Pipelines(stages?))
+    }
+
+    pub fn get(&self, stage: Stage) -> &StagePipeline {
+        &self.0[stage as usize]
+    }
+}
+
+/// The buffers a stage binds from binding 2 on (0 is `sim`, 1 the per-step block), in its
+/// shader's declaration order.
+fn stage_buffers(stage: Stage, b: &Buffers) -> Vec<&wgpu::Buffer> {
+    match stage {
+        Stage::Inject => vec![&b.stim_amp, &b.stim_entries, &b.ring],
+        Stage::Integrate => vec![
+            &b.neurons,
+            &b.state,
+            &b.ring,
+            &b.counters,
+            &b.spikes,
+            &b.raster,
+        ],
+        Stage::Deliver => vec![
+            &b.counters,
+            &b.spikes,
+            &b.row_ptr,
+            &b.syn,
+            &b.weights,
+            &b.ring,
+        ],
+        Stage::Readout => vec![&b.state, &b.readout_ptr, &b.readout_entries, &b.pad_out],
+    }
+}
+
+fn layout_entry(binding: u32, b: Binding) -> wgpu::BindGroupLayoutEntry {
+    let (ty, has_dynamic_offset) = match b {
+        Binding::Uniform => (wgpu::BufferBindingType::Uniform, false),
+        Binding::UniformDynamic => (wgpu::BufferBindingType::Uniform, true),
+        Binding::StorageRead => (wgpu::BufferBindingType::Storage { read_only: true }, false),
+        Binding::StorageReadWrite => (wgpu::BufferBindingType::Storage { read_only: false }, false),
+    };
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty,
+            has_dynamic_offset,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn module(
+    device: &wgpu::Device,
+    float_mode: GpuFloat,
+    stage: Stage,
+) -> Result<wgpu::ShaderModule, EngineError> {
+    Ok(match float_mode {
+        GpuFloat::Strict => {
+            let (words, _) =
+                shader::strict_spirv(stage).map_err(|e| EngineError::Gpu(e.to_string()))?;
+            // SAFETY: the SPIR-V is naga's translation of WGSL that naga validated; the only
+            // change is NoContraction decorations, which restrict the driver and change no
+            // interface. The bind group layout matches its bindings (checked by the shader
+            // tests against the same table).
+            unsafe {
+                device.create_shader_module_passthrough(wgpu::ShaderModuleDescriptorPassthrough {
+                    label: Some(stage.name()),
+                    entry_points: Cow::Owned(vec![wgpu::PassthroughShaderEntryPoint {
+                        name: Cow::Borrowed("main"),
+                        workgroup_size: (WORKGROUP, 1, 1),
+                    }]),
+                    spirv: Some(Cow::Owned(words)),
+                    ..Default::default()
+                })
+            }
+        }
+        GpuFloat::Relaxed => device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(stage.name()),
+            source: wgpu::ShaderSource::Wgsl(shader::wgsl(stage)),
+        }),
+    })
+}
+
+fn make(
+    device: &wgpu::Device,
+    float_mode: GpuFloat,
+    stage: Stage,
+    buffers: &Buffers,
+) -> Result<StagePipeline, EngineError> {
+    let name = stage.name();
+    let bindings = stage.bindings();
+    let bound = stage_buffers(stage, buffers);
+    if bound.len() + 2 != bindings.len() {
+        return Err(EngineError::Gpu(format!(
+            "stage {name} declares {} bindings but is given {} buffers",
+            bindings.len(),
+            bound.len() + 2
+        )));
+    }
+    let layout: Vec<_> = bindings
+        .iter()
+        .enumerate()
+        .map(|(k, &b)| layout_entry(k as u32, b))
+        .collect();
+    let bgl = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(name),
+        entries: &layout,
+    });
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(name),
+        bind_group_layouts: &[Some(&bgl)],
+        immediate_size: 0,
+    });
+    let module = module(device, float_mode, stage)?;
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(name),
+        layout: Some(&pl),
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    // The per-step block is bound one `StepParams` wide, moved by the dynamic offset.
+    let step_binding = wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+        buffer: &buffers.step_params,
+        offset: 0,
+        size: wgpu::BufferSize::new(std::mem::size_of::<StepParams>() as u64),
+    });
+    let mut entries = vec![
+        wgpu::BindGroupEntry {
+            binding: 0,
+            resource: buffers.sim.as_entire_binding(),
+        },
+        wgpu::BindGroupEntry {
+            binding: 1,
+            resource: step_binding,
+        },
+    ];
+    for (k, b) in bound.iter().enumerate() {
+        entries.push(wgpu::BindGroupEntry {
+            binding: 2 + k as u32,
+            resource: b.as_entire_binding(),
+        });
+    }
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(name),
+        layout: &bgl,
+        entries: &entries,
+    });
+    Ok(StagePipeline {
+        pipeline,
+        bind_group,
+    })
+}

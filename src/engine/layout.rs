@@ -1,0 +1,118 @@
+//! The data the host shares with the shaders: `#[repr(C)]` `Pod` structs with the same names and
+//! member order as their WGSL twins in `shaders/common.wgsl`, and the constants the generated
+//! WGSL prelude (see [`super::shader::prelude`]) writes from these values. 32-bit scalars only,
+//! explicit padding, no `vec3`; `tests/integration/shaders.rs` holds sizes and offsets to naga's
+//! view of the WGSL. Units: membrane voltages in mV, input current in mV per ms (the Izhikevich
+//! convention), fixed-point scales as below.
+
+use bytemuck::{Pod, Zeroable};
+
+/// Threads per workgroup of every stage (WGSL: `WORKGROUP`).
+pub const WORKGROUP: u32 = 64;
+/// Fixed-point scale of input current: 1 unit = 2⁻¹⁶ (WGSL: `CURRENT_SCALE`).
+pub const CURRENT_SCALE: f32 = 65536.0;
+/// Fixed-point scale of pad voltages: 1 unit = 2⁻¹⁰ mV (WGSL: `READOUT_SCALE`).
+pub const READOUT_SCALE: f32 = 1024.0;
+/// Membrane voltage recorded on a spike's step, mV (the spike's peak; WGSL: `V_PEAK`).
+pub const V_PEAK: f32 = 30.0;
+/// Counters buffer: [0] raster entries (may exceed the raster's capacity), [1] faults (a neuron
+/// whose state left the finite range and was reset), [2 + s] spikes of batch step s.
+pub const COUNTER_RASTER: usize = 0;
+pub const COUNTER_FAULTS: usize = 1;
+pub const COUNTER_STEPS: usize = 2;
+/// Most synaptic targets a packed synapse word can name (24 bits), and most delay (8 bits).
+pub const MAX_NEURONS: usize = 1 << 24;
+pub const MAX_DELAY_MS: u32 = 255;
+
+/// Model selector in [`SimParams::model`] (WGSL: `MODEL_LIF`).
+pub const MODEL_IZHIKEVICH: u32 = 0;
+pub const MODEL_LIF: u32 = 1;
+
+/// Izhikevich constants of v' = K2·v² + K1·v + K0 − u + I (WGSL: `IZH_K2`, `IZH_K1`, `IZH_K0`).
+pub const IZH_K2: f32 = 0.04;
+pub const IZH_K1: f32 = 5.0;
+pub const IZH_K0: f32 = 140.0;
+/// A state beyond this magnitude (or NaN) is a fault: the neuron is reset (WGSL: `STATE_LIMIT`).
+pub const STATE_LIMIT: f32 = 1e30;
+
+/// Run-wide parameters (uniform). WGSL twin: `SimParams` in `shaders/common.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct SimParams {
+    pub n_neurons: u32,
+    pub n_pads: u32,
+    /// Delay ring slots (a power of two above the largest delay).
+    pub ring_slots: u32,
+    pub model: u32,
+    /// Noise stream key.
+    pub key0: u32,
+    pub key1: u32,
+    pub n_stim_entries: u32,
+    /// Raster capacity, entries of (batch step, neuron).
+    pub raster_capacity: u32,
+    pub lif_v_rest: f32,
+    pub lif_v_reset: f32,
+    pub lif_v_threshold: f32,
+    pub lif_decay: f32,
+    /// R·(1 − k): input current to mV per step.
+    pub lif_gain: f32,
+    pub lif_refractory: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+/// Per-step parameters; the GPU engine keeps one per batch step, `STEP_PARAMS_STRIDE` bytes
+/// apart, bound with a dynamic uniform offset. WGSL twin: `StepParams`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct StepParams {
+    /// Global step number (wraps at 2³²; the ring has a power-of-two size, so slots stay right).
+    pub step: u32,
+    /// Index of this step within its batch.
+    pub batch_step: u32,
+    pub _pad: [u32; 2],
+}
+
+/// Distance between per-step blocks (the strictest `min_uniform_buffer_offset_alignment`).
+pub const STEP_PARAMS_STRIDE: u64 = 256;
+
+impl StepParams {
+    pub fn new(step: u32, batch_step: u32) -> Self {
+        Self {
+            step,
+            batch_step,
+            _pad: [0; 2],
+        }
+    }
+}
+
+/// One neuron's parameters. WGSL twin: `NeuronParams`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct NeuronParams {
+    pub a: f32,
+    pub b: f32,
+    pub c: f32,
+    pub d: f32,
+    /// SD of the background noise current (0 = none).
+    pub noise_scale: f32,
+    pub _pad: [u32; 3],
+}
+
+/// A neuron reached by a pad's stimulation. WGSL twin: `StimEntry`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct StimEntry {
+    pub neuron: u32,
+    pub pad: u32,
+    pub weight: f32,
+    pub _pad: u32,
+}
+
+/// A neuron sensed by a pad. WGSL twin: `ReadoutEntry`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct ReadoutEntry {
+    pub neuron: u32,
+    pub weight: f32,
+}
