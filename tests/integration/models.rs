@@ -144,6 +144,10 @@ fn lif_rate_matches_the_analytic_rate() {
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn both_engines_give_identical_spike_times() {
     let mut types: Vec<SingleType> = [
         NeuronClass::Rs,
@@ -160,9 +164,7 @@ fn both_engines_give_identical_spike_times() {
     types.push(SingleType::Lif);
     for t in types {
         let current = if t == SingleType::Lif { 20.0 } else { 10.0 };
-        let Some(mut g) = gpu_engine(single_network(t), GpuFloat::Strict, 1000) else {
-            return;
-        };
+        let mut g = gpu_engine(single_network(t), GpuFloat::Strict, 1000);
         let gpu = run_on(&mut g, current, 2000, 1000).unwrap();
         let cpu = spikes(t, current, 2000);
         assert_eq!(gpu.spike_times_ms, cpu, "{t:?}");

@@ -8,8 +8,10 @@
 //! - the closed loop (`loop --fast`) on both engines: the same spikes, commands and arm path.
 //! - `relaxed` GPU float mode: reported, not pinned (the driver may fuse multiply-adds).
 //!
-//! GPU tests skip only where no adapter exists and the environment does not promise one;
-//! with `CULTURESIM_REQUIRE_GPU=1` (set by `.ci/run`) a missing adapter fails them.
+//! GPU tests run where the build found a Vulkan driver (an ICD manifest, or
+//! `VK_ICD_FILENAMES` / `VK_DRIVER_FILES`) or `CULTURESIM_REQUIRE_GPU` was set (by `.ci/run`):
+//! `build.rs` then sets `cfg(gpu_tests)`, and a GPU engine that fails to open fails the test.
+//! Without it they are reported ignored, with the reason, never passed silently.
 
 use culturesim::engine::cpu::CpuEngine;
 use culturesim::engine::gpu::GpuEngine;
@@ -18,18 +20,11 @@ use culturesim::scene::GpuFloat;
 
 use crate::common::*;
 
-/// A GPU engine, or None when no adapter exists and none is promised.
-pub fn gpu_engine(net: Network, mode: GpuFloat, batch: usize) -> Option<GpuEngine> {
-    match GpuEngine::new(net, mode, batch, 1 << 20) {
-        Ok(e) => Some(e),
-        Err(e) => {
-            if std::env::var_os("CULTURESIM_REQUIRE_GPU").is_some() {
-                panic!("CULTURESIM_REQUIRE_GPU is set but the GPU engine failed: {e}");
-            }
-            eprintln!("skipping GPU test: {e}");
-            None
-        }
-    }
+/// A GPU engine; failing to open one fails the test (GPU tests run only under
+/// `cfg(gpu_tests)`, where the build found a driver or was promised one).
+pub fn gpu_engine(net: Network, mode: GpuFloat, batch: usize) -> GpuEngine {
+    GpuEngine::new(net, mode, batch, 1 << 20)
+        .unwrap_or_else(|e| panic!("a Vulkan driver was found at build time, but the GPU engine failed: {e}"))
 }
 
 /// Run `steps` steps in batches of `batch` with stimulation `stim(step, pad)`.
@@ -113,12 +108,14 @@ fn first_difference(a: &[BatchOutput], b: &[BatchOutput]) -> Option<String> {
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn strict_gpu_matches_cpu_bit_for_bit_on_the_paper_network() {
     let net = paper_network();
     let stim = left_pulses(&net);
-    let Some(mut gpu) = gpu_engine(net.clone(), GpuFloat::Strict, 100) else {
-        return;
-    };
+    let mut gpu = gpu_engine(net.clone(), GpuFloat::Strict, 100);
     let mut cpu = CpuEngine::new(net, 1 << 20);
     let a = run(&mut cpu, 1000, 100, &stim);
     let b = run(&mut gpu, 1000, 100, &stim);
@@ -131,12 +128,14 @@ fn strict_gpu_matches_cpu_bit_for_bit_on_the_paper_network() {
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn relaxed_gpu_is_reported() {
     let net = paper_network();
     let stim = left_pulses(&net);
-    let Some(mut gpu) = gpu_engine(net.clone(), GpuFloat::Relaxed, 100) else {
-        return;
-    };
+    let mut gpu = gpu_engine(net.clone(), GpuFloat::Relaxed, 100);
     let mut cpu = CpuEngine::new(net, 1 << 20);
     let a = run(&mut cpu, 1000, 100, &stim);
     let b = run(&mut gpu, 1000, 100, &stim);
@@ -150,21 +149,23 @@ fn relaxed_gpu_is_reported() {
     assert!((sa as f64 - sb as f64).abs() < 0.1 * sa as f64);
 }
 
-/// Is the GPU engine available here (or promised)?
-fn gpu_available() -> bool {
+/// Fails the test unless the GPU engine opens here (before a CLI run on `--engine gpu`, so the
+/// failure names the engine rather than an exit code).
+fn assert_gpu_opens() {
     gpu_engine(
         culturesim::engine::single::single_network(culturesim::engine::single::SingleType::Lif),
         GpuFloat::Strict,
         10,
-    )
-    .is_some()
+    );
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn run_on_gpu_writes_the_same_lvm_as_on_cpu() {
-    if !gpu_available() {
-        return;
-    }
+    assert_gpu_opens();
     let dir = tempfile::tempdir().unwrap();
     let mut data = Vec::new();
     for engine in ["cpu", "gpu"] {
@@ -202,13 +203,18 @@ fn devices_lists_the_adapter() {
     let o = culturesim(&["devices", "--json"]);
     let v = json_of(&o);
     let list = v.as_array().unwrap();
-    if std::env::var_os("CULTURESIM_REQUIRE_GPU").is_some() {
+    // Where the build found a driver, it must be listed; elsewhere an empty list is the answer.
+    if cfg!(gpu_tests) || std::env::var_os("CULTURESIM_REQUIRE_GPU").is_some() {
         assert!(!list.is_empty(), "no adapters listed");
         assert!(list.iter().any(|a| a["passthrough_shaders"] == true));
     }
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn large_rasters_come_back_whole() {
     // Every pad driven hard every step: far more spikes per batch than the raster entries that
     // return with the batch (65 536), so the second copy is exercised.
@@ -222,9 +228,7 @@ fn large_rasters_come_back_whole() {
         })
         .collect();
     let stim = |_: u64, p: usize| if p == 0 { 20.0 } else { 0.0 };
-    let Some(mut gpu) = gpu_engine(net.clone(), GpuFloat::Strict, 500) else {
-        return;
-    };
+    let mut gpu = gpu_engine(net.clone(), GpuFloat::Strict, 500);
     let mut cpu = CpuEngine::new(net, 1 << 20);
     let a = run(&mut cpu, 1000, 500, &stim);
     let b = run(&mut gpu, 1000, 500, &stim);
@@ -240,10 +244,12 @@ fn large_rasters_come_back_whole() {
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn closed_loop_on_gpu_decides_as_on_cpu() {
-    if !gpu_available() {
-        return;
-    }
+    assert_gpu_opens();
     let run = |engine: &str| {
         json_of(&culturesim(&[
             "loop",
