@@ -14,7 +14,11 @@ const ICD_DIRS: [&str; 3] = [
 ];
 
 /// Variables that name drivers directly, or promise one.
-const ENV: [&str; 3] = ["VK_ICD_FILENAMES", "VK_DRIVER_FILES", "CULTURESIM_REQUIRE_GPU"];
+const ENV: [&str; 3] = [
+    "VK_ICD_FILENAMES",
+    "VK_DRIVER_FILES",
+    "CULTURESIM_REQUIRE_GPU",
+];
 
 fn has_manifest(dir: &Path) -> bool {
     std::fs::read_dir(dir).is_ok_and(|entries| {
@@ -30,7 +34,9 @@ fn main() {
     for var in ENV {
         println!("cargo::rerun-if-env-changed={var}");
     }
-    let mut found = ENV.iter().any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
+    let mut found = ENV
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty()));
     for dir in ICD_DIRS {
         let dir = Path::new(dir);
         // Only folders that exist: Cargo reruns a script every build for a missing path.

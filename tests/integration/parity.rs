@@ -23,8 +23,9 @@ use crate::common::*;
 /// A GPU engine; failing to open one fails the test (GPU tests run only under
 /// `cfg(gpu_tests)`, where the build found a driver or was promised one).
 pub fn gpu_engine(net: Network, mode: GpuFloat, batch: usize) -> GpuEngine {
-    GpuEngine::new(net, mode, batch, 1 << 20)
-        .unwrap_or_else(|e| panic!("a Vulkan driver was found at build time, but the GPU engine failed: {e}"))
+    GpuEngine::new(net, mode, batch, 1 << 20).unwrap_or_else(|e| {
+        panic!("a Vulkan driver was found at build time, but the GPU engine failed: {e}")
+    })
 }
 
 /// Run `steps` steps in batches of `batch` with stimulation `stim(step, pad)`.

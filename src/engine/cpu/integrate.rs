@@ -44,6 +44,12 @@ const BLOCK: usize = 256;
     clippy::too_many_arguments,
     reason = "mirrors the shader's bindings in binding order, plus the invocation index"
 )]
+#[allow(
+    clippy::assign_op_pattern,
+    clippy::neg_cmp_op_on_partial_ord,
+    reason = "spelt as the shader spells it, so the two read side by side (`!(x < l)` is also \
+              true for NaN, which is the point)"
+)]
 pub fn integrate_one(
     sim: &SimParams,
     stp: &StepParams,
@@ -672,7 +678,7 @@ mod tests {
     fn input(i: usize, t: u32) -> i32 {
         let h = (i as u32 ^ t.wrapping_mul(0x9e37_79b9)).wrapping_mul(0x85eb_ca6b);
         let h = h ^ (h >> 13);
-        let mv = if h % 11 == 0 {
+        let mv = if h.is_multiple_of(11) {
             25.0
         } else {
             (h % 1000) as f32 / 250.0 - 1.0
