@@ -6,9 +6,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::culture;
-use crate::engine::{self, BatchOutput, Engine, EngineKind, EngineOptions, Network};
+use crate::engine::{BatchOutput, Engine, EngineKind, EngineOptions, Network};
 use crate::scene::LoadedScene;
+use crate::session::{self, RunStats, SessionError};
 
 /// One (engine, size) measurement. JSON key names are a contract (see the README).
 #[derive(Debug, Clone, Serialize)]
@@ -38,23 +38,23 @@ pub fn bench(
     engines: &[EngineKind],
     duration_s: f64,
     notice: &mut dyn FnMut(&str),
-) -> anyhow::Result<Vec<BenchRow>> {
+) -> Result<Vec<BenchRow>, SessionError> {
     let mut rows = Vec::new();
     for &n in neurons {
         let mut loaded = base.clone();
         loaded.scene = base.scene.scaled_to_neurons(n);
-        let t = Instant::now();
-        let c = culture::build(&loaded)?.culture;
-        let build_seconds = t.elapsed().as_secs_f64();
-        let net = Network::from_culture(&c, &loaded.scene)?;
+        let (culture, build_seconds) = session::open_culture(&loaded, None)?;
+        let net = session::open_network(&loaded, &culture)?;
         let opts = EngineOptions {
             timing: true,
             ..EngineOptions::from_scene(&loaded.scene)
         };
         for &kind in engines {
-            let mut engine: Box<dyn Engine> =
-                match engine::open(net.clone(), &opts.clone().on(kind)) {
-                    Ok((e, _)) => e,
+            // The engine asked for, never the auto fallback: a GPU that fails is skipped.
+            let mut quiet = |_: &str| {};
+            let mut engine =
+                match session::open_engine(net.clone(), &opts.clone().on(kind), &mut quiet) {
+                    Ok(e) => e,
                     Err(e) => {
                         notice(&format!("bench: skipping {kind} at {n} neurons: {e}"));
                         continue;
@@ -77,49 +77,49 @@ pub fn bench(
     Ok(rows)
 }
 
+/// Run `engine` unstimulated for `duration_s` after one untimed warm-up batch.
 fn measure(
     engine: &mut dyn Engine,
     net: &Network,
     duration_s: f64,
     batch: usize,
     build_seconds: f64,
-) -> anyhow::Result<BenchRow> {
+) -> Result<BenchRow, SessionError> {
     let pads = net.pads();
     let total = (duration_s * 1000.0).round().max(1.0) as u64;
     let stim = vec![0f32; batch * pads];
     let mut out = BatchOutput::default();
     // Warm-up batch (pipelines, caches), not timed.
     engine.step_batch(&stim, batch.min(total as usize), &mut out)?;
-    let base_stage = stage_times(engine);
+    let base_stage = engine.stage_seconds();
     let degree = |i: u32| (net.row_ptr[i as usize + 1] - net.row_ptr[i as usize]) as u64;
-    let (mut spikes, mut events, mut done) = (0u64, 0u64, 0u64);
+    let mut stats = RunStats::default();
+    let mut events = 0u64;
     let t = Instant::now();
-    while done < total {
-        let steps = (total - done).min(batch as u64) as usize;
+    while stats.steps < total {
+        let steps = (total - stats.steps).min(batch as u64) as usize;
         engine.step_batch(&stim[..steps * pads], steps, &mut out)?;
-        spikes += out.spikes_total();
+        stats.add_batch(&out, &net.excitatory);
         events += out.spikes.iter().map(|&(_, i)| degree(i)).sum::<u64>();
-        done += steps as u64;
     }
     let wall = t.elapsed().as_secs_f64();
-    let bio = total as f64 / 1000.0;
-    let stage = stage_times(engine).map(|s| s.since(&base_stage.unwrap_or_default(), bio));
+    let exc = net.excitatory.iter().filter(|&&e| e).count();
+    let st = stats.report(net.neurons(), exc, wall);
+    let stage = engine
+        .stage_seconds()
+        .map(|s| s.since(&base_stage.unwrap_or_default(), st.bio_seconds));
     Ok(BenchRow {
         engine: engine.kind().to_string(),
         adapter: engine.adapter(),
         neurons: net.neurons(),
         synapses: net.synapses(),
         build_seconds,
-        bio_seconds: bio,
+        bio_seconds: st.bio_seconds,
         wall_seconds: wall,
         steps_per_s: total as f64 / wall,
-        realtime_factor: bio / wall,
+        realtime_factor: st.realtime_factor,
         synaptic_events_per_s: events as f64 / wall,
-        mean_rate_hz: spikes as f64 / (net.neurons() as f64 * bio),
+        mean_rate_hz: st.mean_rate_hz,
         stage_seconds_per_bio_s: stage,
     })
-}
-
-fn stage_times(engine: &dyn Engine) -> Option<StageTimes> {
-    engine.stage_seconds()
 }

@@ -64,6 +64,10 @@ fn run_summary(engine: &str, extra: &[&str]) -> Value {
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn a_gpu_run_summary_is_the_cpu_run_summary() {
     let cpu = run_summary("cpu", &[]);
     let gpu = run_summary("gpu", &[]);
@@ -79,6 +83,10 @@ fn a_gpu_run_summary_is_the_cpu_run_summary() {
 }
 
 #[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn a_gpu_loop_summary_is_the_cpu_loop_summary() {
     let run = |engine: &str| {
         json_of(&culturesim(&[
