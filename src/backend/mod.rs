@@ -75,25 +75,6 @@ pub struct BackendSummary {
     pub final_total_motion: f64,
 }
 
-/// What the plots need, collected while running (bounded: envelopes per 100 ms bin, at most
-/// `MAX_SPIKES_KEPT` detected spikes).
-#[derive(Debug, Clone, Default)]
-pub struct PlotData {
-    pub names: Vec<String>,
-    /// (t_s, channel) of detected spikes.
-    pub spikes: Vec<(f64, usize)>,
-    pub spikes_dropped: u64,
-    /// Per 100 ms bin: per channel (min, max) of the dish state.
-    pub envelope: Vec<Vec<(f64, f64)>>,
-    /// At each decoder instant: t_s, mean V of the left-half pads, of the right-half pads.
-    pub activation: Vec<(f64, f64, f64)>,
-    pub left: Vec<usize>,
-    pub right: Vec<usize>,
-}
-
-/// Most detected spikes kept for the raster plot.
-pub const MAX_SPIKES_KEPT: usize = 2_000_000;
-
 /// What the decoder saw and decided at one of its instants; the session carries the command
 /// out (the arm moves for one control period), the backend only decides.
 #[derive(Debug, Clone, PartialEq)]
@@ -124,7 +105,6 @@ pub struct Backend {
     scratch: Vec<f64>,
     spikes: Vec<usize>,
     v: Vec<f64>,
-    plot: Option<PlotData>,
     decision: Option<Decision>,
 }
 
@@ -180,21 +160,8 @@ impl Backend {
             scratch: Vec::with_capacity(n),
             spikes: Vec::new(),
             v: Vec::new(),
-            plot: None,
             decision: None,
         })
-    }
-
-    /// Collect what `--plots` draws.
-    pub fn collect_plot_data(&mut self, layout: &Layout) -> Result<(), BackendError> {
-        let set = |name: &str| layout.pads(&crate::scene::PadSet::Named(name.into()), "plots");
-        self.plot = Some(PlotData {
-            names: self.names.clone(),
-            left: set("left")?,
-            right: set("right")?,
-            ..Default::default()
-        });
-        Ok(())
     }
 
     /// Channels that spiked at the last dish state.
@@ -210,10 +177,6 @@ impl Backend {
     /// Time of the last dish state, s.
     pub fn time_s(&self) -> f64 {
         self.t as f64 / RATE_HZ
-    }
-
-    pub fn plot_data(&self) -> Option<&PlotData> {
-        self.plot.as_ref()
     }
 
     /// Feed one dish state (volts per electrode, the layout's order). Returns the command issued
@@ -239,23 +202,6 @@ impl Backend {
             self.counts[c] += 1;
             self.activation.spike(c, t_s);
         }
-        if let Some(p) = self.plot.as_mut() {
-            for &c in &self.spikes {
-                if p.spikes.len() < MAX_SPIKES_KEPT {
-                    p.spikes.push((t_s, c));
-                } else {
-                    p.spikes_dropped += 1;
-                }
-            }
-            let bin = ((self.t - 1) / 100) as usize;
-            if p.envelope.len() <= bin {
-                p.envelope.push(state.iter().map(|&x| (x, x)).collect());
-            } else {
-                for (e, &x) in p.envelope[bin].iter_mut().zip(state) {
-                    *e = (e.0.min(x), e.1.max(x));
-                }
-            }
-        }
         if self.t.is_multiple_of(self.period_steps) {
             self.activation.vector(t_s, &mut self.v);
             let (cmd, _) = self.decoder.decide(&self.v);
@@ -270,12 +216,6 @@ impl Backend {
                 command: issued.clone(),
                 period_s: self.period_steps as f64 / RATE_HZ,
             });
-            if let Some(p) = self.plot.as_mut() {
-                let mean = |idx: &[usize]| {
-                    idx.iter().map(|&i| self.v[i]).sum::<f64>() / idx.len().max(1) as f64
-                };
-                p.activation.push((t_s, mean(&p.left), mean(&p.right)));
-            }
             if let Some(command) = issued {
                 self.commands.push(Command { t_s, command });
                 return self.commands.last();

@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 
 use image::Rgb;
 
-use super::{BackendSummary, PlotData};
+use super::BackendSummary;
 use crate::io::plot::{LinePlot, raster_png, trace_grid_png};
+use crate::session::PlotData;
 use crate::stimulus::ScheduledEpoch;
 
 /// Shaded bands for stimulation epochs: left pink, right blue, others (both) grey.

@@ -310,7 +310,7 @@ pub fn run_loop(
     let final_az = end.chain.final_arm.camera_azimuth_deg();
     let target = scene.camera.target_azimuth_deg;
     let stats = end.stats(wall);
-    if let (Some(dir), Some(data)) = (&opts.plots, end.chain.backend.plot_data()) {
+    if let (Some(dir), Some(data)) = (&opts.plots, &end.chain.plot) {
         let secs = done as f64 / 1000.0;
         crate::backend::plots::write_plots(dir, data, &end.chain.summary, &intervals, secs)
             .map_err(SessionError::Plot)?;

@@ -14,7 +14,7 @@ use crate::backend::{Backend, BackendSummary};
 use crate::io::lvm::LvmReader;
 use crate::io::record::{Recorder, Sink};
 use crate::scene::{ArmDriver, LoadedScene};
-use crate::session::{ArmRecord, Chain, Outputs, Pacer, SessionError};
+use crate::session::{ArmRecord, Chain, Outputs, Pacer, PlotData, SessionError};
 use crate::stimulus::Stimulus;
 
 /// What to replay.
@@ -87,10 +87,7 @@ pub fn replay(
             path.display()
         )));
     }
-    let mut backend = Backend::new(scene, &layout)?;
-    if opts.plots.is_some() {
-        backend.collect_plot_data(&layout)?;
-    }
+    let backend = Backend::new(scene, &layout)?;
     let stimulus = Stimulus::from_scene(loaded, &layout)?;
     let names: Vec<String> = layout.electrodes.iter().map(|e| e.name.clone()).collect();
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
@@ -100,6 +97,9 @@ pub fn replay(
     let arm = crate::drivers::open_arm(ArmDriver::Sim, scene, &Default::default())
         .map_err(|e| SessionError::Arm(format!("{e:#}")))?;
     let mut chain = Chain::new(backend, arm, Outputs::new(None, sinks, names.len())?);
+    if opts.plots.is_some() {
+        chain = chain.with_plots(PlotData::new(&layout)?);
+    }
     let mut row = Vec::new();
     let mut state = vec![0f64; index.len()];
     let mut amps: Vec<f32> = Vec::new();
@@ -134,7 +134,7 @@ pub fn replay(
     let (end, finished) = chain.finish();
     result?;
     finished?;
-    if let (Some(dir), Some(data)) = (&opts.plots, end.backend.plot_data()) {
+    if let (Some(dir), Some(data)) = (&opts.plots, &end.plot) {
         crate::backend::plots::write_plots(
             dir,
             data,

@@ -180,7 +180,7 @@ pub fn run(
     result?;
     finished?;
     let stats = end.stats(wall);
-    if let (Some(dir), Some(data)) = (&opts.plots, end.chain.backend.plot_data()) {
+    if let (Some(dir), Some(data)) = (&opts.plots, &end.chain.plot) {
         crate::backend::plots::write_plots(
             dir,
             data,

@@ -1,12 +1,14 @@
 //! The chain after the dish states: backend → decision → arm, and every output. The backend
 //! decides (spikes, activation, a command per control period); the chain carries the command
 //! out on the arm and sends the step's messages down the one output path ([`Outputs::step`]).
-//! The same for a simulated culture (`run`, `loop`) and a recording (`replay`).
+//! The same for a simulated culture (`run`, `loop`) and a recording (`replay`). With `--plots`
+//! it also collects what the figures draw ([`PlotData`]).
 
 use serde::Serialize;
 
 use super::SessionError;
 use super::emit::Outputs;
+use super::figures::PlotData;
 use crate::backend::{Backend, BackendSummary, Decision};
 use crate::drivers::arm::{Arm, ArmState};
 
@@ -16,6 +18,7 @@ pub struct Chain {
     arm: Box<dyn Arm>,
     arm_yaw: Vec<(f64, f64)>,
     outputs: Outputs,
+    plot: Option<PlotData>,
 }
 
 /// What one dish state produced.
@@ -43,6 +46,8 @@ pub struct ChainEnd {
     pub arm: ArmRecord,
     pub final_arm: ArmState,
     pub arm_fault: Option<String>,
+    /// What `--plots` draws, when it was collected.
+    pub plot: Option<PlotData>,
 }
 
 impl Chain {
@@ -52,7 +57,14 @@ impl Chain {
             arm,
             arm_yaw: Vec::new(),
             outputs,
+            plot: None,
         }
+    }
+
+    /// Also collect what `--plots` draws.
+    pub fn with_plots(mut self, plot: PlotData) -> Chain {
+        self.plot = Some(plot);
+        self
     }
 
     /// Push the dish state of step `t` (`stim`: each pad's stimulus then; `stim_pads`: the pads
@@ -81,6 +93,14 @@ impl Chain {
             self.backend.last_spikes(),
             decision.as_ref().map(|(d, a)| (*d, a)),
         )?;
+        if let Some(p) = self.plot.as_mut() {
+            p.record(
+                t,
+                row,
+                self.backend.last_spikes(),
+                decision.as_ref().map(|(d, _)| *d),
+            );
+        }
         Ok(StepEvent {
             t,
             detected: self.backend.last_spikes(),
@@ -112,6 +132,7 @@ impl Chain {
             },
             final_arm,
             arm_fault,
+            plot: self.plot,
         };
         (end, finished)
     }

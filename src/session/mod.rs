@@ -16,6 +16,7 @@
 pub mod chain;
 pub mod dish;
 pub mod emit;
+pub mod figures;
 pub mod pacing;
 
 use std::path::{Path, PathBuf};
@@ -25,6 +26,7 @@ use std::time::Instant;
 pub use chain::{ArmRecord, Chain, ChainEnd, StepEvent};
 pub use dish::{DishStates, ReadoutNoise};
 pub use emit::{LvmTarget, Outputs, RunStats, Stats};
+pub use figures::PlotData;
 pub use pacing::{Histogram, Latency, Pacer, Realtime};
 
 use crate::backend::{Backend, BackendError};
@@ -187,10 +189,7 @@ impl Rig {
         let engine = open_engine(net, &EngineOptions::from_scene(scene), notice)?;
         let net = engine.network().clone();
         let dish = DishStates::new(loaded, &culture);
-        let mut backend = Backend::new(scene, &culture.layout)?;
-        if opts.plots {
-            backend.collect_plot_data(&culture.layout)?;
-        }
+        let backend = Backend::new(scene, &culture.layout)?;
         let lvm = opts.lvm.map(|path| {
             let (date, time) = lvm_now();
             LvmTarget {
@@ -210,6 +209,10 @@ impl Rig {
             }
         });
         let outputs = Outputs::new(lvm, opts.sinks, net.pads())?;
+        let mut chain = Chain::new(backend, arm, outputs);
+        if opts.plots {
+            chain = chain.with_plots(PlotData::new(&culture.layout)?);
+        }
         let pads = net.pads();
         Ok(Rig {
             culture,
@@ -218,7 +221,7 @@ impl Rig {
             net,
             engine,
             dish,
-            chain: Chain::new(backend, arm, outputs),
+            chain,
             stats: RunStats::default(),
             arm: arm_choice,
             readout_only: scene.stimulus.target == StimTarget::Readout,
