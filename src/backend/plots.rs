@@ -1,17 +1,18 @@
-//! `--plots DIR`: the PNGs people would rather look at than read — total motion over time in
+//! `--plots DIR`: the figures people would rather look at than read — total motion over time in
 //! the style of the paper's Figure 3, a spike raster of all channels, the grid of pad traces,
-//! and the activation over time — with the stimulation epochs shaded.
+//! and the activation over time — with the stimulation epochs shaded. Each is written twice,
+//! `NAME.png` to look at and `NAME.svg` for papers. Times in seconds.
 
 use std::path::{Path, PathBuf};
 
 use image::Rgb;
 
 use super::{BackendSummary, PlotData};
-use crate::io::plot::{LinePlot, raster_png, trace_grid_png};
+use crate::io::plot::{Band, LinePlot, PlotError, Raster, TraceGrid, save_both};
 use crate::stimulus::ScheduledEpoch;
 
 /// Shaded bands for stimulation epochs: left pink, right blue, others (both) grey.
-pub fn bands(epochs: &[ScheduledEpoch]) -> Vec<(f64, f64, Rgb<u8>, String)> {
+pub fn bands(epochs: &[ScheduledEpoch]) -> Vec<Band> {
     epochs
         .iter()
         .filter(|e| !e.pads.is_empty())
@@ -31,27 +32,24 @@ pub fn bands(epochs: &[ScheduledEpoch]) -> Vec<(f64, f64, Rgb<u8>, String)> {
         .collect()
 }
 
-/// Write the four plots into `dir` (created if needed); returns their paths.
+/// Write the four figures into `dir` (created if needed), each as PNG and SVG; returns their
+/// paths.
 pub fn write_plots(
     dir: &Path,
     data: &PlotData,
     summary: &BackendSummary,
     epochs: &[ScheduledEpoch],
     seconds: f64,
-) -> Result<Vec<PathBuf>, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+) -> Result<Vec<PathBuf>, PlotError> {
+    std::fs::create_dir_all(dir).map_err(|e| PlotError::Io {
+        path: dir.to_path_buf(),
+        error: e,
+    })?;
     let b = bands(epochs);
     let mut out = Vec::new();
-    let save = |img: image::RgbImage, name: &str, out: &mut Vec<PathBuf>| -> Result<(), String> {
-        let p = dir.join(name);
-        img.save(&p)
-            .map_err(|e| format!("cannot write {}: {e}", p.display()))?;
-        out.push(p);
-        Ok(())
-    };
 
     let mut motion = LinePlot::new(
-        "Total motion (Figure 3): -1 per left, +1 per right command",
+        "Total motion (Figure 3): −1 per left, +1 per right command",
         "time (s)",
         "total motion",
     );
@@ -59,7 +57,7 @@ pub fn write_plots(
     pts.extend(summary.total_motion.iter().copied());
     motion.add("total motion", pts);
     motion.bands = b.clone();
-    save(motion.render(), "total_motion.png", &mut out)?;
+    out.extend(motion.save_both(dir, "total_motion")?);
 
     let title = if data.spikes_dropped > 0 {
         format!(
@@ -69,46 +67,27 @@ pub fn write_plots(
     } else {
         "Detected spikes per channel".to_string()
     };
-    save(
-        raster_png(&title, &data.names, &data.spikes, seconds, &b),
-        "raster.png",
-        &mut out,
-    )?;
+    let raster = Raster {
+        title,
+        names: &data.names,
+        spikes: &data.spikes,
+        t_max_s: seconds,
+        bands: &b,
+    };
+    out.extend(save_both(&raster, dir, "raster")?);
 
-    // MCS names are column-then-row digits; other layouts fill a square grid in order.
-    let mcs = data
-        .names
-        .iter()
-        .all(|n| n.len() == 2 && n.bytes().all(|c| (b'1'..=b'8').contains(&c)));
-    let side = (data.names.len() as f64).sqrt().ceil().max(1.0) as usize;
-    let cells: Vec<(usize, usize, String)> = data
-        .names
-        .iter()
-        .enumerate()
-        .map(|(i, n)| {
-            if mcs {
-                let b = n.as_bytes();
-                ((b[0] - b'1') as usize, (b[1] - b'1') as usize, n.clone())
-            } else {
-                (i % side, i / side, n.clone())
-            }
-        })
-        .collect();
-    let (cols, rows) = if mcs { (8, 8) } else { (side, side) };
-    save(
-        trace_grid_png(
-            "Pad voltages (min/max per 100 ms), each panel scaled to its own range",
-            &cells,
-            &data.envelope,
-            cols,
-            rows,
-        ),
-        "pad_traces.png",
-        &mut out,
-    )?;
+    let (cells, cols, rows) = pad_cells(&data.names);
+    let grid = TraceGrid {
+        title: "Pad voltages (min/max per 100 ms), each panel scaled to its own range".into(),
+        cells: &cells,
+        envelope: &data.envelope,
+        cols,
+        rows,
+    };
+    out.extend(save_both(&grid, dir, "pad_traces")?);
 
     let mut act = LinePlot::new(
-        "Activation V = tanh(delta A), mean over the left-half and right-half pads",
+        "Activation V = tanh(ΔA), mean over the left-half and right-half pads",
         "time (s)",
         "V",
     );
@@ -121,6 +100,25 @@ pub fn write_plots(
         data.activation.iter().map(|&(t, _, r)| (t, r)).collect(),
     );
     act.bands = b;
-    save(act.render(), "activation.png", &mut out)?;
+    out.extend(act.save_both(dir, "activation")?);
     Ok(out)
+}
+
+/// Where each pad's panel goes: MCS names are column-then-row digits (the 8×8 array as seen
+/// from above); other layouts fill a square grid in order. Returns the cells, columns and rows.
+fn pad_cells(names: &[String]) -> (Vec<(usize, usize, String)>, usize, usize) {
+    let mcs = names
+        .iter()
+        .all(|n| n.len() == 2 && n.bytes().all(|c| (b'1'..=b'8').contains(&c)));
+    let side = (names.len() as f64).sqrt().ceil().max(1.0) as usize;
+    let cells = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| match n.as_bytes() {
+            &[c, r] if mcs => ((c - b'1') as usize, (r - b'1') as usize, n.clone()),
+            _ => (i % side, i / side, n.clone()),
+        })
+        .collect();
+    let (cols, rows) = if mcs { (8, 8) } else { (side, side) };
+    (cells, cols, rows)
 }

@@ -1,19 +1,50 @@
-//! Small PNG line plots (axes, ticks, labels, several series) drawn with `imageproc` and the
-//! 8×8 bitmap font, so plots need no font files or system libraries. Used by
-//! `culturesim neuron --plot`.
+//! Figures, drawn with `plotters` to PNG (bitmap) or SVG (vector, for papers): the backend is
+//! chosen from the file extension by [`save`]. Text is laid out and rasterised with DejaVu Sans,
+//! embedded in the binary ([`FONT_TTF`]), so no font files or system font libraries are needed
+//! at build or run time. This module owns the shared pieces — [`Figure`], [`PlotError`], the
+//! colours and text sizes, shaded [`Band`]s — and [`LinePlot`], a time series with shaded bands
+//! and marks (`culturesim neuron --plot`, total motion, activation, tracking); [`panels`] holds
+//! the spike [`Raster`] and the [`TraceGrid`] of small panels. Axes are in the data's units;
+//! figure sizes are in pixels (PNG) or SVG user units, the same numbers.
 
-use std::path::Path;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
-use image::{Rgb, RgbImage};
-use imageproc::drawing::{draw_filled_rect_mut, draw_line_segment_mut};
-use imageproc::rect::Rect;
+use image::Rgb;
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::culture::map::draw_text;
+use crate::io::files::write_atomically;
 
-const BG: Rgb<u8> = Rgb([255, 255, 255]);
-const AXIS: Rgb<u8> = Rgb([40, 40, 40]);
-const GRID: Rgb<u8> = Rgb([225, 225, 225]);
-/// Series colours, in order.
+pub mod panels;
+pub use panels::{Raster, TraceGrid};
+
+/// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`): free, and it has
+/// the µ, °, Δ, ·, × and ± that axis labels need.
+pub const FONT_TTF: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+/// The family name the embedded font is registered under. It is written verbatim into SVG
+/// `font-family` attributes, so it is a CSS list: a viewer with DejaVu Sans shows exactly the
+/// layout computed here, any other falls back to its own sans-serif.
+pub const FONT_FAMILY: &str = "DejaVu Sans, sans-serif";
+/// The extensions [`save`] accepts.
+pub const EXTENSIONS: &str = ".png, .svg";
+
+/// Text sizes (plotters' units: the font's full height in pixels, about 1.2 em).
+pub const TITLE_SIZE: f64 = 19.0;
+pub const LABEL_SIZE: f64 = 16.0;
+pub const TICK_SIZE: f64 = 14.0;
+pub const SMALL_SIZE: f64 = 12.0;
+
+pub const BG: RGBColor = WHITE;
+pub const INK: RGBColor = RGBColor(30, 30, 30);
+pub const MUTED: RGBColor = RGBColor(110, 110, 110);
+pub const GRID: RGBColor = RGBColor(232, 232, 232);
+/// Spike marks of `neuron --plot`.
+pub const MARK: RGBColor = RGBColor(214, 39, 40);
+/// Series colours, in order (matplotlib's "tab10", familiar to readers of papers).
 pub const PALETTE: [Rgb<u8>; 6] = [
     Rgb([31, 119, 180]),
     Rgb([214, 39, 40]),
@@ -23,6 +54,231 @@ pub const PALETTE: [Rgb<u8>; 6] = [
     Rgb([23, 190, 207]),
 ];
 
+/// A shaded x interval: from, to (x units), fill colour, label (e.g. a stimulation epoch).
+pub type Band = (f64, f64, Rgb<u8>, String);
+
+/// Why a figure could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("{path}: cannot tell the figure format from the extension; use one of {accepted}")]
+    UnknownFormat {
+        path: PathBuf,
+        accepted: &'static str,
+    },
+    #[error("the embedded font cannot be read by plotters (a corrupt assets/fonts/DejaVuSans.ttf)")]
+    Font,
+    #[error("{path}: cannot draw the figure: {error}")]
+    Draw {
+        path: PathBuf,
+        error: Box<dyn std::error::Error + Send + Sync>,
+    },
+    #[error("{path}: cannot encode the figure as PNG: {error}")]
+    Png {
+        path: PathBuf,
+        error: image::ImageError,
+    },
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+}
+
+/// The file formats a figure is written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Png,
+    Svg,
+}
+
+impl Format {
+    /// The format `path`'s extension names (case-insensitive).
+    pub fn of(path: &Path) -> Result<Format, PlotError> {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("png") => Ok(Format::Png),
+            Some("svg") => Ok(Format::Svg),
+            _ => Err(PlotError::UnknownFormat {
+                path: path.to_path_buf(),
+                accepted: EXTENSIONS,
+            }),
+        }
+    }
+}
+
+/// Something drawable on any plotters backend: the same code draws the PNG and the SVG.
+pub trait Figure {
+    /// Width and height in pixels (PNG) or user units (SVG).
+    fn size(&self) -> (u32, u32);
+    /// Draw on `root`, which is already filled with [`BG`].
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>>;
+}
+
+/// Draw `figure` and write it to `path`, as PNG or SVG by the extension, atomically.
+pub fn save(figure: &impl Figure, path: &Path) -> Result<(), PlotError> {
+    let format = Format::of(path)?;
+    register_font()?;
+    let (w, h) = figure.size();
+    let (w, h) = (w.max(1), h.max(1));
+    let draw_error = |e: Box<dyn std::error::Error + Send + Sync>| PlotError::Draw {
+        path: path.to_path_buf(),
+        error: e,
+    };
+    let io_error = |e: std::io::Error| PlotError::Io {
+        path: path.to_path_buf(),
+        error: e,
+    };
+    match format {
+        Format::Png => {
+            let mut buf = vec![0u8; w as usize * h as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+                paint(figure, &root).map_err(|e| draw_error(Box::new(e)))?;
+            }
+            // `image` (already a dependency) encodes, so plotters needs no encoder of its own.
+            let img = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| {
+                draw_error("the bitmap buffer does not match the figure's size".into())
+            })?;
+            write_atomically(path, |out| img.write_to(out, image::ImageFormat::Png)).map_err(
+                |e| match e {
+                    image::ImageError::IoError(e) => io_error(e),
+                    e => PlotError::Png {
+                        path: path.to_path_buf(),
+                        error: e,
+                    },
+                },
+            )
+        }
+        Format::Svg => {
+            let mut svg = String::new();
+            {
+                let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+                paint(figure, &root).map_err(|e| draw_error(Box::new(e)))?;
+            }
+            write_atomically(path, |out| out.write_all(svg.as_bytes())).map_err(io_error)
+        }
+    }
+}
+
+fn paint<DB: DrawingBackend>(
+    figure: &impl Figure,
+    root: &DrawingArea<DB, Shift>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&BG)?;
+    figure.draw(root)?;
+    root.present()
+}
+
+/// Register [`FONT_TTF`] with plotters once per process.
+fn register_font() -> Result<(), PlotError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, FONT_TTF).is_ok()
+    });
+    if ok { Ok(()) } else { Err(PlotError::Font) }
+}
+
+/// The embedded font at `size`, in `colour`.
+pub fn text(size: f64, colour: RGBColor) -> TextStyle<'static> {
+    (FontFamily::Name(FONT_FAMILY), size).into_font().color(&colour)
+}
+
+/// `text` anchored at (`h`, `v`) of the string.
+pub fn anchored(size: f64, colour: RGBColor, h: HPos, v: VPos) -> TextStyle<'static> {
+    text(size, colour).pos(Pos::new(h, v))
+}
+
+/// An `image` colour as a plotters one.
+pub fn rgb(c: Rgb<u8>) -> RGBColor {
+    RGBColor(c.0[0], c.0[1], c.0[2])
+}
+
+/// Draw `title` at the top left of `area` and a legend of `(label, colour)` right-aligned on the
+/// same line, so neither hides any data. Returns the height used.
+pub fn title_and_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    legend: &[(&str, RGBColor)],
+    left: i32,
+    right: i32,
+) -> Result<i32, DrawingAreaErrorKind<DB::ErrorType>> {
+    let y = 16;
+    area.draw_text(title, &anchored(TITLE_SIZE, INK, HPos::Left, VPos::Center), (left, y))?;
+    let (w, _) = area.dim_in_pixel();
+    let style = anchored(LABEL_SIZE, INK, HPos::Left, VPos::Center);
+    let mut x = w as i32 - right;
+    for (label, colour) in legend.iter().rev() {
+        let (tw, _) = area.estimate_text_size(label, &style)?;
+        x -= tw as i32;
+        area.draw_text(label, &style, (x, y))?;
+        x -= 28;
+        area.draw(&PathElement::new(
+            vec![(x, y), (x + 22, y)],
+            colour.stroke_width(3),
+        ))?;
+        x -= 18;
+    }
+    Ok(34)
+}
+
+/// Shade `bands` on a chart with an x range in the bands' units, each labelled at its top left.
+pub fn shade_bands<DB: DrawingBackend>(
+    chart: &mut ChartContext<DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    bands: &[Band],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (x, y) = (chart.x_range(), chart.y_range());
+    for (a, b, colour, label) in bands {
+        let (a, b) = (a.max(x.start), b.min(x.end));
+        if b <= a {
+            continue;
+        }
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(a, y.start), (b, y.end)],
+            rgb(*colour).filled(),
+        )))?;
+        let at = chart.backend_coord(&(a, y.end));
+        chart.plotting_area().strip_coord_spec().draw_text(
+            label,
+            &anchored(SMALL_SIZE, MUTED, HPos::Left, VPos::Top),
+            (at.0 + 3, at.1 + 3),
+        )?;
+    }
+    Ok(())
+}
+
+/// Tick labels: plain decimals, no trailing zeros, scientific only for very large or small.
+pub fn tick_label(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if v.abs() >= 1e5 || v.abs() < 1e-3 {
+        format!("{v:.1e}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// The finite (min, max) of `values`, widened to a non-empty span; (0, 1) when none is finite.
+pub fn finite_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        (0.0, 1.0)
+    } else if hi <= lo {
+        (lo - 0.5, hi + 0.5)
+    } else {
+        (lo, hi)
+    }
+}
+
 /// One series of (x, y) points.
 #[derive(Debug, Clone)]
 pub struct Series {
@@ -31,7 +287,7 @@ pub struct Series {
     pub colour: Rgb<u8>,
 }
 
-/// A line plot.
+/// A line plot: series over shaded bands, with optional vertical marks along the top.
 #[derive(Debug, Clone)]
 pub struct LinePlot {
     pub title: String,
@@ -42,8 +298,8 @@ pub struct LinePlot {
     pub height: u32,
     /// Vertical marks (x positions), e.g. spike times.
     pub marks: Vec<f64>,
-    /// Shaded x intervals (from, to, colour, label), e.g. stimulation epochs.
-    pub bands: Vec<(f64, f64, Rgb<u8>, String)>,
+    /// Shaded x intervals, e.g. stimulation epochs.
+    pub bands: Vec<Band>,
 }
 
 impl LinePlot {
@@ -53,8 +309,8 @@ impl LinePlot {
             x_label: x_label.into(),
             y_label: y_label.into(),
             series: Vec::new(),
-            width: 900,
-            height: 420,
+            width: 960,
+            height: 440,
             marks: Vec::new(),
             bands: Vec::new(),
         }
@@ -69,289 +325,95 @@ impl LinePlot {
         });
     }
 
-    /// Draw the plot.
-    pub fn render(&self) -> RgbImage {
-        let (w, h) = (self.width.max(200), self.height.max(150));
-        let mut img = RgbImage::from_pixel(w, h, BG);
-        let (left, right, top, bottom) = (70i32, 20i32, 44i32, 45i32);
-        let (pw, ph) = (w as i32 - left - right, h as i32 - top - bottom);
-        let pts = self.series.iter().flat_map(|s| s.points.iter());
-        let (mut x0, mut x1, mut y0, mut y1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for &(x, y) in pts {
-            if x.is_finite() && y.is_finite() {
-                x0 = x0.min(x);
-                x1 = x1.max(x);
-                y0 = y0.min(y);
-                y1 = y1.max(y);
-            }
-        }
-        if !x0.is_finite() {
-            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
-        }
-        if x1 <= x0 {
-            x1 = x0 + 1.0;
-        }
-        if y1 <= y0 {
-            y0 -= 0.5;
-            y1 += 0.5;
-        }
+    /// Write the plot as PNG or SVG, by `path`'s extension.
+    pub fn save(&self, path: &Path) -> Result<(), PlotError> {
+        save(self, path)
+    }
+
+    /// Write `DIR/STEM.png` and `DIR/STEM.svg`; returns both paths.
+    pub fn save_both(&self, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, PlotError> {
+        save_both(self, dir, stem)
+    }
+}
+
+/// Write `figure` as `DIR/STEM.png` and `DIR/STEM.svg`; returns both paths.
+pub fn save_both(figure: &impl Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, PlotError> {
+    let mut out = Vec::new();
+    for ext in ["png", "svg"] {
+        let p = dir.join(format!("{stem}.{ext}"));
+        save(figure, &p)?;
+        out.push(p);
+    }
+    Ok(out)
+}
+
+impl Figure for LinePlot {
+    fn size(&self) -> (u32, u32) {
+        (self.width.max(320), self.height.max(200))
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let pts = || self.series.iter().flat_map(|s| s.points.iter());
+        let (x0, x1) = finite_range(pts().filter(|p| p.1.is_finite()).map(|p| p.0));
+        let (y0, y1) = finite_range(pts().filter(|p| p.0.is_finite()).map(|p| p.1));
+        // Room above and below the data so the line never touches the frame.
         let pad = 0.05 * (y1 - y0);
         let (y0, y1) = (y0 - pad, y1 + pad);
-        let sx = |x: f64| left as f32 + ((x - x0) / (x1 - x0)) as f32 * pw as f32;
-        let sy = |y: f64| top as f32 + ph as f32 - ((y - y0) / (y1 - y0)) as f32 * ph as f32;
-        // Bands under everything.
-        for (a, b, colour, label) in &self.bands {
-            let (xa, xb) = (sx(a.max(x0)), sx(b.min(x1)));
-            if xb > xa {
-                draw_filled_rect_mut(
-                    &mut img,
-                    Rect::at(xa as i32, top).of_size((xb - xa).max(1.0) as u32, ph as u32),
-                    *colour,
-                );
-                draw_text(&mut img, xa as i32 + 3, top + 3, label, AXIS, 1);
-            }
-        }
-        // Grid and ticks.
-        for (k, v) in ticks(x0, x1, 8).into_iter().enumerate() {
-            let x = sx(v);
-            draw_line_segment_mut(&mut img, (x, top as f32), (x, (top + ph) as f32), GRID);
-            let _ = k;
-            let t = tick_label(v);
-            draw_text(
-                &mut img,
-                x as i32 - 4 * t.len() as i32,
-                top + ph + 6,
-                &t,
-                AXIS,
-                1,
-            );
-        }
-        for v in ticks(y0, y1, 6) {
-            let y = sy(v);
-            draw_line_segment_mut(&mut img, (left as f32, y), ((left + pw) as f32, y), GRID);
-            let t = tick_label(v);
-            draw_text(
-                &mut img,
-                left - 6 - 8 * t.len() as i32,
-                y as i32 - 4,
-                &t,
-                AXIS,
-                1,
-            );
-        }
-        for &m in &self.marks {
-            let x = sx(m);
-            draw_line_segment_mut(
-                &mut img,
-                (x, top as f32),
-                (x, (top + 8) as f32),
-                Rgb([214, 39, 40]),
-            );
-        }
-        // Axes.
-        draw_line_segment_mut(
-            &mut img,
-            (left as f32, (top + ph) as f32),
-            ((left + pw) as f32, (top + ph) as f32),
-            AXIS,
-        );
-        draw_line_segment_mut(
-            &mut img,
-            (left as f32, top as f32),
-            (left as f32, (top + ph) as f32),
-            AXIS,
-        );
-        // Series.
+        let legend: Vec<(&str, RGBColor)> = self
+            .series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .map(|s| (s.label.as_str(), rgb(s.colour)))
+            .collect();
+        let top = title_and_legend(root, &self.title, &legend, 12, 24)?;
+        let (_, body) = root.split_vertically(top);
+        let mut chart = ChartBuilder::on(&body)
+            .margin_right(24)
+            .margin_top(6)
+            .x_label_area_size(48)
+            .y_label_area_size(76)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(self.x_label.as_str())
+            .y_desc(self.y_label.as_str())
+            .x_labels(10)
+            .y_labels(7)
+            .x_label_formatter(&|v| tick_label(*v))
+            .y_label_formatter(&|v| tick_label(*v))
+            .label_style(text(TICK_SIZE, INK))
+            .axis_desc_style(text(LABEL_SIZE, INK))
+            .axis_style(INK)
+            .bold_line_style(GRID)
+            .light_line_style(TRANSPARENT)
+            .draw()?;
+        shade_bands(&mut chart, &self.bands)?;
+        let tick = 0.03 * (y1 - y0);
+        chart.draw_series(
+            self.marks
+                .iter()
+                .filter(|m| m.is_finite() && (x0..=x1).contains(*m))
+                .map(|&m| PathElement::new(vec![(m, y1), (m, y1 - tick)], MARK.stroke_width(2))),
+        )?;
         for s in &self.series {
-            for pair in s.points.windows(2) {
-                let (a, b) = (pair[0], pair[1]);
-                if a.0.is_finite() && a.1.is_finite() && b.0.is_finite() && b.1.is_finite() {
-                    draw_line_segment_mut(
-                        &mut img,
-                        (sx(a.0), sy(a.1)),
-                        (sx(b.0), sy(b.1)),
-                        s.colour,
-                    );
+            // A NaN breaks the line rather than joining across it.
+            let mut run = Vec::new();
+            for &(x, y) in s.points.iter().chain(std::iter::once(&(f64::NAN, f64::NAN))) {
+                if x.is_finite() && y.is_finite() {
+                    run.push((x, y));
+                } else if !run.is_empty() {
+                    chart.draw_series(LineSeries::new(
+                        std::mem::take(&mut run),
+                        rgb(s.colour).stroke_width(2),
+                    ))?;
                 }
             }
         }
-        // Labels and legend.
-        draw_text(&mut img, left, 10, &self.title, AXIS, 1);
-        let xl = &self.x_label;
-        draw_text(
-            &mut img,
-            left + pw / 2 - 4 * xl.len() as i32,
-            h as i32 - 16,
-            xl,
-            AXIS,
-            1,
-        );
-        draw_text(&mut img, 4, top - 12, &self.y_label, AXIS, 1);
-        // The legend sits in the margin above the plot, right-aligned, so it hides no data.
-        let mut lx = left + pw;
-        for s in self.series.iter().rev().filter(|s| !s.label.is_empty()) {
-            lx -= 8 * s.label.len() as i32 + 16;
-            draw_filled_rect_mut(&mut img, Rect::at(lx, top - 10).of_size(12, 4), s.colour);
-            draw_text(&mut img, lx + 16, top - 12, &s.label, AXIS, 1);
-            lx -= 16;
-        }
-        img
+        Ok(())
     }
-
-    pub fn save(&self, path: &Path) -> Result<(), String> {
-        self.render()
-            .save(path)
-            .map_err(|e| format!("cannot write plot {}: {e}", path.display()))
-    }
-}
-
-/// About `n` round tick values covering [lo, hi].
-pub fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
-    let span = hi - lo;
-    if span.is_nan() || span <= 0.0 || !span.is_finite() {
-        return vec![lo];
-    }
-    let raw = span / n.max(1) as f64;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|&s| s >= raw)
-        .unwrap_or(10.0 * mag);
-    let mut v = (lo / step).ceil() * step;
-    let mut out = Vec::new();
-    while v <= hi + 1e-9 * span && out.len() < 50 {
-        out.push(if v.abs() < 1e-12 * span { 0.0 } else { v });
-        v += step;
-    }
-    out
-}
-
-fn tick_label(v: f64) -> String {
-    if v == 0.0 {
-        "0".into()
-    } else if v.abs() >= 1e5 || v.abs() < 1e-3 {
-        format!("{v:.1e}")
-    } else {
-        let s = format!("{v:.3}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    }
-}
-
-/// A spike raster: one row per channel, a tick per spike.
-pub fn raster_png(
-    title: &str,
-    names: &[String],
-    spikes: &[(f64, usize)],
-    t_max: f64,
-    bands: &[(f64, f64, Rgb<u8>, String)],
-) -> RgbImage {
-    let rows = names.len().max(1) as i32;
-    let (left, right, top, bottom) = (40i32, 20i32, 30i32, 40i32);
-    let row_h = 8i32;
-    let (w, h) = (1000u32, (top + bottom + rows * row_h) as u32);
-    let pw = w as i32 - left - right;
-    let mut img = RgbImage::from_pixel(w, h, BG);
-    let t_max = if t_max > 0.0 { t_max } else { 1.0 };
-    let sx = |t: f64| left + ((t / t_max) * pw as f64) as i32;
-    for (a, b, colour, label) in bands {
-        let (xa, xb) = (sx(a.max(0.0)), sx(b.min(t_max)));
-        if xb > xa {
-            draw_filled_rect_mut(
-                &mut img,
-                Rect::at(xa, top).of_size((xb - xa) as u32, (rows * row_h) as u32),
-                *colour,
-            );
-            draw_text(&mut img, xa + 3, top - 12, label, AXIS, 1);
-        }
-    }
-    for (i, name) in names.iter().enumerate() {
-        if i % 4 == 0 {
-            draw_text(&mut img, 4, top + i as i32 * row_h, name, AXIS, 1);
-        }
-    }
-    for &(t, c) in spikes {
-        let x = sx(t);
-        let y = top + c as i32 * row_h;
-        if x >= left && x < left + pw {
-            draw_line_segment_mut(
-                &mut img,
-                (x as f32, y as f32 + 1.0),
-                (x as f32, (y + row_h - 2) as f32),
-                Rgb([20, 20, 20]),
-            );
-        }
-    }
-    for v in ticks(0.0, t_max, 10) {
-        let x = sx(v);
-        let t = tick_label(v);
-        draw_text(
-            &mut img,
-            x - 4 * t.len() as i32,
-            top + rows * row_h + 6,
-            &t,
-            AXIS,
-            1,
-        );
-    }
-    draw_text(&mut img, left, 8, title, AXIS, 1);
-    draw_text(
-        &mut img,
-        left + pw / 2 - 32,
-        h as i32 - 14,
-        "time (s)",
-        AXIS,
-        1,
-    );
-    img
-}
-
-/// A grid of small trace panels (min/max envelope per bin), one per channel, placed at
-/// `(col, row)` cells.
-pub fn trace_grid_png(
-    title: &str,
-    cells: &[(usize, usize, String)],
-    envelope: &[Vec<(f64, f64)>],
-    cols: usize,
-    rows: usize,
-) -> RgbImage {
-    let (cw, ch, top) = (150i32, 90i32, 24i32);
-    let (w, h) = ((cols as i32 * cw) as u32, (top + rows as i32 * ch) as u32);
-    let mut img = RgbImage::from_pixel(w.max(200), h.max(100), BG);
-    draw_text(&mut img, 6, 8, title, AXIS, 1);
-    let bins = envelope.len().max(1);
-    for (k, (col, row, name)) in cells.iter().enumerate() {
-        let (x0, y0) = (*col as i32 * cw, top + *row as i32 * ch);
-        draw_line_segment_mut(
-            &mut img,
-            (x0 as f32, y0 as f32),
-            ((x0 + cw - 4) as f32, y0 as f32),
-            GRID,
-        );
-        draw_text(&mut img, x0 + 4, y0 + 4, name, AXIS, 1);
-        let (lo, hi) = envelope
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), b| {
-                b.get(k).map_or((lo, hi), |&(a, z)| (lo.min(a), hi.max(z)))
-            });
-        if !(lo.is_finite() && hi.is_finite()) {
-            continue;
-        }
-        let span = if hi > lo { hi - lo } else { 1.0 };
-        let py = |v: f64| (y0 + ch - 6) as f32 - ((v - lo) / span) as f32 * (ch - 18) as f32;
-        for (b, bin) in envelope.iter().enumerate() {
-            if let Some(&(a, z)) = bin.get(k) {
-                let x = (x0 + 4) as f32 + b as f32 / bins as f32 * (cw - 10) as f32;
-                draw_line_segment_mut(&mut img, (x, py(a)), (x, py(z)), PALETTE[0]);
-            }
-        }
-    }
-    img
 }
 
 #[cfg(test)]
@@ -359,10 +421,36 @@ mod tests {
     use super::*;
 
     #[test]
-    fn ticks_are_round_and_cover_the_range() {
-        assert_eq!(ticks(0.0, 10.0, 5), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
-        let t = ticks(-73.2, 31.0, 6);
-        assert!(t.first().unwrap() >= &-73.2 && t.last().unwrap() <= &31.0);
-        assert!(t.contains(&0.0));
+    fn the_extension_chooses_the_format() {
+        assert_eq!(Format::of(Path::new("a/b.png")).unwrap(), Format::Png);
+        assert_eq!(Format::of(Path::new("b.SVG")).unwrap(), Format::Svg);
+        let e = Format::of(Path::new("plot.jpg")).unwrap_err().to_string();
+        assert!(e.contains("plot.jpg") && e.contains(".png, .svg"), "{e}");
+        assert!(Format::of(Path::new("plot")).is_err());
+    }
+
+    #[test]
+    fn tick_labels_are_short() {
+        assert_eq!(tick_label(2.5), "2.5");
+        assert_eq!(tick_label(-70.0), "-70");
+        assert_eq!(tick_label(0.0), "0");
+        assert_eq!(tick_label(2e6), "2.0e6");
+    }
+
+    #[test]
+    fn a_line_plot_is_written_as_png_and_svg() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut p = LinePlot::new("v(t) of a µ-neuron, Δ = 2 ms", "time (ms)", "v (mV)");
+        p.add("v", (0..100).map(|k| (k as f64, (k as f64).sin())).collect());
+        p.marks = vec![10.0, 50.0];
+        p.bands = vec![(20.0, 30.0, Rgb([255, 228, 228]), "stim".into())];
+        let paths = p.save_both(dir.path(), "v").unwrap();
+        let img = image::open(&paths[0]).unwrap().to_rgb8();
+        assert_eq!((img.width(), img.height()), (960, 440));
+        // The series colour and the band colour are both drawn.
+        assert!(img.pixels().any(|q| q.0 == PALETTE[0].0));
+        assert!(img.pixels().any(|q| q.0 == [255, 228, 228]));
+        let svg = std::fs::read_to_string(&paths[1]).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("time (ms)") && svg.contains("µ-neuron"));
     }
 }
