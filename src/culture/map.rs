@@ -141,7 +141,10 @@ fn adhesion<DB: DrawingBackend>(
         RGBColor(g, g, g)
     };
     let (w, h) = dish.dim_in_pixel();
-    dish.draw(&Rectangle::new([(0, 0), (w as i32, h as i32)], grey(0.0).filled()))?;
+    dish.draw(&Rectangle::new(
+        [(0, 0), (w as i32, h as i32)],
+        grey(0.0).filled(),
+    ))?;
     let n = map.n;
     if n == 0 || map.p.len() < n * n {
         return Ok(());
@@ -208,11 +211,12 @@ fn scale_bar<DB: DrawingBackend>(
     px: u32,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let target = dish_um / 5.0;
-    let Some(len_um) = [10.0, 20.0, 50.0, 100.0, 200.0, 250.0, 500.0, 1000.0, 2000.0, 5000.0]
-        .into_iter()
-        .rev()
-        .find(|&l| l <= target)
-    else {
+    let Some(len_um) = [
+        10.0, 20.0, 50.0, 100.0, 200.0, 250.0, 500.0, 1000.0, 2000.0, 5000.0,
+    ]
+    .into_iter()
+    .rev()
+    .find(|&l| l <= target) else {
         return Ok(());
     };
     let len = (len_um * scale).round() as i32;

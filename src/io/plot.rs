@@ -20,6 +20,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use crate::io::files::write_atomically;
 
 pub mod panels;
+pub mod text;
 pub use panels::{Raster, TraceGrid};
 
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`): free, and it has
@@ -33,7 +34,7 @@ pub const FONT_FAMILY: &str = "DejaVu Sans, sans-serif";
 pub const EXTENSIONS: &str = ".png, .svg";
 
 /// Text sizes (plotters' units: the font's full height in pixels, about 1.2 em).
-pub const TITLE_SIZE: f64 = 19.0;
+pub const TITLE_SIZE: f64 = 20.0;
 pub const LABEL_SIZE: f64 = 16.0;
 pub const TICK_SIZE: f64 = 14.0;
 pub const SMALL_SIZE: f64 = 12.0;
@@ -123,6 +124,7 @@ pub trait Figure {
 pub fn save(figure: &impl Figure, path: &Path) -> Result<(), PlotError> {
     let format = Format::of(path)?;
     register_font()?;
+    let font = text::font().ok_or(PlotError::Font)?;
     let (w, h) = figure.size();
     let (w, h) = (w.max(1), h.max(1));
     let draw_error = |e: Box<dyn std::error::Error + Send + Sync>| PlotError::Draw {
@@ -137,22 +139,23 @@ pub fn save(figure: &impl Figure, path: &Path) -> Result<(), PlotError> {
         Format::Png => {
             let mut buf = vec![0u8; w as usize * h as usize * 3];
             {
-                let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+                let inner = BitMapBackend::with_buffer(&mut buf, (w, h));
+                let root = text::Typeset { inner, font }.into_drawing_area();
                 paint(figure, &root).map_err(|e| draw_error(Box::new(e)))?;
             }
             // `image` (already a dependency) encodes, so plotters needs no encoder of its own.
             let img = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| {
                 draw_error("the bitmap buffer does not match the figure's size".into())
             })?;
-            write_atomically(path, |out| img.write_to(out, image::ImageFormat::Png)).map_err(
-                |e| match e {
+            write_atomically(path, |out| img.write_to(out, image::ImageFormat::Png)).map_err(|e| {
+                match e {
                     image::ImageError::IoError(e) => io_error(e),
                     e => PlotError::Png {
                         path: path.to_path_buf(),
                         error: e,
                     },
-                },
-            )
+                }
+            })
         }
         Format::Svg => {
             let mut svg = String::new();
@@ -185,7 +188,9 @@ fn register_font() -> Result<(), PlotError> {
 
 /// The embedded font at `size`, in `colour`.
 pub fn text(size: f64, colour: RGBColor) -> TextStyle<'static> {
-    (FontFamily::Name(FONT_FAMILY), size).into_font().color(&colour)
+    (FontFamily::Name(FONT_FAMILY), size)
+        .into_font()
+        .color(&colour)
 }
 
 /// `text` anchored at (`h`, `v`) of the string.
@@ -208,7 +213,11 @@ pub fn title_and_legend<DB: DrawingBackend>(
     right: i32,
 ) -> Result<i32, DrawingAreaErrorKind<DB::ErrorType>> {
     let y = 16;
-    area.draw_text(title, &anchored(TITLE_SIZE, INK, HPos::Left, VPos::Center), (left, y))?;
+    area.draw_text(
+        title,
+        &anchored(TITLE_SIZE, INK, HPos::Left, VPos::Center),
+        (left, y),
+    )?;
     let (w, _) = area.dim_in_pixel();
     let style = anchored(LABEL_SIZE, INK, HPos::Left, VPos::Center);
     let mut x = w as i32 - right;
@@ -226,12 +235,18 @@ pub fn title_and_legend<DB: DrawingBackend>(
     Ok(34)
 }
 
-/// Shade `bands` on a chart with an x range in the bands' units, each labelled at its top left.
+/// Shade `bands` on a chart with an x range in the bands' units. Labels sit just above the
+/// frame at each band's left edge, so they hide no data; one with no room before the next is
+/// left out rather than printed over it. Charts leave `BAND_LABEL_ROOM` above the frame.
 pub fn shade_bands<DB: DrawingBackend>(
     chart: &mut ChartContext<DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
     bands: &[Band],
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let (x, y) = (chart.x_range(), chart.y_range());
+    let area = chart.plotting_area().strip_coord_spec();
+    let base = chart.plotting_area().get_base_pixel();
+    let style = anchored(SMALL_SIZE, MUTED, HPos::Left, VPos::Bottom);
+    let mut free_from = i32::MIN;
     for (a, b, colour, label) in bands {
         let (a, b) = (a.max(x.start), b.min(x.end));
         if b <= a {
@@ -242,14 +257,19 @@ pub fn shade_bands<DB: DrawingBackend>(
             rgb(*colour).filled(),
         )))?;
         let at = chart.backend_coord(&(a, y.end));
-        chart.plotting_area().strip_coord_spec().draw_text(
-            label,
-            &anchored(SMALL_SIZE, MUTED, HPos::Left, VPos::Top),
-            (at.0 + 3, at.1 + 3),
-        )?;
+        let (lx, ly) = (at.0 - base.0 + 2, at.1 - base.1 - 3);
+        if label.is_empty() || lx < free_from {
+            continue;
+        }
+        let (w, _) = area.estimate_text_size(label, &style)?;
+        area.draw_text(label, &style, (lx, ly))?;
+        free_from = lx + w as i32 + 6;
     }
     Ok(())
 }
+
+/// Room above a chart's frame for band labels, pixels.
+pub const BAND_LABEL_ROOM: i32 = 18;
 
 /// Tick labels: plain decimals, no trailing zeros, scientific only for very large or small.
 pub fn tick_label(v: f64) -> String {
@@ -372,7 +392,8 @@ impl Figure for LinePlot {
         let (_, body) = root.split_vertically(top);
         let mut chart = ChartBuilder::on(&body)
             .margin_right(24)
-            .margin_top(6)
+            .margin_left(8)
+            .margin_top(BAND_LABEL_ROOM)
             .x_label_area_size(48)
             .y_label_area_size(76)
             .build_cartesian_2d(x0..x1, y0..y1)?;
@@ -391,6 +412,7 @@ impl Figure for LinePlot {
             .light_line_style(TRANSPARENT)
             .draw()?;
         shade_bands(&mut chart, &self.bands)?;
+        // Marks are short ticks hanging from the top of the frame, clear of the trace.
         let tick = 0.03 * (y1 - y0);
         chart.draw_series(
             self.marks
@@ -401,7 +423,11 @@ impl Figure for LinePlot {
         for s in &self.series {
             // A NaN breaks the line rather than joining across it.
             let mut run = Vec::new();
-            for &(x, y) in s.points.iter().chain(std::iter::once(&(f64::NAN, f64::NAN))) {
+            for &(x, y) in s
+                .points
+                .iter()
+                .chain(std::iter::once(&(f64::NAN, f64::NAN)))
+            {
                 if x.is_finite() && y.is_finite() {
                     run.push((x, y));
                 } else if !run.is_empty() {
@@ -441,7 +467,10 @@ mod tests {
     fn a_line_plot_is_written_as_png_and_svg() {
         let dir = tempfile::tempdir().unwrap();
         let mut p = LinePlot::new("v(t) of a µ-neuron, Δ = 2 ms", "time (ms)", "v (mV)");
-        p.add("v", (0..100).map(|k| (k as f64, (k as f64).sin())).collect());
+        p.add(
+            "v",
+            (0..100).map(|k| (k as f64, (k as f64).sin())).collect(),
+        );
         p.marks = vec![10.0, 50.0];
         p.bands = vec![(20.0, 30.0, Rgb([255, 228, 228]), "stim".into())];
         let paths = p.save_both(dir.path(), "v").unwrap();

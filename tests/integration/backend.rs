@@ -138,6 +138,12 @@ fn plots_and_arm_come_with_run_and_replay() {
     ] {
         let img = image::open(plots.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(img.width() >= 200, "{name}");
+        // Every figure also comes as SVG, for papers.
+        let svg = std::fs::read_to_string(plots.join(name).with_extension("svg")).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("time (s)"),
+            "{name}"
+        );
     }
     let rplots = dir.path().join("rplots");
     let o = culturesim(&[
@@ -149,7 +155,7 @@ fn plots_and_arm_come_with_run_and_replay() {
         "detector.window=500",
     ]);
     assert_eq!(code(&o), 0, "{}", stderr(&o));
-    assert!(rplots.join("raster.png").is_file());
+    assert!(rplots.join("raster.png").is_file() && rplots.join("raster.svg").is_file());
 }
 
 #[test]

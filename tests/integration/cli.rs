@@ -84,6 +84,18 @@ fn build_json_and_map() {
     // Both cell colours and the white pads are drawn.
     let has = |want: [u8; 3]| img.pixels().any(|p| p.0 == want);
     assert!(has([235, 80, 60]) && has([70, 150, 255]) && has([255, 255, 255]));
+    let svg = dir.path().join("m.svg");
+    let o = culturesim(&[
+        "build",
+        "scenes/paper_left_right.toml",
+        "-o",
+        path_str(&out),
+        "--map",
+        path_str(&svg),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.contains("µm") && text.contains("cells ("));
 }
 
 #[test]

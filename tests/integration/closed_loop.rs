@@ -94,6 +94,9 @@ fn loop_records_frames_and_decisions_to_mcap() {
     ] {
         let img = image::open(plots.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(img.width() > 100 && img.height() > 100, "{name}");
+        if name != "tracking.png" {
+            assert!(plots.join(name).with_extension("svg").is_file(), "{name}");
+        }
     }
     let bytes = std::fs::read(&mcap_path).unwrap();
     let mut counts = std::collections::BTreeMap::<String, u64>::new();

@@ -210,6 +210,30 @@ fn neuron_command_json_reports_step_plus_one() {
     ]);
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     assert!(image::open(&png).is_ok());
+    // The extension chooses the format; an unknown one is refused with the ones accepted.
+    for (name, ok) in [("v.svg", true), ("v.jpg", false)] {
+        let path = dir.path().join(name);
+        let o = culturesim(&[
+            "neuron",
+            "--type",
+            "lif",
+            "--current",
+            "20",
+            "--duration-ms",
+            "100",
+            "--plot",
+            path_str(&path),
+        ]);
+        if ok {
+            assert_eq!(code(&o), 0, "{}", stderr(&o));
+            let svg = std::fs::read_to_string(&path).unwrap();
+            assert!(svg.starts_with("<svg") && svg.contains("v (mV)"), "{svg}");
+        } else {
+            assert_ne!(code(&o), 0);
+            assert!(stderr(&o).contains("v.jpg") && stderr(&o).contains(".png, .svg"));
+            assert!(!path.exists());
+        }
+    }
     assert_bad_input(
         &culturesim(&[
             "neuron",

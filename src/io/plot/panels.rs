@@ -4,13 +4,12 @@
 //! units.
 
 use plotters::coord::Shift;
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
 use super::{
-    Band, Figure, GRID, INK, LABEL_SIZE, MUTED, PALETTE, SMALL_SIZE, TICK_SIZE, anchored,
-    finite_range, rgb, shade_bands, text, tick_label, title_and_legend,
+    BAND_LABEL_ROOM, Band, Figure, GRID, INK, LABEL_SIZE, MUTED, PALETTE, SMALL_SIZE, TICK_SIZE,
+    anchored, finite_range, rgb, shade_bands, text, tick_label, title_and_legend,
 };
 
 /// A spike raster: one row per channel, top to bottom in `names` order.
@@ -37,13 +36,18 @@ impl Figure for Raster<'_> {
         root: &DrawingArea<DB, Shift>,
     ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         let rows = self.names.len().max(1);
-        let t_max = if self.t_max_s > 0.0 { self.t_max_s } else { 1.0 };
+        let t_max = if self.t_max_s > 0.0 {
+            self.t_max_s
+        } else {
+            1.0
+        };
         let top = title_and_legend(root, &self.title, &[], 12, 24)?;
         let (_, body) = root.split_vertically(top);
         // Rows are centred on integers, row 0 at the top, so a tick label is a row's name.
         let mut chart = ChartBuilder::on(&body)
             .margin_right(24)
-            .margin_top(18)
+            .margin_left(8)
+            .margin_top(BAND_LABEL_ROOM)
             .x_label_area_size(48)
             .y_label_area_size(76)
             .build_cartesian_2d(0.0..t_max, -0.5..rows as f64 - 0.5)?;
@@ -73,7 +77,7 @@ impl Figure for Raster<'_> {
             .axis_style(INK)
             .disable_mesh()
             .draw()?;
-        shade_bands_above(&mut chart, self.bands)?;
+        shade_bands(&mut chart, self.bands)?;
         let ink = RGBColor(20, 20, 20).stroke_width(1);
         chart.draw_series(
             self.spikes
@@ -86,36 +90,6 @@ impl Figure for Raster<'_> {
         )?;
         Ok(())
     }
-}
-
-/// Bands in a raster: labels sit above the frame, since the rows fill the plotting area.
-fn shade_bands_above<DB: DrawingBackend>(
-    chart: &mut ChartContext<DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
-    bands: &[Band],
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    let unlabelled: Vec<Band> = bands
-        .iter()
-        .map(|(a, b, c, _)| (*a, *b, *c, String::new()))
-        .collect();
-    shade_bands(chart, &unlabelled)?;
-    let (x, y) = (chart.x_range(), chart.y_range());
-    let area = chart.plotting_area().strip_coord_spec();
-    let mut last_right = i32::MIN;
-    for (a, b, _, label) in bands {
-        if b.min(x.end) <= a.max(x.start) {
-            continue;
-        }
-        let at = chart.backend_coord(&(a.max(x.start), y.end));
-        let style = anchored(SMALL_SIZE, MUTED, HPos::Left, VPos::Bottom);
-        let (w, _) = area.estimate_text_size(label, &style)?;
-        // Short epochs would print their labels over each other: skip the ones with no room.
-        if at.0 + 3 <= last_right {
-            continue;
-        }
-        area.draw_text(label, &style, (at.0 + 3, at.1 - 3))?;
-        last_right = at.0 + 3 + w as i32 + 4;
-    }
-    Ok(())
 }
 
 /// Small panels on a `cols × rows` grid, one per channel at its `(col, row)` cell, each the
@@ -155,7 +129,9 @@ impl Figure for TraceGrid<'_> {
                 (*col as u32 * CELL_W) as i32,
                 (GRID_TOP + *row as u32 * CELL_H) as i32,
             );
-            let cell = root.clone().shrink((x0 + 4, y0 + 2), (CELL_W - 8, CELL_H - 6));
+            let cell = root
+                .clone()
+                .shrink((x0 + 4, y0 + 2), (CELL_W - 8, CELL_H - 6));
             cell.draw(&Rectangle::new(
                 [(0, 0), (CELL_W as i32 - 9, CELL_H as i32 - 7)],
                 GRID.stroke_width(1),
@@ -173,24 +149,44 @@ impl Figure for TraceGrid<'_> {
             if env.is_empty() || bins == 0 {
                 continue;
             }
-            let finite = || env.iter().flat_map(|&(a, z)| [a, z]).filter(|v| v.is_finite());
-            let span = finite().fold(f64::NEG_INFINITY, f64::max)
-                - finite().fold(f64::INFINITY, f64::min);
+            let finite = || {
+                env.iter()
+                    .flat_map(|&(a, z)| [a, z])
+                    .filter(|v| v.is_finite())
+            };
+            let span =
+                finite().fold(f64::NEG_INFINITY, f64::max) - finite().fold(f64::INFINITY, f64::min);
             // Widened when flat, so a flat trace draws as a line across the middle.
             let (lo, hi) = finite_range(finite());
             cell.draw_text(
-                &format!("p-p {}", if span.is_finite() { tick_label(span) } else { "–".into() }),
+                &format!(
+                    "p-p {}",
+                    if span.is_finite() {
+                        tick_label(span)
+                    } else {
+                        "–".into()
+                    }
+                ),
                 &anchored(SMALL_SIZE, MUTED, HPos::Right, VPos::Top),
                 (CELL_W as i32 - 13, 3),
             )?;
             let trace = cell.clone().shrink((4, 20), (CELL_W - 16, CELL_H - 30));
             let (tw, th) = trace.dim_in_pixel();
-            let px = |b: usize| (b as f64 / bins.max(2).saturating_sub(1) as f64 * tw as f64) as i32;
+            let px =
+                |b: usize| (b as f64 / bins.max(2).saturating_sub(1) as f64 * tw as f64) as i32;
             let py = |v: f64| ((hi - v) / (hi - lo) * th as f64).round() as i32;
             // The envelope as one polygon (max forwards, min backwards), outlined so a flat
             // stretch still shows as a line.
-            let upper: Vec<(i32, i32)> = env.iter().enumerate().map(|(b, e)| (px(b), py(e.1))).collect();
-            let lower: Vec<(i32, i32)> = env.iter().enumerate().map(|(b, e)| (px(b), py(e.0))).collect();
+            let upper: Vec<(i32, i32)> = env
+                .iter()
+                .enumerate()
+                .map(|(b, e)| (px(b), py(e.1)))
+                .collect();
+            let lower: Vec<(i32, i32)> = env
+                .iter()
+                .enumerate()
+                .map(|(b, e)| (px(b), py(e.0)))
+                .collect();
             let mut outline = upper.clone();
             outline.extend(lower.iter().rev());
             trace.draw(&Polygon::new(outline, colour.mix(0.55).filled()))?;
