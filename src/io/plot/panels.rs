@@ -59,7 +59,7 @@ impl Figure for Raster<'_> {
             }
             let i = rows - 1 - (r as usize).min(rows - 1);
             match self.names.get(i) {
-                Some(n) if i % every == 0 => n.clone(),
+                Some(n) if i.is_multiple_of(every) => n.clone(),
                 _ => String::new(),
             }
         };
