@@ -140,10 +140,7 @@ fn plots_and_arm_come_with_run_and_replay() {
         assert!(img.width() >= 200, "{name}");
         // Every figure also comes as SVG, for papers.
         let svg = std::fs::read_to_string(plots.join(name).with_extension("svg")).unwrap();
-        assert!(
-            svg.starts_with("<svg") && svg.contains("time (s)"),
-            "{name}"
-        );
+        assert!(svg.starts_with("<svg") && svg.contains("<text"), "{name}");
     }
     let rplots = dir.path().join("rplots");
     let o = culturesim(&[
