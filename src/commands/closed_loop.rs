@@ -312,8 +312,7 @@ pub fn run_loop(
     let stats = end.stats(wall);
     if let (Some(dir), Some(data)) = (&opts.plots, &end.chain.plot) {
         let secs = done as f64 / 1000.0;
-        crate::backend::plots::write_plots(dir, data, &end.chain.summary, &intervals, secs)
-            .map_err(SessionError::Plot)?;
+        crate::backend::plots::write_plots(dir, data, &end.chain.summary, &intervals, secs)?;
         let mut p = crate::io::plot::LinePlot::new(
             "Closed-loop tracking: where the gripper camera looks, and the target",
             "time (s)",
@@ -324,8 +323,7 @@ pub fn run_loop(
         p.add("camera", az);
         p.add("target", vec![(0.0, target), (secs, target)]);
         p.bands = crate::backend::plots::bands(&intervals);
-        p.save(&dir.join("tracking.png"))
-            .map_err(SessionError::Plot)?;
+        p.save_both(dir, "tracking")?;
     }
     Ok(LoopSummary {
         engine: end.engine.kind().to_string(),

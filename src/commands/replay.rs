@@ -141,8 +141,7 @@ pub fn replay(
             &end.summary,
             &stimulus.epochs,
             k as f64 / 1000.0,
-        )
-        .map_err(SessionError::Plot)?;
+        )?;
     }
     Ok(ReplaySummary {
         source: path.display().to_string(),

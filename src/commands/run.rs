@@ -187,8 +187,7 @@ pub fn run(
             &end.chain.summary,
             &end.stimulus.epochs,
             done as f64 / 1000.0,
-        )
-        .map_err(SessionError::Plot)?;
+        )?;
     }
     let epochs = epoch_reports(
         &end.stimulus.epochs,

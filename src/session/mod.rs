@@ -68,8 +68,8 @@ pub enum SessionError {
     Lvm(#[from] LvmError),
     #[error("arm: {0}")]
     Arm(String),
-    #[error("plots: {0}")]
-    Plot(String),
+    #[error(transparent)]
+    Plot(#[from] crate::io::plot::PlotError),
     #[error("{what} {}: {source}", path.display())]
     Io {
         what: &'static str,
