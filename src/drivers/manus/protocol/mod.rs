@@ -6,8 +6,18 @@
 //! Input frames never panic a decoder: a frame with an unknown identifier, the wrong length, an
 //! extended identifier or the remote flag is a [`DecodeError`], which the driver counts and
 //! ignores.
+//!
+//! Submodules by concern: [`frame`] (the CAN frame itself), [`status`] (0x350's status and
+//! message codes), [`scaling`] (units, maxima, limits and SI conversions); this file has the
+//! identifiers, the control boxes, the decoded frames and the codec.
 
-use std::fmt;
+mod frame;
+mod scaling;
+mod status;
+
+pub use frame::{Frame, FrameError};
+pub use scaling::*;
+pub use status::*;
 
 /// Highest 11-bit standard identifier.
 pub const MAX_STANDARD_ID: u32 = 0x7FF;
@@ -21,43 +31,18 @@ pub const ID_SLOT: u32 = 0x37F;
 /// Control-box base (PC to arm): the reply's ID is `ID_BOX_BASE + box number`.
 pub const ID_BOX_BASE: u32 = 0x370;
 
-/// Hard protocol maxima of the velocity bytes (TU), in protocol units.
-pub const MAX_UNITS_XYZ: i8 = 127;
-pub const MAX_UNITS_YPR: i8 = 10;
-pub const MAX_UNITS_JOINT: i8 = 10;
-pub const MAX_UNITS_GRIPPER: i8 = 15;
-pub const MAX_UNITS_LIFT: i8 = 1;
-
-/// Position LSBs: X/Y/Z about 0.022 mm, angles 0.1 deg [C+].
-pub const XYZ_MM_PER_LSB: f64 = 0.022;
-pub const ANGLE_DEG_PER_LSB: f64 = 0.1;
-/// Velocity units: one XYZ unit is 0.022 mm per 20 ms servo tick = 1.1 mm/s; one YPR unit is
-/// 0.1 deg per tick = 5 deg/s (UML comments, [C]).
-pub const XYZ_MM_S_PER_UNIT: f64 = XYZ_MM_PER_LSB / 0.020;
-pub const YPR_DEG_S_PER_UNIT: f64 = ANGLE_DEG_PER_LSB / 0.020;
-/// The joint velocity unit is not documented anywhere [?]; this guess assumes it matches YPR.
-/// Measure it on the arm (command one unit for N cycles) and set `ManusConfig`'s value.
-pub const JOINT_DEG_S_PER_UNIT_GUESS: f64 = YPR_DEG_S_PER_UNIT;
-
-/// Joint position limits, deg (TU): J1..J6, J5 0..126.6.
-pub const JOINT_LIMITS_DEG: [(f64, f64); 6] = [
-    (-180.0, 180.0),
-    (-180.0, 180.0),
-    (-180.0, 180.0),
-    (-180.0, 180.0),
-    (0.0, 126.6),
-    (-180.0, 180.0),
-];
-
-/// Cartesian position limits (TU): X/Y/Z mm, then yaw, pitch, roll deg.
-pub const CART_LIMITS: [(f64, f64); 6] = [
-    (-720.0, 720.0),
-    (-720.0, 720.0),
-    (-720.0, 720.0),
-    (-180.0, 180.0),
-    (-90.0, 90.0),
-    (-180.0, 180.0),
-];
+/// Why a set of [`Ids`] cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IdsError {
+    #[error("CAN id {name} = {id:#x} is not an 11-bit identifier")]
+    NotStandard { name: &'static str, id: u32 },
+    #[error("box_base {0:#x} + 6 exceeds 0x7FF")]
+    BoxBaseTooHigh(u32),
+    #[error("the status, axes and slot ids must differ")]
+    Duplicate,
+    #[error("control box id {0:#x} collides with an arm frame")]
+    Collides(u32),
+}
 
 /// The identifiers, configurable because no unit other than MANUS/ARM has been captured.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -83,7 +68,7 @@ impl Default for Ids {
 impl Ids {
     /// Every identifier must be a standard 11-bit one and the boxes must not collide with the
     /// arm's frames.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), IdsError> {
         for (name, id) in [
             ("status", self.status),
             ("axes", self.axes),
@@ -91,24 +76,19 @@ impl Ids {
             ("box_base", self.box_base),
         ] {
             if id > MAX_STANDARD_ID {
-                return Err(format!(
-                    "CAN id {name} = {id:#x} is not an 11-bit identifier"
-                ));
+                return Err(IdsError::NotStandard { name, id });
             }
         }
         if self.box_base + 6 > MAX_STANDARD_ID {
-            return Err(format!("box_base {:#x} + 6 exceeds 0x7FF", self.box_base));
+            return Err(IdsError::BoxBaseTooHigh(self.box_base));
         }
         let arm = [self.status, self.axes, self.slot];
         if arm[0] == arm[1] || arm[1] == arm[2] || arm[0] == arm[2] {
-            return Err("the status, axes and slot ids must differ".into());
+            return Err(IdsError::Duplicate);
         }
         for b in ControlBox::ALL {
             if arm.contains(&self.box_id(b)) {
-                return Err(format!(
-                    "control box id {:#x} collides with an arm frame",
-                    self.box_id(b)
-                ));
+                return Err(IdsError::Collides(self.box_id(b)));
             }
         }
         Ok(())
@@ -117,121 +97,6 @@ impl Ids {
     /// The reply identifier that selects `b`.
     pub fn box_id(&self, b: ControlBox) -> u32 {
         self.box_base + u32::from(b.number())
-    }
-}
-
-/// A classic CAN frame as it is on the wire: identifier, flags, 0-8 data bytes.
-#[derive(Clone, Copy, PartialEq, Eq, Hash)]
-pub struct Frame {
-    id: u32,
-    extended: bool,
-    remote: bool,
-    len: u8,
-    data: [u8; 8],
-}
-
-/// A frame that cannot exist on a classic CAN bus.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum FrameError {
-    #[error("CAN id {0:#x} does not fit its format (11 or 29 bits)")]
-    Id(u32),
-    #[error("{0} data bytes: a classic CAN frame carries at most 8")]
-    Length(usize),
-}
-
-impl Frame {
-    /// A standard data frame; `data` at most 8 bytes, `id` at most 0x7FF.
-    pub fn new(id: u32, data: &[u8]) -> Result<Frame, FrameError> {
-        Frame::with_flags(id, false, false, data, data.len())
-    }
-
-    /// Any classic frame: `len` is the DLC (the payload of a remote frame is empty).
-    pub fn with_flags(
-        id: u32,
-        extended: bool,
-        remote: bool,
-        data: &[u8],
-        len: usize,
-    ) -> Result<Frame, FrameError> {
-        let max = if extended {
-            0x1FFF_FFFF
-        } else {
-            MAX_STANDARD_ID
-        };
-        if id > max {
-            return Err(FrameError::Id(id));
-        }
-        if len > 8 || data.len() > 8 {
-            return Err(FrameError::Length(len.max(data.len())));
-        }
-        let mut bytes = [0u8; 8];
-        if !remote {
-            bytes[..data.len()].copy_from_slice(data);
-        }
-        Ok(Frame {
-            id,
-            extended,
-            remote,
-            len: if remote { len as u8 } else { data.len() as u8 },
-            data: bytes,
-        })
-    }
-
-    /// A standard data frame with 8 bytes (identifiers from validated [`Ids`]).
-    fn eight(id: u32, data: [u8; 8]) -> Frame {
-        Frame {
-            id: id & MAX_STANDARD_ID,
-            extended: false,
-            remote: false,
-            len: 8,
-            data,
-        }
-    }
-
-    /// A standard data frame with DLC 0.
-    fn empty(id: u32) -> Frame {
-        Frame {
-            id: id & MAX_STANDARD_ID,
-            extended: false,
-            remote: false,
-            len: 0,
-            data: [0; 8],
-        }
-    }
-
-    pub fn id(&self) -> u32 {
-        self.id
-    }
-    pub fn is_extended(&self) -> bool {
-        self.extended
-    }
-    pub fn is_remote(&self) -> bool {
-        self.remote
-    }
-    /// The DLC (0-8).
-    pub fn len(&self) -> usize {
-        usize::from(self.len)
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-    /// The payload (empty for a remote frame).
-    pub fn data(&self) -> &[u8] {
-        if self.remote {
-            &[]
-        } else {
-            &self.data[..usize::from(self.len)]
-        }
-    }
-    /// A standard data frame (the only kind the protocol uses).
-    fn is_plain(&self) -> bool {
-        !self.extended && !self.remote
-    }
-}
-
-impl fmt::Debug for Frame {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", super::candump::format_frame(self))
     }
 }
 
@@ -281,134 +146,6 @@ impl ControlBox {
             ControlBox::FoldOut => "folding out",
             ControlBox::FoldIn => "folding in",
         }
-    }
-}
-
-/// Bits 7-6 of 0x350 byte 0.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum StatusClass {
-    /// `00`: nothing to report.
-    Ok,
-    /// `01` (0x40): warning.
-    Warning,
-    /// `10` (0x80): general message.
-    Message,
-    /// `11` (0xC0): error.
-    Error,
-}
-
-impl StatusClass {
-    pub fn bits(self) -> u8 {
-        match self {
-            StatusClass::Ok => 0x00,
-            StatusClass::Warning => 0x40,
-            StatusClass::Message => 0x80,
-            StatusClass::Error => 0xC0,
-        }
-    }
-    pub fn from_byte(b: u8) -> StatusClass {
-        match b & 0xC0 {
-            0x00 => StatusClass::Ok,
-            0x40 => StatusClass::Warning,
-            0x80 => StatusClass::Message,
-            _ => StatusClass::Error,
-        }
-    }
-}
-
-/// General messages and warnings the driver acts on.
-pub const MSG_FOLDED: u8 = 0;
-pub const MSG_UNFOLDED: u8 = 1;
-pub const MSG_GRIPPER_READY: u8 = 2;
-pub const MSG_ABSOLUTE_READY: u8 = 3;
-pub const WARN_GRIPPER_STUCK: u8 = 0;
-pub const WARN_WRONG_AREA: u8 = 1;
-pub const WARN_FOLDED_OR_STRETCHED: u8 = 2;
-pub const WARN_BLOCKED_DOF: u8 = 3;
-pub const WARN_BASE_MAX_ROTATION: u8 = 4;
-
-/// The status carried by 0x350 bytes 0-1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct Status {
-    pub class: StatusClass,
-    /// Byte 1, whose meaning depends on the class.
-    pub message: u8,
-    /// Byte 0 bits 3-0: the control box the arm is actually in (0, 1, 4, 5, 6; others unknown).
-    pub active_box: u8,
-    /// Byte 0 bits 5-4, meaning unknown; kept so that a frame re-encodes unchanged.
-    pub reserved: u8,
-}
-
-impl Status {
-    pub fn new(class: StatusClass, message: u8, active_box: ControlBox) -> Status {
-        Status {
-            class,
-            message,
-            active_box: active_box.number(),
-            reserved: 0,
-        }
-    }
-
-    pub fn from_bytes(b0: u8, b1: u8) -> Status {
-        Status {
-            class: StatusClass::from_byte(b0),
-            message: b1,
-            active_box: b0 & 0x0F,
-            reserved: (b0 >> 4) & 0x03,
-        }
-    }
-
-    pub fn byte0(&self) -> u8 {
-        self.class.bits() | ((self.reserved & 0x03) << 4) | (self.active_box & 0x0F)
-    }
-
-    /// TU's single code, `(byte0 & 0xC0) | byte1` (0x44 = base at maximum rotation). A message
-    /// byte of 64 or more (never seen) would collide with another class; [`Status::describe`]
-    /// uses the class and the byte apart.
-    pub fn code(&self) -> u8 {
-        self.class.bits() | (self.message & 0x3F)
-    }
-
-    pub fn active(&self) -> Option<ControlBox> {
-        ControlBox::from_number(self.active_box)
-    }
-
-    pub fn is(&self, class: StatusClass, message: u8) -> bool {
-        self.class == class && self.message == message
-    }
-
-    /// The sources' names for the code.
-    pub fn meaning(&self) -> &'static str {
-        use StatusClass::*;
-        match (self.class, self.message) {
-            (Ok, _) => "OK",
-            (Warning, 0) => "warning: gripper stuck",
-            (Warning, 1) => "warning: wrong area (not allowed to attach)",
-            (Warning, 2) => "warning: arm fully folded or stretched",
-            (Warning, 3) => "warning: blocked DOF (motor blocked, overload, collision)",
-            (Warning, 4) => "warning: maximum rotation of base motor M1",
-            (Warning, 5) => "warning: moving without input",
-            (Warning, 6) => "warning: main-processor memory buffer full",
-            (Warning, _) => "warning: unknown",
-            (Message, 0) => "folded",
-            (Message, 1) => "unfolded",
-            (Message, 2) => "gripper ready (initialising)",
-            (Message, 3) => "absolute measuring ready",
-            (Message, _) => "message: unknown",
-            (Error, 1) => "error: I/O processor (80C552)",
-            (Error, 4) => "error: absolute encoder",
-            (Error, 15) => "error: move without user input",
-            (Error, _) => "error: unknown",
-        }
-    }
-
-    /// `0xC4 error: absolute encoder (box 0 no motion)`.
-    pub fn describe(&self) -> String {
-        let active = match self.active() {
-            Some(b) => format!("box {} {}", b.number(), b.name()),
-            None => format!("box {} unknown", self.active_box),
-        };
-        format!("{:#04x} {} ({active})", self.code(), self.meaning())
     }
 }
 
@@ -523,15 +260,6 @@ impl MotionBox {
     /// Is axis `i` (0-5) linear (mm) rather than angular (deg)?
     pub fn is_linear(self, i: usize) -> bool {
         self == MotionBox::Cartesian && i < 3
-    }
-}
-
-/// The protocol maximum of velocity axis `i` (0-5) in `mode`.
-pub fn max_units(mode: MotionBox, i: usize) -> i8 {
-    match mode {
-        MotionBox::Cartesian if i < 3 => MAX_UNITS_XYZ,
-        MotionBox::Cartesian => MAX_UNITS_YPR,
-        MotionBox::Joint => MAX_UNITS_JOINT,
     }
 }
 
@@ -660,11 +388,7 @@ pub fn encode_arm(frame: &ArmFrame, ids: &Ids, slot_dlc: usize) -> Frame {
             let [h, i] = x.gripper.to_be_bytes();
             Frame::eight(ids.axes, [a, b, c, d, e, g, h, i])
         }
-        ArmFrame::Slot => {
-            let mut f = Frame::empty(ids.slot);
-            f.len = slot_dlc.min(8) as u8;
-            f
-        }
+        ArmFrame::Slot => Frame::zeros(ids.slot, slot_dlc),
     }
 }
 
@@ -708,59 +432,6 @@ pub fn encode_pc(frame: &PcFrame, ids: &Ids) -> Frame {
     }
 }
 
-// ---- scaling ----
-
-/// Raw position of axis `i` (0-5) in `mode` to mm or deg.
-pub fn position_si(mode: MotionBox, i: usize, raw: i16) -> f64 {
-    if mode.is_linear(i) {
-        f64::from(raw) * XYZ_MM_PER_LSB
-    } else {
-        f64::from(raw) * ANGLE_DEG_PER_LSB
-    }
-}
-
-/// mm or deg to the raw position of axis `i`, rounded and saturated to int16 (NaN gives 0).
-pub fn position_raw(mode: MotionBox, i: usize, si: f64) -> i16 {
-    let lsb = if mode.is_linear(i) {
-        XYZ_MM_PER_LSB
-    } else {
-        ANGLE_DEG_PER_LSB
-    };
-    saturate_i16(si / lsb)
-}
-
-/// An angle in degrees wrapped into [-180, 180) (CC wraps raw 0..3600 into +/-1800).
-pub fn wrap_deg(deg: f64) -> f64 {
-    if !deg.is_finite() {
-        return deg;
-    }
-    (deg + 180.0).rem_euclid(360.0) - 180.0
-}
-
-/// Round and saturate to int16; NaN gives 0.
-pub fn saturate_i16(x: f64) -> i16 {
-    if x.is_nan() {
-        0
-    } else {
-        x.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16
-    }
-}
-
-/// A speed in SI units (mm/s or deg/s) to protocol units of `unit_si` each, rounded half away
-/// from zero and saturated to +/-`max` (never wrapped). NaN and non-positive units give 0.
-pub fn speed_units(speed_si: f64, unit_si: f64, max: i8) -> i8 {
-    if unit_si.is_nan() || unit_si <= 0.0 || speed_si.is_nan() {
-        return 0;
-    }
-    let m = f64::from(max.max(0));
-    (speed_si / unit_si).round().clamp(-m, m) as i8
-}
-
-/// Protocol units back to SI.
-pub fn units_speed(units: i8, unit_si: f64) -> f64 {
-    f64::from(units) * unit_si
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -789,23 +460,6 @@ mod tests {
             "{}",
             s.status.describe()
         );
-    }
-
-    #[test]
-    fn status_byte_0_is_class_bits_and_box_nibble() {
-        let s = Status::from_bytes(0xC1, 0x0F);
-        assert_eq!(s.class, StatusClass::Error);
-        assert_eq!(s.active(), Some(ControlBox::Cartesian));
-        assert_eq!(s.code(), 0xCF);
-        assert_eq!(s.meaning(), "error: move without user input");
-        let s = Status::from_bytes(0x81, 0x01);
-        assert!(s.is(StatusClass::Message, MSG_UNFOLDED));
-        assert_eq!(Status::from_bytes(0x00, 0x00).meaning(), "OK");
-        // Unknown box numbers and reserved bits survive a round trip.
-        let s = Status::from_bytes(0x3A, 0x00);
-        assert_eq!(s.active(), None);
-        assert_eq!(s.byte0(), 0x3A);
-        assert!(s.describe().contains("box 10 unknown"));
     }
 
     #[test]
@@ -948,45 +602,6 @@ mod tests {
     }
 
     #[test]
-    fn speeds_scale_round_and_clamp() {
-        assert!((XYZ_MM_S_PER_UNIT - 1.1).abs() < 1e-12);
-        assert!((YPR_DEG_S_PER_UNIT - 5.0).abs() < 1e-12);
-        assert_eq!(speed_units(10.0, 5.0, 10), 2);
-        assert_eq!(speed_units(-10.0, 5.0, 10), -2);
-        assert_eq!(speed_units(12.5, 5.0, 10), 3); // half away from zero
-        assert_eq!(speed_units(1000.0, 5.0, 10), 10);
-        assert_eq!(speed_units(-1e9, 1.1, 127), -127);
-        assert_eq!(speed_units(f64::NAN, 5.0, 10), 0);
-        assert_eq!(speed_units(f64::INFINITY, 5.0, 10), 10);
-        assert_eq!(speed_units(3.0, 0.0, 10), 0);
-        for u in -127..=127i8 {
-            let s = units_speed(u, XYZ_MM_S_PER_UNIT);
-            assert_eq!(speed_units(s, XYZ_MM_S_PER_UNIT, 127), u);
-        }
-    }
-
-    #[test]
-    fn positions_scale_and_round_trip() {
-        assert!((position_si(MotionBox::Cartesian, 0, 10000) - 220.0).abs() < 1e-9);
-        assert!((position_si(MotionBox::Cartesian, 3, -1800) + 180.0).abs() < 1e-9);
-        assert!((position_si(MotionBox::Joint, 0, 905) - 90.5).abs() < 1e-9);
-        for raw in [i16::MIN, -1800, -1, 0, 1, 1266, i16::MAX] {
-            for (mode, i) in [
-                (MotionBox::Cartesian, 1),
-                (MotionBox::Cartesian, 4),
-                (MotionBox::Joint, 0),
-            ] {
-                assert_eq!(position_raw(mode, i, position_si(mode, i, raw)), raw);
-            }
-        }
-        assert_eq!(position_raw(MotionBox::Joint, 0, 1e9), i16::MAX);
-        assert_eq!(position_raw(MotionBox::Joint, 0, f64::NAN), 0);
-        assert!((wrap_deg(350.0) + 10.0).abs() < 1e-9);
-        assert!((wrap_deg(-190.0) - 170.0).abs() < 1e-9);
-        assert_eq!(wrap_deg(45.0), 45.0);
-    }
-
-    #[test]
     fn ids_validate() {
         assert!(Ids::default().validate().is_ok());
         let bad = Ids {
@@ -999,7 +614,13 @@ mod tests {
             box_base: 0x34F,
             ..Ids::default()
         };
-        assert!(clash.validate().unwrap_err().contains("collides"));
+        assert!(
+            clash
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("collides")
+        );
         assert!(Frame::new(0x800, &[]).is_err());
         assert!(Frame::new(0x1, &[0; 9]).is_err());
     }
