@@ -94,21 +94,44 @@ pub struct SocketCanTransport {
     iface: String,
 }
 
+/// Why a string is not a network interface name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IfaceNameError {
+    #[error("--can {0:?}: an interface name has 1 to 15 characters (e.g. can0)")]
+    Length(String),
+    #[error("--can {name:?}: {c:?} cannot appear in an interface name")]
+    Character { name: String, c: char },
+}
+
+/// Why a SocketCAN interface did not open.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    #[error(transparent)]
+    Name(#[from] IfaceNameError),
+    /// The OS error is part of the message (with a hint for the common ones), so it is not
+    /// also a `source()`: `{:#}` would print it twice.
+    #[error("cannot open CAN interface {iface}: {error}{hint}")]
+    Socket {
+        iface: String,
+        error: io::Error,
+        hint: &'static str,
+    },
+}
+
 /// Why an interface name is not one.
-pub fn check_iface_name(name: &str) -> Result<(), String> {
+pub fn check_iface_name(name: &str) -> Result<(), IfaceNameError> {
     // IFNAMSIZ is 16 with the NUL.
     if name.is_empty() || name.len() > 15 {
-        return Err(format!(
-            "--can {name:?}: an interface name has 1 to 15 characters (e.g. can0)"
-        ));
+        return Err(IfaceNameError::Length(name.to_string()));
     }
     if let Some(c) = name
         .chars()
         .find(|c| c.is_whitespace() || *c == '/' || *c == ':' || c.is_control() || !c.is_ascii())
     {
-        return Err(format!(
-            "--can {name:?}: {c:?} cannot appear in an interface name"
-        ));
+        return Err(IfaceNameError::Character {
+            name: name.to_string(),
+            c,
+        });
     }
     Ok(())
 }
@@ -116,18 +139,22 @@ pub fn check_iface_name(name: &str) -> Result<(), String> {
 impl SocketCanTransport {
     /// Open `iface` (it must exist and be up; set its bitrate with
     /// `ip link set IFACE type can bitrate 250000`).
-    pub fn open(iface: &str) -> anyhow::Result<SocketCanTransport> {
+    pub fn open(iface: &str) -> Result<SocketCanTransport, OpenError> {
         use socketcan::Socket;
-        check_iface_name(iface).map_err(anyhow::Error::msg)?;
-        let socket = socketcan::CanSocket::open(iface).map_err(|e| {
-            let hint = match e.raw_os_error() {
-                Some(19) => " (no such interface: list them with `ip link`)".to_string(),
-                Some(97) => " (this kernel has no SocketCAN support: load the can and can_raw \
-                             modules)"
-                    .to_string(),
-                _ => String::new(),
+        check_iface_name(iface)?;
+        let socket = socketcan::CanSocket::open(iface).map_err(|error| {
+            let hint = match error.raw_os_error() {
+                Some(19) => " (no such interface: list them with `ip link`)",
+                Some(97) => {
+                    " (this kernel has no SocketCAN support: load the can and can_raw modules)"
+                }
+                _ => "",
             };
-            anyhow::anyhow!("cannot open CAN interface {iface}: {e}{hint}")
+            OpenError::Socket {
+                iface: iface.to_string(),
+                error,
+                hint,
+            }
         })?;
         Ok(SocketCanTransport {
             socket,
