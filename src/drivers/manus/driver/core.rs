@@ -1,117 +1,16 @@
-//! The Manus driver. [`Core`] is the pure state machine: frames and times (µs) in, at most one
-//! reply per 0x37F out, no clock and no I/O, so it is tested frame by frame. [`ManusDriver`]
-//! puts it on a bus: stepped in simulated time with the emulator (deterministic, one thread), or
-//! serviced by a thread in wall time (a SocketCAN interface, or the emulator paced by the wall
-//! clock). It implements the [`Arm`] trait the closed loop drives.
-//!
-//! Reply rule (in order): not ready (no status yet, or 0x82) → 0x370; zero frames owed after a
-//! motion and the next frame is not the same motion box → all-zero motion frame; a latched
-//! fault (error status, lost link, not re-armed) or a park request → 0x370; folding → the fold
-//! frame; idle → all-zero motion frame in the configured box; a command → its velocities, zeroed
-//! when it is older than the dead-man timeout, past its `motion_s`, blocked by a warning, not
-//! yet confirmed by the arm's active box, or about to cross a soft limit.
+//! [`Core`], the Manus driver's pure state machine: frames and times (µs) in, at most one reply
+//! per 0x37F out, no clock and no I/O. It keeps the link state, the latched fault, the decoded
+//! positions and the counters, and composes each reply by the rule in the parent module's doc.
+//! Its tests feed hand-built frames, one cycle at a time.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
-
-use super::candump::CandumpWriter;
-use super::emulator::{self, Emulator, EmulatorConfig};
-use super::protocol::{
-    self, ArmFrame, ControlBox, DecodeError, Frame, MotionBox, PcFrame, Status, StatusClass,
-    Velocities,
+use super::{Counters, Event, Fault, LinkState, Report};
+use crate::drivers::arm::{ArmState, JOINTS};
+use crate::drivers::manus::error::RearmError;
+use crate::drivers::manus::protocol::{
+    self, ArmFrame, CartesianPose, ControlBox, DecodeError, Frame, MotionBox, PcFrame, Status,
+    StatusClass, Velocities,
 };
-use super::transport::{Link, MemoryBus, MemoryEnd, SocketCanTransport, Transport};
-use super::{AxisMove, ManusConfig};
-use crate::drivers::arm::{Arm, ArmState, JOINTS};
-
-/// State of the reply slots.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LinkState {
-    /// No 0x37F seen yet.
-    Waiting,
-    Up,
-    /// No 0x37F for `link_timeout_s`.
-    Lost,
-}
-
-/// A latched fault: motion is refused until [`Core::rearm`].
-#[derive(Debug, Clone, PartialEq)]
-pub enum Fault {
-    /// The arm reported an error status.
-    ArmError(Status),
-    /// The reply slots stopped for `after_s`.
-    LinkLost { after_s: f64 },
-}
-
-impl std::fmt::Display for Fault {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Fault::ArmError(s) => write!(f, "the arm reported {}", s.describe()),
-            Fault::LinkLost { after_s } => {
-                write!(f, "link lost: no 0x37F reply slot for {after_s:.3} s")
-            }
-        }
-    }
-}
-
-/// Something the driver reports.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
-    LinkUp,
-    LinkBack,
-    Ready(Status),
-    Fault(Fault),
-    Warning(Status),
-    DeadmanStop { age_s: f64 },
-    FoldDone(ControlBox),
-    FoldAborted(String),
-    Rearmed,
-    BadFrame(String),
-    Transport(String),
-}
-
-impl std::fmt::Display for Event {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Event::LinkUp => write!(f, "link up: reply slots arriving"),
-            Event::LinkBack => write!(
-                f,
-                "reply slots are back; motion stays refused until the driver is re-armed"
-            ),
-            Event::Ready(s) => write!(f, "arm ready: {}", s.describe()),
-            Event::Fault(x) => write!(f, "FAULT, arm stopped: {x}"),
-            Event::Warning(s) => write!(f, "warning, motion held: {}", s.describe()),
-            Event::DeadmanStop { age_s } => {
-                write!(f, "dead-man stop: no command for {age_s:.3} s")
-            }
-            Event::FoldDone(b) => write!(f, "{} finished", b.name()),
-            Event::FoldAborted(why) => write!(f, "fold abandoned: {why}"),
-            Event::Rearmed => write!(f, "re-armed"),
-            Event::BadFrame(e) => write!(f, "ignored frame: {e}"),
-            Event::Transport(e) => write!(f, "CAN transport: {e}"),
-        }
-    }
-}
-
-/// Counts of what crossed the bus.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Counters {
-    pub frames_in: u64,
-    pub slots: u64,
-    pub replies: u64,
-    /// Frames with an unknown identifier (0x0D4/0x4D4, other nodes).
-    pub unknown: u64,
-    /// Known identifiers with the wrong length, extended or remote frames.
-    pub malformed: u64,
-    /// 0x360 without a preceding 0x350.
-    pub orphan_axes: u64,
-    pub warnings: u64,
-    pub errors: u64,
-    pub link_losses: u64,
-    pub deadman_stops: u64,
-    pub transport_errors: u64,
-}
+use crate::drivers::manus::{AxisMove, ManusConfig};
 
 /// What the driver is asked to do.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,31 +25,6 @@ enum Request {
     Fold(ControlBox),
     /// Zeros, then 0x370.
     Park,
-}
-
-/// Everything the driver knows, for display and tests.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Report {
-    pub link: LinkState,
-    pub ready: bool,
-    pub armed: bool,
-    pub fault: Option<Fault>,
-    pub status: Option<Status>,
-    /// Joints in the program's frame, deg (from frames of box 4).
-    pub joints_deg: Option<[f64; 6]>,
-    /// Cartesian pose in the program's frame, mm and deg (from frames of box 1).
-    pub cartesian: Option<[f64; 6]>,
-    pub gripper_raw: Option<u16>,
-    /// The last 0x350/0x360 pair as sent, whatever the box: (active box, six raw axes).
-    pub raw_axes: Option<(u8, [i16; 6])>,
-    /// Measured cycle, s (the configured one until measured).
-    pub cycle_s: f64,
-    pub last_reply: Option<PcFrame>,
-    pub at_limit: bool,
-    /// Parked: zeros sent, 0x370 in the last slot.
-    pub parked: bool,
-    pub counters: Counters,
-    pub request: String,
 }
 
 /// Events kept for [`Core::events`] (older ones are dropped, counted in `events_dropped`).
@@ -314,17 +188,16 @@ impl Core {
     }
 
     /// Clear a latched fault: only with the slots arriving and no error status showing.
-    pub fn rearm(&mut self, now_us: u64) -> Result<(), String> {
-        if self.link != LinkState::Up {
-            return Err(match self.link {
-                LinkState::Waiting => "no reply slot (0x37F) seen yet".into(),
-                _ => "the link is lost: no reply slots (0x37F)".into(),
-            });
+    pub fn rearm(&mut self, now_us: u64) -> Result<(), RearmError> {
+        match self.link {
+            LinkState::Up => {}
+            LinkState::Waiting => return Err(RearmError::NoSlotYet),
+            LinkState::Lost => return Err(RearmError::LinkLost),
         }
         if let Some(s) = self.status
             && s.class == StatusClass::Error
         {
-            return Err(format!("the arm still reports {}", s.describe()));
+            return Err(RearmError::ArmStillReports(s));
         }
         self.fault = None;
         self.blocked = false;
@@ -602,17 +475,23 @@ impl Core {
         Some(p)
     }
 
+    /// The cartesian pose in the program's frame (from frames of box 1).
+    pub fn cartesian(&self) -> Option<CartesianPose> {
+        self.positions(MotionBox::Cartesian)
+            .map(CartesianPose::from_axes)
+    }
+
     /// The `Arm` view: joints in deg with J1 the base yaw (left negative). With only
-    /// cartesian frames, the base yaw is estimated as -atan2(Y, X) (UML's labels: +X forward,
-    /// +Y left [?]) and the other joints are 0.
+    /// cartesian frames, the base yaw is estimated from the position's bearing (see
+    /// [`CartesianPose::base_yaw_deg`]) and the other joints are 0.
     pub fn arm_state(&self) -> ArmState {
         let mut joints = [0.0; JOINTS];
         let joint = self.positions(MotionBox::Joint);
-        let cart = self.positions(MotionBox::Cartesian);
+        let cart = self.cartesian();
         let prefer_cart = self.cfg.mode == MotionBox::Cartesian && cart.is_some();
         match (joint, cart) {
             (Some(j), _) if !prefer_cart => joints.copy_from_slice(&j),
-            (_, Some(c)) => joints[0] = -c[1].atan2(c[0]).to_degrees(),
+            (_, Some(c)) => joints[0] = c.base_yaw_deg(),
             _ => {}
         }
         ArmState {
@@ -629,7 +508,7 @@ impl Core {
             fault: self.fault.clone(),
             status: self.status,
             joints_deg: self.positions(MotionBox::Joint),
-            cartesian: self.positions(MotionBox::Cartesian),
+            cartesian: self.cartesian(),
             gripper_raw: self.gripper,
             raw_axes: self.raw_axes,
             cycle_s: self.cycle_est_s,
@@ -640,478 +519,6 @@ impl Core {
                 && self.last_reply == Some(PcFrame::NoMotion),
             counters: self.counters,
             request: self.label.clone(),
-        }
-    }
-}
-
-/// Where [`ManusDriver`] reports its events (default: `manus: ...` lines on stderr).
-pub type Notifier = Box<dyn FnMut(&Event) + Send>;
-
-fn stderr_notifier() -> Notifier {
-    Box::new(|e| {
-        use std::io::Write;
-        let _ = writeln!(std::io::stderr().lock(), "manus: {e}");
-    })
-}
-
-fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    m.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-/// The emulator and the driver in simulated time, one thread.
-struct Stepped {
-    core: Core,
-    emu: Emulator,
-    link: Link,
-    arm_end: MemoryEnd,
-    now_us: u64,
-    next_cycle_us: u64,
-    cycle_us: u64,
-}
-
-impl Stepped {
-    fn advance_to(&mut self, end_us: u64) {
-        while self.next_cycle_us <= end_us {
-            self.now_us = self.next_cycle_us;
-            self.next_cycle_us += self.cycle_us;
-            let now = self.now_us;
-            for f in self.emu.cycle(now) {
-                let _ = self.arm_end.send(&f);
-            }
-            while let Ok(Some(f)) = self.link.recv(Duration::ZERO, || now) {
-                if let Some(reply) = self.core.on_frame(&f, now)
-                    && let Err(e) = self.link.send(&reply, now)
-                {
-                    self.core.transport_error(&e.to_string());
-                }
-            }
-            while let Ok(Some(f)) = self.arm_end.recv(Duration::ZERO) {
-                self.emu.receive(&f);
-            }
-            self.core.poll(now);
-        }
-        self.now_us = self.now_us.max(end_us);
-        self.core.poll(self.now_us);
-        if let Some(e) = self.link.log_error.take() {
-            self.core.transport_error(&e);
-        }
-    }
-}
-
-/// Wall-clock time for the threaded driver: µs since start for the core, Unix µs for the log.
-#[derive(Debug, Clone, Copy)]
-struct Clock {
-    start: Instant,
-    unix_start_us: u64,
-}
-
-impl Clock {
-    fn new() -> Clock {
-        let unix = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_micros() as u64);
-        Clock {
-            start: Instant::now(),
-            unix_start_us: unix,
-        }
-    }
-    fn us(&self) -> u64 {
-        self.start.elapsed().as_micros() as u64
-    }
-    fn unix_us(&self) -> u64 {
-        self.unix_start_us + self.us()
-    }
-}
-
-struct Threaded {
-    core: Arc<Mutex<Core>>,
-    quit: Arc<AtomicBool>,
-    bus: Option<std::thread::JoinHandle<()>>,
-    emu: Option<(Arc<Mutex<Emulator>>, std::thread::JoinHandle<()>)>,
-    clock: Clock,
-}
-
-enum Inner {
-    Stepped(Box<Stepped>),
-    Threaded(Threaded),
-}
-
-/// The Manus driver on a bus.
-pub struct ManusDriver {
-    inner: Inner,
-    notifier: Arc<Mutex<Notifier>>,
-    shut: bool,
-}
-
-fn open_log(path: Option<&std::path::Path>, iface: &str) -> anyhow::Result<Option<CandumpWriter>> {
-    path.map(|p| {
-        CandumpWriter::create(p, iface)
-            .map_err(|e| anyhow::anyhow!("--can-log {}: cannot create it: {e}", p.display()))
-    })
-    .transpose()
-}
-
-/// Interface name the emulator's frames carry in candump logs.
-pub const EMULATOR_IFACE: &str = "emu0";
-
-impl ManusDriver {
-    /// The emulator on a memory bus, in simulated time: deterministic, no threads.
-    pub fn emulated(
-        cfg: ManusConfig,
-        emu: EmulatorConfig,
-        log: Option<&std::path::Path>,
-    ) -> anyhow::Result<ManusDriver> {
-        cfg.validate().map_err(anyhow::Error::msg)?;
-        let cycle_us = (emu.cycle_s * 1e6).round().max(1.0) as u64;
-        let (driver_end, arm_end) = MemoryBus::pair();
-        let link = Link::new(Box::new(driver_end), open_log(log, EMULATOR_IFACE)?);
-        Ok(ManusDriver {
-            inner: Inner::Stepped(Box::new(Stepped {
-                core: Core::new(cfg),
-                emu: Emulator::new(emu),
-                link,
-                arm_end,
-                now_us: 0,
-                next_cycle_us: 0,
-                cycle_us,
-            })),
-            notifier: Arc::new(Mutex::new(stderr_notifier())),
-            shut: false,
-        })
-    }
-
-    /// The emulator on a memory bus, paced by the wall clock (two threads).
-    pub fn emulated_realtime(
-        cfg: ManusConfig,
-        emu: EmulatorConfig,
-        log: Option<&std::path::Path>,
-    ) -> anyhow::Result<ManusDriver> {
-        cfg.validate().map_err(anyhow::Error::msg)?;
-        let (driver_end, arm_end) = MemoryBus::pair();
-        let log = open_log(log, EMULATOR_IFACE)?;
-        let mut d = ManusDriver::threaded(cfg, Box::new(driver_end), log)?;
-        let emu = Arc::new(Mutex::new(Emulator::new(emu)));
-        if let Inner::Threaded(t) = &mut d.inner {
-            let h = emulator::spawn_realtime(emu.clone(), arm_end, t.quit.clone())?;
-            t.emu = Some((emu, h));
-        }
-        Ok(d)
-    }
-
-    /// A SocketCAN interface (250 kbit/s set by the user), in wall time.
-    pub fn socketcan(
-        cfg: ManusConfig,
-        iface: &str,
-        log: Option<&std::path::Path>,
-    ) -> anyhow::Result<ManusDriver> {
-        cfg.validate().map_err(anyhow::Error::msg)?;
-        let t = SocketCanTransport::open(iface)?;
-        let log = open_log(log, iface)?;
-        ManusDriver::threaded(cfg, Box::new(t), log)
-    }
-
-    /// Any transport, serviced by a thread in wall time.
-    pub fn threaded(
-        cfg: ManusConfig,
-        transport: Box<dyn Transport>,
-        log: Option<CandumpWriter>,
-    ) -> anyhow::Result<ManusDriver> {
-        let core = Arc::new(Mutex::new(Core::new(cfg)));
-        let quit = Arc::new(AtomicBool::new(false));
-        let notifier = Arc::new(Mutex::new(stderr_notifier()));
-        let clock = Clock::new();
-        let mut link = Link::new(transport, log);
-        let (c, q, n) = (core.clone(), quit.clone(), notifier.clone());
-        let bus = std::thread::Builder::new()
-            .name("manus-bus".into())
-            .spawn(move || {
-                while !q.load(Ordering::Relaxed) {
-                    let got = link.recv(Duration::from_millis(2), || clock.unix_us());
-                    let now = clock.us();
-                    let failed = got.is_err();
-                    let events = {
-                        let mut core = lock(&c);
-                        match got {
-                            Ok(Some(f)) => {
-                                if let Some(reply) = core.on_frame(&f, now)
-                                    && let Err(e) = link.send(&reply, clock.unix_us())
-                                {
-                                    core.transport_error(&e.to_string());
-                                }
-                            }
-                            Ok(None) => {}
-                            Err(e) => core.transport_error(&e.to_string()),
-                        }
-                        if let Some(e) = link.log_error.take() {
-                            core.transport_error(&e);
-                        }
-                        core.poll(now);
-                        core.take_new_events()
-                    };
-                    if !events.is_empty() {
-                        let mut notify = lock(&n);
-                        for e in &events {
-                            notify(e);
-                        }
-                    }
-                    if failed {
-                        std::thread::sleep(Duration::from_millis(10));
-                    }
-                }
-                link.flush();
-            })?;
-        Ok(ManusDriver {
-            inner: Inner::Threaded(Threaded {
-                core,
-                quit,
-                bus: Some(bus),
-                emu: None,
-                clock,
-            }),
-            notifier,
-            shut: false,
-        })
-    }
-
-    /// Where events go (replaces the stderr default).
-    pub fn set_notifier(&mut self, notifier: Notifier) {
-        *lock(&self.notifier) = notifier;
-    }
-
-    fn with_core<R>(&mut self, f: impl FnOnce(&mut Core, u64) -> R) -> R {
-        match &mut self.inner {
-            Inner::Stepped(s) => {
-                let now = s.now_us;
-                f(&mut s.core, now)
-            }
-            Inner::Threaded(t) => {
-                let now = t.clock.us();
-                f(&mut lock(&t.core), now)
-            }
-        }
-    }
-
-    fn notify_stepped(&mut self) {
-        if let Inner::Stepped(s) = &mut self.inner {
-            let events = s.core.take_new_events();
-            let mut n = lock(&self.notifier);
-            for e in &events {
-                n(e);
-            }
-        }
-    }
-
-    /// Set the decoder command (see [`Core::set_command`]); does not advance time.
-    pub fn set_command(&mut self, command: Option<&str>) {
-        self.with_core(|c, now| c.set_command(command, now));
-    }
-    pub fn jog(&mut self, mode: MotionBox, axis: usize, speed: f64) {
-        self.with_core(|c, now| c.set_jog(mode, axis, speed, now));
-    }
-    pub fn fold(&mut self, fold_in: bool) {
-        self.with_core(|c, now| c.set_fold(fold_in, now));
-    }
-    pub fn park(&mut self) {
-        self.with_core(|c, now| c.park(now));
-    }
-    /// Clear a latched fault (lost link or arm error) once the cause is gone.
-    pub fn rearm(&mut self) -> Result<(), String> {
-        let r = self.with_core(|c, now| c.rearm(now));
-        self.notify_stepped();
-        r
-    }
-
-    /// Let `seconds` pass: bus cycles in simulated time, or a sleep in wall time.
-    pub fn advance(&mut self, seconds: f64) {
-        let seconds = if seconds.is_finite() {
-            seconds.clamp(0.0, 3600.0)
-        } else {
-            0.0
-        };
-        match &mut self.inner {
-            Inner::Stepped(s) => {
-                let end = s.now_us + (seconds * 1e6).round() as u64;
-                s.advance_to(end);
-            }
-            Inner::Threaded(_) => std::thread::sleep(Duration::from_secs_f64(seconds)),
-        }
-        self.notify_stepped();
-    }
-
-    /// Advance one cycle at a time until `pred` holds or `timeout_s` passed; whether it held.
-    pub fn wait_until(&mut self, timeout_s: f64, pred: impl Fn(&Report) -> bool) -> bool {
-        let step = self.report().cycle_s.clamp(0.001, 0.1);
-        let mut waited = 0.0;
-        loop {
-            if pred(&self.report()) {
-                return true;
-            }
-            if waited >= timeout_s {
-                return false;
-            }
-            self.advance(step);
-            waited += step;
-        }
-    }
-
-    /// Wait (up to `connect_timeout_s`) for the slots, the arm's ready status and the arm in
-    /// the configured box; an error naming what is missing otherwise.
-    pub fn settle(&mut self) -> anyhow::Result<()> {
-        let (timeout, mode) =
-            self.with_core(|c, _| (c.config().connect_timeout_s, c.config().mode));
-        let want = mode.control_box();
-        let ok = self.wait_until(timeout, |r| {
-            r.fault.is_some() || (r.ready && r.status.and_then(|s| s.active()) == Some(want))
-        });
-        let r = self.report();
-        if let Some(f) = r.fault {
-            anyhow::bail!("Manus arm: {f}");
-        }
-        if !ok {
-            anyhow::bail!("{}", not_settled(&r, timeout, want));
-        }
-        Ok(())
-    }
-
-    /// Wait only for the first reply slot (bring-up commands that do not need a mode).
-    pub fn connect(&mut self) -> anyhow::Result<()> {
-        let timeout = self.with_core(|c, _| c.config().connect_timeout_s);
-        if !self.wait_until(timeout, |r| r.link == LinkState::Up && r.status.is_some()) {
-            anyhow::bail!(
-                "{}",
-                not_settled(&self.report(), timeout, ControlBox::NoMotion)
-            );
-        }
-        Ok(())
-    }
-
-    pub fn report(&self) -> Report {
-        match &self.inner {
-            Inner::Stepped(s) => s.core.report(),
-            Inner::Threaded(t) => lock(&t.core).report(),
-        }
-    }
-
-    /// Every event so far.
-    pub fn events(&self) -> Vec<Event> {
-        match &self.inner {
-            Inner::Stepped(s) => s.core.events().to_vec(),
-            Inner::Threaded(t) => lock(&t.core).events().to_vec(),
-        }
-    }
-
-    /// Simulated time, s (stepped), or seconds since start (threaded).
-    pub fn now_s(&self) -> f64 {
-        match &self.inner {
-            Inner::Stepped(s) => s.now_us as f64 * 1e-6,
-            Inner::Threaded(t) => t.clock.us() as f64 * 1e-6,
-        }
-    }
-
-    /// Run `f` on the emulator, when there is one.
-    pub fn with_emulator<R>(&mut self, f: impl FnOnce(&mut Emulator) -> R) -> Option<R> {
-        match &mut self.inner {
-            Inner::Stepped(s) => Some(f(&mut s.emu)),
-            Inner::Threaded(t) => t.emu.as_ref().map(|(e, _)| f(&mut lock(e))),
-        }
-    }
-
-    /// Park (zeros, then 0x370) and wait for it, up to `stop_frames + 3` cycles (at least
-    /// 0.5 s); whether the arm got the stop frames.
-    pub fn stop_and_wait(&mut self) -> bool {
-        self.park();
-        let r = self.report();
-        if r.link == LinkState::Waiting {
-            // Nothing was ever sent: nothing to stop.
-            return true;
-        }
-        let frames = self.with_core(|c, _| c.config().stop_frames);
-        let timeout = (f64::from(frames + 3) * r.cycle_s).max(0.5);
-        let ok = r.link == LinkState::Up && self.wait_until(timeout, |r| r.parked);
-        if !ok {
-            let mut n = lock(&self.notifier);
-            n(&Event::Transport(
-                "could not confirm the stop: no reply slots to send it in (use the arm's \
-                 emergency stop)"
-                    .into(),
-            ));
-        }
-        ok
-    }
-
-    /// Stop, then end the bus thread (idempotent; drop calls it).
-    pub fn shutdown(&mut self) {
-        if self.shut {
-            return;
-        }
-        self.shut = true;
-        self.stop_and_wait();
-        if let Inner::Threaded(t) = &mut self.inner {
-            t.quit.store(true, Ordering::Relaxed);
-            if let Some(h) = t.bus.take() {
-                let _ = h.join();
-            }
-            if let Some((_, h)) = t.emu.take() {
-                let _ = h.join();
-            }
-        }
-        if let Inner::Stepped(s) = &mut self.inner {
-            s.link.flush();
-        }
-    }
-}
-
-fn not_settled(r: &Report, timeout: f64, want: ControlBox) -> String {
-    match (r.link, r.status) {
-        (LinkState::Waiting, _) | (LinkState::Lost, _) => format!(
-            "no Manus reply slot (0x37F) within {timeout} s: is the arm powered and is the \
-             interface at 250 kbit/s (ip link set IFACE type can bitrate 250000)?"
-        ),
-        (_, None) => format!("no status frame (0x350) within {timeout} s"),
-        (_, Some(s)) if !r.ready => {
-            format!(
-                "the arm did not get ready within {timeout} s (status {})",
-                s.describe()
-            )
-        }
-        (_, Some(s)) => format!(
-            "the arm did not enter the {} box within {timeout} s (status {}; if it is folded, run \
-             `culturesim arm ... fold-out` first)",
-            want.name(),
-            s.describe()
-        ),
-    }
-}
-
-impl Drop for ManusDriver {
-    fn drop(&mut self) {
-        self.shutdown();
-    }
-}
-
-impl Arm for ManusDriver {
-    fn fault(&self) -> Option<String> {
-        self.report().fault.map(|f| f.to_string())
-    }
-
-    /// Stepped: set the command and run `duration_s` of bus cycles. Threaded: set it and return
-    /// the latest state at once (the bus thread does the rest).
-    fn command(&mut self, command: Option<&str>, duration_s: f64) -> ArmState {
-        self.set_command(command);
-        if matches!(self.inner, Inner::Stepped(_)) {
-            self.advance(duration_s);
-        }
-        self.state()
-    }
-
-    fn stop(&mut self) {
-        self.stop_and_wait();
-    }
-
-    fn state(&self) -> ArmState {
-        match &self.inner {
-            Inner::Stepped(s) => s.core.arm_state(),
-            Inner::Threaded(t) => lock(&t.core).arm_state(),
         }
     }
 }
@@ -1206,7 +613,12 @@ mod tests {
             ]
         );
         assert!(matches!(c.report().fault, Some(Fault::ArmError(_))));
-        assert!(c.rearm(420_000).unwrap_err().contains("still reports"));
+        assert!(
+            c.rearm(420_000)
+                .unwrap_err()
+                .to_string()
+                .contains("still reports")
+        );
         c.set_command(Some("right"), 430_000);
         assert_eq!(cycle(&mut c, 480, 0x04, 0x00, 0), PcFrame::NoMotion);
         c.rearm(490_000).unwrap();
