@@ -21,8 +21,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::protocol::{
-    self, ArmFrame, AxesFrame, ControlBox, Frame, Ids, MotionBox, PcFrame, Status, StatusClass,
-    StatusFrame, Velocities,
+    self, ArmFrame, AxesFrame, CartesianPose, ControlBox, Frame, Ids, MotionBox, PcFrame, Status,
+    StatusClass, StatusFrame, Velocities,
 };
 use super::transport::{MemoryEnd, Transport};
 
@@ -116,6 +116,8 @@ pub struct Emulator {
     slot_open: bool,
     replied: bool,
     raised: Option<(StatusClass, u8)>,
+    /// A code to raise at the first cycle at or after this time (µs).
+    raise_at: Option<(u8, u64)>,
     messages: VecDeque<(u8, u32)>,
     warning: Option<u8>,
     silent: bool,
@@ -141,6 +143,7 @@ impl Emulator {
             slot_open: false,
             replied: false,
             raised: None,
+            raise_at: None,
             messages: VecDeque::new(),
             warning: None,
             silent: false,
@@ -162,6 +165,12 @@ impl Emulator {
             .last_us
             .map_or(0.0, |t| now_us.saturating_sub(t) as f64 * 1e-6);
         self.last_us = Some(now_us);
+        if let Some((code, at)) = self.raise_at
+            && now_us >= at
+        {
+            self.raise(code);
+            self.raise_at = None;
+        }
         if self.slot_open {
             self.stats.missed_slots += 1;
         }
@@ -371,8 +380,19 @@ impl Emulator {
     pub fn raise(&mut self, code: u8) {
         self.raised = Some((StatusClass::from_byte(code), code & 0x3F));
     }
+    /// [`Emulator::raise`] `code` from the first cycle at or after `at_s` of the emulator's
+    /// clock (the CLI's `--emulate-status CODE@SECONDS`).
+    pub fn raise_at(&mut self, code: u8, at_s: f64) {
+        let at_us = if at_s.is_finite() {
+            (at_s.max(0.0) * 1e6).round() as u64
+        } else {
+            u64::MAX
+        };
+        self.raise_at = Some((code, at_us));
+    }
     pub fn clear_raised(&mut self) {
         self.raised = None;
+        self.raise_at = None;
     }
     /// Stop emitting frames (the arm keeps its latched velocities).
     pub fn set_silent(&mut self, silent: bool) {
@@ -389,9 +409,14 @@ impl Emulator {
     pub fn joints_deg(&self) -> [f64; 6] {
         self.joints
     }
-    /// Cartesian pose: X/Y/Z mm, yaw/pitch/roll deg.
-    pub fn cartesian(&self) -> [f64; 6] {
-        self.cart
+    /// Cartesian pose in the arm's own frame.
+    pub fn cartesian(&self) -> CartesianPose {
+        CartesianPose::from_axes(self.cart)
+    }
+    /// Time of the last cycle on the emulator's own clock, µs (`None` before the first):
+    /// what tests of the real-time runtime measure motion against, not the wall clock.
+    pub fn now_us(&self) -> Option<u64> {
+        self.last_us
     }
     pub fn folded(&self) -> bool {
         self.folded
@@ -545,6 +570,19 @@ mod tests {
             (1, 1, 1, 1)
         );
         assert_eq!(e.latched(), PcFrame::NoMotion);
+    }
+
+    #[test]
+    fn a_scheduled_status_shows_from_the_first_cycle_at_its_time() {
+        let mut e = Emulator::new(EmulatorConfig::default());
+        e.raise_at(0xC4, 0.1);
+        let code = |f: &[Frame]| match protocol::decode_arm(&f[0], &ids()) {
+            Ok(ArmFrame::Status(s)) => s.status.code(),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(code(&e.cycle(60_000)), 0x82);
+        assert_eq!(code(&e.cycle(120_000)), 0xC4);
+        assert_eq!(e.now_us(), Some(120_000));
     }
 
     #[test]
