@@ -15,7 +15,9 @@ use clap::{ArgGroup, Args, Subcommand};
 
 use super::SceneArgs;
 use crate::drivers::manus::protocol::{self, MotionBox};
-use crate::drivers::manus::{EmulatorConfig, Event, ManusConfig, ManusDriver, Report};
+use crate::drivers::manus::{
+    self, BringUp, EmulatedStatus, Event, ManusBus, ManusConfig, ManusDriver, Report,
+};
 
 /// Arguments of `culturesim arm`.
 #[derive(Debug, Args)]
@@ -111,22 +113,15 @@ fn parse_status(text: &str) -> Result<(u8, f64)> {
     Ok((code, at))
 }
 
-/// The driver plus the emulator's scheduled status.
+/// The driver and how far its events have been read.
 struct Session {
     driver: ManusDriver,
-    raise: Option<(u8, f64)>,
     seen_events: usize,
 }
 
 impl Session {
-    /// Advance one step (a cycle, at most `max_s`), raising the scheduled status when due.
+    /// Advance one step: a cycle, at most `max_s`.
     fn step(&mut self, max_s: f64) {
-        if let Some((code, at)) = self.raise
-            && self.driver.now_s() >= at
-        {
-            self.driver.with_emulator(|e| e.raise(code));
-            self.raise = None;
-        }
         let cycle = self.driver.report().cycle_s.clamp(0.001, 0.1);
         self.driver.advance(cycle.min(max_s).max(1e-6));
     }
@@ -165,41 +160,39 @@ pub fn main(args: &ArmArgs) -> Result<ExitCode> {
         }
         _ => None,
     };
-    let raise = args
+    let emulate_status = args
         .emulate_status
         .as_deref()
         .map(parse_status)
-        .transpose()?;
+        .transpose()?
+        .map(|(code, at_s)| EmulatedStatus { code, at_s });
     let loaded = super::load(args.scene.as_deref(), &args.scene_args)?;
     let mut cfg = ManusConfig::from_scene(&loaded.scene.arm);
-    cfg.connect_timeout_s = args.timeout;
     if let Some((mode, ..)) = jog {
         cfg.mode = mode;
     }
-    cfg.validate().map_err(anyhow::Error::msg)?;
-    let log = args.can_log.as_deref();
-    let driver = if args.emulate {
-        let emu = EmulatorConfig {
-            start_folded: args.folded,
-            ..EmulatorConfig::matching(&cfg)
-        };
-        let mut d = if args.realtime {
-            ManusDriver::emulated_realtime(cfg.clone(), emu, log)?
-        } else {
-            ManusDriver::emulated(cfg.clone(), emu, log)?
-        };
-        let silent = args.silent;
-        d.with_emulator(|e| e.set_silent(silent));
-        d
+    let bus = if args.emulate {
+        ManusBus::Emulated {
+            realtime: args.realtime,
+        }
     } else {
-        let iface = args.can.as_deref().context("--can IFACE or --emulate")?;
-        ManusDriver::socketcan(cfg.clone(), iface, log)?
+        ManusBus::SocketCan {
+            iface: args.can.as_deref().context("--can IFACE or --emulate")?,
+        }
     };
+    let bring_up = BringUp {
+        start_folded: args.folded,
+        emulate_status,
+        silent: args.silent,
+        timeout_s: Some(args.timeout),
+    };
+    let driver = manus::open_driver(cfg, bus, args.can_log.as_deref(), &bring_up)?;
     let mut s = Session {
         driver,
-        raise,
         seen_events: 0,
     };
+    // What the driver runs with (the timeout and the jog's box applied).
+    let cfg = s.driver.config();
     // Bring-up never moves until asked: 0x370 in every slot while connecting.
     s.driver.park();
     s.driver.connect()?;
@@ -374,7 +367,7 @@ fn jog_axis(
     }
     let pos = |r: &Report| match mode {
         MotionBox::Joint => r.joints_deg.map(|p| p[i]),
-        MotionBox::Cartesian => r.cartesian.map(|p| p[i]),
+        MotionBox::Cartesian => r.cartesian.map(|p| p.axes()[i]),
     };
     let from = pos(&r);
     let t0 = s.driver.now_s();

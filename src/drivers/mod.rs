@@ -21,19 +21,28 @@ pub struct ArmOptions {
     pub realtime: bool,
 }
 
+/// Why the closed loop's arm did not open.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenArmError {
+    #[error("--can and --can-log need --arm manus or manus-sim")]
+    CanWithoutManus,
+    #[error(transparent)]
+    Manus(#[from] manus::ManusError),
+}
+
 /// Open the arm a closed loop drives.
 pub fn open_arm(
     choice: ArmDriver,
     scene: &Scene,
     opts: &ArmOptions,
-) -> anyhow::Result<Box<dyn arm::Arm>> {
+) -> Result<Box<dyn arm::Arm>, OpenArmError> {
     match choice {
         ArmDriver::Sim => {
             if opts.can.is_some() || opts.can_log.is_some() {
-                anyhow::bail!("--can and --can-log need --arm manus or manus-sim");
+                return Err(OpenArmError::CanWithoutManus);
             }
             Ok(Box::new(arm::SimArm::new(&scene.arm)))
         }
-        ArmDriver::ManusSim | ArmDriver::Manus => manus::open(choice, scene, opts),
+        ArmDriver::ManusSim | ArmDriver::Manus => Ok(manus::open(choice, scene, opts)?),
     }
 }

@@ -44,18 +44,24 @@
 //! deterministically. In real time (a real arm, or the emulator paced by the wall clock) a
 //! thread services the bus and `command` only sets the command and returns the latest state.
 //!
-//! Submodules: [`protocol`] (pure frames and scaling), [`candump`] (the log format),
-//! [`transport`] (the trait, SocketCAN, the memory bus), [`emulator`], [`driver`].
+//! Submodules: [`protocol`] (pure frames, status codes and scaling), [`candump`] (the log
+//! format), [`transport`] (the trait, SocketCAN, the memory bus), [`emulator`], [`driver`]
+//! (the state machine and its runtimes), [`error`]. [`open_driver`] is the one way a driver is
+//! built, by the closed loop ([`open`]) and by `culturesim arm`.
 
 pub mod candump;
 pub mod driver;
 pub mod emulator;
+pub mod error;
 pub mod protocol;
 pub mod transport;
 
 pub use driver::{Event, Fault, LinkState, ManusDriver, Report};
 pub use emulator::{Emulator, EmulatorConfig};
-pub use protocol::MotionBox;
+pub use error::{ConfigError, ConnectError, ManusError, RearmError};
+pub use protocol::{CartesianPose, MotionBox};
+
+use std::path::Path;
 
 use super::ArmOptions;
 use crate::scene::ArmDriver;
@@ -186,13 +192,13 @@ impl ManusConfig {
     }
 
     /// Every value in range, and no configured command speed that rounds to zero units.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         self.ids.validate()?;
-        let pos = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
+        let pos = |key: &'static str, value: f64, lo: f64, hi: f64| {
+            if value.is_finite() && value >= lo && value <= hi {
                 Ok(())
             } else {
-                Err(format!("manus {name} = {v}: must be within [{lo}, {hi}]"))
+                Err(ConfigError::OutOfRange { key, value, lo, hi })
             }
         };
         pos("cycle_s", self.cycle_s, 0.001, 1.0)?;
@@ -215,67 +221,69 @@ impl ManusConfig {
             pos("motion_s", m, 0.001, 3600.0)?;
         }
         if self.stop_frames == 0 || self.stop_frames > 100 {
-            return Err(format!(
-                "manus stop_frames = {}: must be 1 to 100",
-                self.stop_frames
-            ));
+            return Err(ConfigError::StopFrames(self.stop_frames));
         }
-        for (name, units) in [
+        for (key, units) in [
             ("max_joint_units", self.max_joint_units),
             ("max_xyz_units", self.max_xyz_units),
             ("max_ypr_units", self.max_ypr_units),
         ] {
             if units < 1 {
-                return Err(format!("manus {name} = {units}: must be at least 1"));
+                return Err(ConfigError::Ceiling { key, units });
             }
         }
-        for s in self.axis_signs {
-            if s != 1.0 && s != -1.0 {
-                return Err(format!("manus axis_signs: {s} is neither 1 nor -1"));
-            }
+        if let Some(s) = self
+            .axis_signs
+            .into_iter()
+            .find(|s| *s != 1.0 && *s != -1.0)
+        {
+            return Err(ConfigError::AxisSign(s));
         }
         for (what, lims) in [
             ("joint", self.joint_limits_deg),
             ("cartesian", self.cart_limits),
         ] {
-            for (i, (lo, hi)) in lims.iter().enumerate() {
+            for (i, &(lo, hi)) in lims.iter().enumerate() {
                 if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-                    return Err(format!(
-                        "manus {what} limit of axis {}: [{lo}, {hi}] is not an interval",
-                        i + 1
-                    ));
+                    return Err(ConfigError::Limit {
+                        what,
+                        axis: i + 1,
+                        lo,
+                        hi,
+                    });
                 }
             }
         }
-        for (name, m) in [
+        for (command, m) in [
             ("left", self.left),
             ("right", self.right),
             ("up", self.up),
             ("down", self.down),
         ] {
             if m.axis > 5 {
-                return Err(format!("manus {name}: axis {} (use 0-5)", m.axis));
+                return Err(ConfigError::CommandAxis {
+                    command,
+                    axis: m.axis,
+                });
             }
             if !m.speed.is_finite() {
-                return Err(format!("manus {name}: speed {} is not finite", m.speed));
+                return Err(ConfigError::CommandSpeed {
+                    command,
+                    speed: m.speed,
+                });
             }
             let unit = self.unit(self.mode, m.axis);
             if m.speed != 0.0 && protocol::speed_units(m.speed, unit, 127) == 0 {
-                return Err(format!(
-                    "manus {name}: {} {}/s is below half a velocity unit ({unit} {}/s) and would \
-                     never move the arm",
-                    m.speed,
-                    if self.mode.is_linear(m.axis) {
+                return Err(ConfigError::BelowHalfUnit {
+                    command,
+                    speed: m.speed,
+                    unit,
+                    si: if self.mode.is_linear(m.axis) {
                         "mm"
                     } else {
                         "deg"
                     },
-                    if self.mode.is_linear(m.axis) {
-                        "mm"
-                    } else {
-                        "deg"
-                    },
-                ));
+                });
             }
         }
         Ok(())
@@ -305,38 +313,120 @@ impl EmulatorConfig {
     }
 }
 
+/// The bus a Manus driver runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ManusBus<'a> {
+    /// The emulator on an in-memory bus: in simulated time (deterministic, one thread), or
+    /// paced by the wall clock when `realtime`.
+    Emulated { realtime: bool },
+    /// A SocketCAN interface (250 kbit/s, set by the user), in wall time.
+    SocketCan { iface: &'a str },
+}
+
+impl<'a> ManusBus<'a> {
+    /// The bus of the closed loop's `--arm` choice and options (`manus-sim`: the emulator,
+    /// `manus`: `--can IFACE`).
+    pub fn from_options(
+        choice: ArmDriver,
+        opts: &'a ArmOptions,
+    ) -> Result<ManusBus<'a>, ManusError> {
+        match (choice, opts.can.as_deref()) {
+            (ArmDriver::ManusSim, Some(iface)) => Err(ManusError::CanWithEmulator {
+                iface: iface.to_string(),
+            }),
+            (ArmDriver::ManusSim, None) => Ok(ManusBus::Emulated {
+                realtime: opts.realtime,
+            }),
+            (ArmDriver::Manus, Some(iface)) => Ok(ManusBus::SocketCan { iface }),
+            (ArmDriver::Manus, None) => Err(ManusError::NeedsCan),
+            (ArmDriver::Sim, _) => Err(ManusError::NotManus),
+        }
+    }
+}
+
+/// A status the emulated arm shows from `at_s` (its own clock, s) on: `--emulate-status`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EmulatedStatus {
+    /// TU's combined code, e.g. 0xC4 (absolute encoder error).
+    pub code: u8,
+    pub at_s: f64,
+}
+
+/// The bring-up extras of `culturesim arm`; the default (none) is what the closed loop uses.
+/// The emulator's extras are refused on a real bus.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BringUp {
+    /// The emulated arm starts folded.
+    pub start_folded: bool,
+    /// The emulated arm raises this status (errors halt it).
+    pub emulate_status: Option<EmulatedStatus>,
+    /// The emulated arm sends nothing (a dead bus).
+    pub silent: bool,
+    /// Replaces `connect_timeout_s`, s.
+    pub timeout_s: Option<f64>,
+}
+
+/// Build a Manus driver: the one way the closed loop ([`open`]) and `culturesim arm` both
+/// use. `cfg` is validated (after `bring_up.timeout_s` replaces its connect timeout); the
+/// emulator, when `bus` is one, runs at `cfg`'s nominal cycle and joint unit
+/// ([`EmulatorConfig::matching`]). `log`: a candump log of every frame. The driver is not yet
+/// connected: call [`ManusDriver::settle`] or [`ManusDriver::connect`].
+pub fn open_driver(
+    mut cfg: ManusConfig,
+    bus: ManusBus<'_>,
+    log: Option<&Path>,
+    bring_up: &BringUp,
+) -> Result<ManusDriver, ManusError> {
+    if let Some(t) = bring_up.timeout_s {
+        cfg.connect_timeout_s = t;
+    }
+    cfg.validate()?;
+    match bus {
+        ManusBus::Emulated { realtime } => {
+            let emu = EmulatorConfig {
+                start_folded: bring_up.start_folded,
+                ..EmulatorConfig::matching(&cfg)
+            };
+            let mut driver = if realtime {
+                ManusDriver::emulated_realtime(cfg, emu, log)?
+            } else {
+                ManusDriver::emulated(cfg, emu, log)?
+            };
+            let (silent, status) = (bring_up.silent, bring_up.emulate_status);
+            driver.with_emulator(|e| {
+                e.set_silent(silent);
+                if let Some(s) = status {
+                    e.raise_at(s.code, s.at_s);
+                }
+            });
+            Ok(driver)
+        }
+        ManusBus::SocketCan { iface } => {
+            let emulator_only = [
+                (bring_up.start_folded, "--folded"),
+                (bring_up.emulate_status.is_some(), "--emulate-status"),
+                (bring_up.silent, "--silent"),
+            ];
+            if let Some((_, flag)) = emulator_only.iter().find(|(set, _)| *set) {
+                return Err(ManusError::EmulatorOnly(flag));
+            }
+            ManusDriver::socketcan(cfg, iface, log)
+        }
+    }
+}
+
 /// Open the Manus driver for `choice` (`ManusSim`: the emulator on an in-memory bus, in
-/// simulated time unless `opts.realtime`; `Manus`: SocketCAN interface `opts.can`, real time).
+/// simulated time unless `opts.realtime`; `Manus`: SocketCAN interface `opts.can`, real time),
+/// settled in the configured box.
 pub fn open(
     choice: ArmDriver,
     scene: &Scene,
     opts: &ArmOptions,
-) -> anyhow::Result<Box<dyn super::arm::Arm>> {
+) -> Result<Box<dyn super::arm::Arm>, ManusError> {
     let cfg = ManusConfig::from_scene(&scene.arm);
-    cfg.validate().map_err(anyhow::Error::msg)?;
-    let log = opts.can_log.as_deref();
-    let mut driver = match choice {
-        ArmDriver::ManusSim => {
-            if let Some(iface) = &opts.can {
-                anyhow::bail!(
-                    "--can {iface} drives a real arm: use --arm manus (manus-sim is the emulator)"
-                );
-            }
-            let emu = EmulatorConfig::matching(&cfg);
-            if opts.realtime {
-                ManusDriver::emulated_realtime(cfg, emu, log)?
-            } else {
-                ManusDriver::emulated(cfg, emu, log)?
-            }
-        }
-        ArmDriver::Manus => {
-            let Some(iface) = &opts.can else {
-                anyhow::bail!("--arm manus needs --can IFACE (e.g. --can can0)");
-            };
-            ManusDriver::socketcan(cfg, iface, log)?
-        }
-        ArmDriver::Sim => anyhow::bail!("--arm sim is not a Manus arm"),
-    };
+    cfg.validate()?;
+    let bus = ManusBus::from_options(choice, opts)?;
+    let mut driver = open_driver(cfg, bus, opts.can_log.as_deref(), &BringUp::default())?;
     driver.settle()?;
     Ok(Box::new(driver))
 }
@@ -375,16 +465,21 @@ mod tests {
         let base = ManusConfig::from_scene(&ArmScene::default());
         let mut c = base.clone();
         c.left.speed = -1.0; // 0.2 units
-        assert!(c.validate().unwrap_err().contains("left"));
+        assert!(c.validate().unwrap_err().to_string().contains("left"));
         let mut c = base.clone();
         c.link_timeout_s = 0.05;
-        assert!(c.validate().unwrap_err().contains("link_timeout_s"));
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("link_timeout_s")
+        );
         let mut c = base.clone();
         c.axis_signs[2] = 0.5;
-        assert!(c.validate().unwrap_err().contains("axis_signs"));
+        assert!(c.validate().unwrap_err().to_string().contains("axis_signs"));
         let mut c = base.clone();
         c.joint_limits_deg[0] = (10.0, -10.0);
-        assert!(c.validate().unwrap_err().contains("axis 1"));
+        assert!(c.validate().unwrap_err().to_string().contains("axis 1"));
         let mut c = base;
         c.ceiling(MotionBox::Joint, 0);
         c.max_joint_units = 0;
