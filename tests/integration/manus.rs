@@ -3,11 +3,11 @@
 //! speed, tracking the simulated arm within a cycle's motion; soft limits; the dead-man stop
 //! within one cycle of its timeout; error status and lost link latch a stop until re-armed;
 //! garbage is counted; the candump log parses back (with our parser and the socketcan crate's);
-//! simulated-time runs are bit-for-bit repeatable; real-time `command` returns in well under
-//! 1 ms; the CLI's exit codes.
+//! simulated-time runs are bit-for-bit repeatable; in real time `command` does not run the bus
+//! and the arm moves at the commanded speed on the emulator's own clock (no wall-clock
+//! thresholds: a loaded machine changes when things happen, not what); the CLI's exit codes.
 
 use std::path::Path;
-use std::time::Instant;
 
 use culturesim::drivers::arm::{Arm, SimArm};
 use culturesim::drivers::manus::candump::{self, Record};
@@ -478,7 +478,7 @@ fn cartesian_mode_moves_left_to_negative_base_yaw() {
     for _ in 0..10 {
         d.command(Some("left"), 0.2);
     }
-    let y = d.report().cartesian.unwrap()[1];
+    let y = d.report().cartesian.unwrap().position_mm.y;
     assert!(
         (y - 99.0).abs() < 5.0,
         "Y {y} mm after 2 s at 45 units (49.5 mm/s)"
@@ -517,34 +517,108 @@ fn open_arm_builds_the_emulated_driver_and_refuses_bad_options() {
     assert!(format!("{e:#}").contains("nocan9"), "{e:#}");
 }
 
-#[test]
-fn in_real_time_command_returns_at_once_and_the_arm_moves_in_wall_time() {
-    let scene = Scene::default();
-    let opts = ArmOptions {
-        realtime: true,
-        ..ArmOptions::default()
-    };
-    let mut arm = open_arm(ArmDriver::ManusSim, &scene, &opts).unwrap();
-    let mut took = Vec::new();
-    let start = Instant::now();
-    while start.elapsed().as_secs_f64() < 0.8 {
-        let t = Instant::now();
-        arm.command(Some("left"), 0.2);
-        took.push(t.elapsed().as_secs_f64());
+/// Reads of the emulator behind a real-time driver, all under one lock: its clock (µs), the
+/// slots it has sent, its J1 (deg) and the J1 velocity it has latched (units).
+fn emulator_now(d: &mut ManusDriver) -> (u64, u64, f64, i8) {
+    d.with_emulator(|e| {
+        (
+            e.now_us().unwrap_or(0),
+            e.stats().slots,
+            e.joints_deg()[0],
+            j1_units(&e.latched()),
+        )
+    })
+    .expect("an emulated driver")
+}
+
+/// Call `command` (every few ms, as the loop would) until `done` holds of the emulator's
+/// reads; a hang guard of 60 s of wall time, not a speed check.
+fn command_until(
+    d: &mut ManusDriver,
+    command: Option<&str>,
+    done: impl Fn((u64, u64, f64, i8)) -> bool,
+) -> (u64, u64, f64, i8) {
+    let guard = std::time::Instant::now();
+    loop {
+        d.command(command, 0.2);
+        let now = emulator_now(d);
+        if done(now) {
+            return now;
+        }
+        assert!(
+            guard.elapsed().as_secs() < 60,
+            "no progress on the emulator's clock: {now:?}"
+        );
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-    took.sort_by(f64::total_cmp);
-    let median = took[took.len() / 2];
-    assert!(median < 1e-3, "median command() {median} s");
-    let y = arm.state().joints_deg[0];
+}
+
+#[test]
+fn in_real_time_command_does_not_run_the_bus_and_the_arm_moves_on_the_emulators_clock() {
+    // Dead-man and lost-link timeouts far beyond any scheduling stall, so that a loaded
+    // machine changes when things happen but not what happens.
+    let mut cfg = config();
+    cfg.deadman_s = 60.0;
+    cfg.link_timeout_s = 60.0;
+    let bus = culturesim::drivers::manus::ManusBus::Emulated { realtime: true };
+    let mut d = culturesim::drivers::manus::open_driver(cfg, bus, None, &Default::default())
+        .expect("real-time emulated driver");
+    d.set_notifier(Box::new(|_| {}));
+    d.settle().expect("emulator settles");
+    // `command` only sets the request: a 60 s period returns long before 1000 slots (60 s of
+    // the emulator's 60 ms cycles) have passed, as it would not if it ran them.
+    let (_, slots0, yaw0, _) = emulator_now(&mut d);
+    d.command(Some("left"), 60.0);
+    let (_, slots1, _, _) = emulator_now(&mut d);
     assert!(
-        y < -4.0 && y > -12.0,
-        "yaw {y} after ~0.8 s of left at 10 deg/s"
+        slots1 - slots0 < 1000,
+        "command ran the bus: {slots0} -> {slots1} slots"
     );
-    arm.stop();
-    let stopped = arm.state().joints_deg[0];
-    std::thread::sleep(std::time::Duration::from_millis(300));
-    assert!((arm.state().joints_deg[0] - stopped).abs() < 0.7);
+    // The commanded speed reaches the arm: J1 at -2 units (10 deg/s at 5 deg/s per unit).
+    let (t1, _, yaw1, units) = command_until(&mut d, Some("left"), |(_, _, _, u)| u != 0);
+    assert_eq!(units, -2);
+    // 0.8 s later on the emulator's own clock: moved left, never faster than commanded, and
+    // at the commanded speed for the whole 0.8 s (nothing stopped it).
+    let (t2, _, yaw2, units) = command_until(&mut d, Some("left"), |(t, ..)| t >= t1 + 800_000);
+    assert_eq!(units, -2, "motion stopped");
+    let elapsed_s = (t2 - t1) as f64 * 1e-6;
+    let moved = yaw2 - yaw1;
+    assert!(
+        (moved + 10.0 * elapsed_s).abs() < 1e-6,
+        "J1 moved {moved} deg in {elapsed_s} s of the emulator's clock at -10 deg/s"
+    );
+    assert!(yaw2 < yaw0, "{yaw0} -> {yaw2}");
+    // Stopped: the arm's motion is cleared, it holds still over the next slots, and once the
+    // driver has read those slots it reports the arm's pose.
+    d.stop();
+    let (_, slots, held, _) = wait_for(&mut d, |(_, _, _, u)| u == 0);
+    let (_, seen, later, _) = wait_for(&mut d, |(_, n, ..)| n >= slots + 5);
+    assert_eq!(later, held, "the arm moved after stop()");
+    let guard = std::time::Instant::now();
+    while d.report().counters.slots < seen && guard.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let read = d.state().joints_deg[0];
+    assert!(
+        (read - held).abs() <= 0.05,
+        "driver reads {read}, arm at {held}"
+    );
+}
+
+/// Wait, without commanding, until `done` holds of the emulator's reads (60 s hang guard).
+fn wait_for(
+    d: &mut ManusDriver,
+    done: impl Fn((u64, u64, f64, i8)) -> bool,
+) -> (u64, u64, f64, i8) {
+    let guard = std::time::Instant::now();
+    loop {
+        let now = emulator_now(d);
+        if done(now) {
+            return now;
+        }
+        assert!(guard.elapsed().as_secs() < 60, "no progress: {now:?}");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
 }
 
 // ---- the CLI ----
