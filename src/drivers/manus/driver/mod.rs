@@ -1,5 +1,6 @@
-//! The Manus driver. [`Core`] (in `core`) is the pure state machine: frames and times (µs) in, at most one
-//! reply per 0x37F out, no clock and no I/O, so it is tested frame by frame. [`ManusDriver`]
+//! The Manus driver. [`Core`] (in `core`) is the pure state machine: frames and times (µs) in,
+//! at most one reply per 0x37F out, no clock and no I/O, so it is tested frame by frame.
+//! [`ManusDriver`]
 //! puts it on a bus: stepped in simulated time with the emulator (deterministic, one thread), or
 //! serviced by a thread in wall time (a SocketCAN interface, or the emulator paced by the wall
 //! clock). It implements the [`Arm`] trait the closed loop drives.
@@ -182,8 +183,11 @@ impl ManusDriver {
     }
 
     /// The configuration the driver runs with.
-    pub fn config(&mut self) -> ManusConfig {
-        self.with_core(|c, _| c.config().clone())
+    pub fn config(&self) -> ManusConfig {
+        match &self.inner {
+            Inner::Stepped(s) => s.core.config().clone(),
+            Inner::Threaded(t) => lock(&t.core).config().clone(),
+        }
     }
 
     /// Set the decoder command (see [`Core::set_command`]); does not advance time.
