@@ -37,7 +37,7 @@ pub use notch::Notch;
 use serde::Serialize;
 
 use crate::culture::{Layout, LayoutError};
-use crate::scene::Scene;
+use crate::scene::{ArmCommand, Scene};
 
 /// Dish states per second.
 pub const RATE_HZ: f64 = 1000.0;
@@ -49,21 +49,16 @@ pub enum BackendError {
     Layout(#[from] LayoutError),
     #[error("backend.notch_hz: {0}")]
     Notch(String),
-}
-/// Motion of a command on the left/right axis (Figure 3).
-pub fn motion_of(command: &str) -> f64 {
-    match command {
-        "left" => -1.0,
-        "right" => 1.0,
-        _ => 0.0,
-    }
+    /// Validation refuses it first; a scene built in code may still carry it.
+    #[error("control.templates: template `{0}` names no command")]
+    NoCommand(String),
 }
 
 /// One command the decoder issued.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Command {
     pub t_s: f64,
-    pub command: String,
+    pub command: ArmCommand,
 }
 
 /// The backend's record of a run (key names are a contract).
@@ -83,7 +78,7 @@ pub struct Decision {
     /// The activation vector V.
     pub v: Vec<f64>,
     /// The command issued, if a template won by more than the dead band.
-    pub command: Option<String>,
+    pub command: Option<ArmCommand>,
     /// How long the command lasts: one control period, s.
     pub period_s: f64,
 }
@@ -123,7 +118,9 @@ impl Backend {
             }
             templates.push(Template {
                 name: t.name.clone(),
-                command: t.command.clone().unwrap_or_else(|| t.name.clone()),
+                command: t
+                    .issues()
+                    .ok_or_else(|| BackendError::NoCommand(t.name.clone()))?,
                 vector: v,
             });
         }
@@ -205,15 +202,15 @@ impl Backend {
         if self.t.is_multiple_of(self.period_steps) {
             self.activation.vector(t_s, &mut self.v);
             let (cmd, _) = self.decoder.decide(&self.v);
-            let issued = cmd.map(str::to_string);
-            if let Some(c) = &issued {
-                self.motion += motion_of(c);
+            let issued = cmd;
+            if let Some(c) = issued {
+                self.motion += c.motion();
             }
             self.total_motion.push((t_s, self.motion));
             self.decision = Some(Decision {
                 t_s,
                 v: self.v.clone(),
-                command: issued.clone(),
+                command: issued,
                 period_s: self.period_steps as f64 / RATE_HZ,
             });
             if let Some(command) = issued {

@@ -94,8 +94,7 @@ pub fn replay(
     if let Some(p) = &opts.record {
         sinks.push(Box::new(Recorder::create(p, &names)?));
     }
-    let arm = crate::drivers::open_arm(ArmDriver::Sim, scene, &Default::default())
-        .map_err(|e| SessionError::Arm(format!("{e:#}")))?;
+    let arm = crate::drivers::open_arm(ArmDriver::Sim, scene, &Default::default())?;
     let mut chain = Chain::new(backend, arm, Outputs::new(None, sinks, names.len())?);
     if opts.plots.is_some() {
         chain = chain.with_plots(PlotData::new(&layout)?);

@@ -9,7 +9,7 @@
 
 use serde::Serialize;
 
-use crate::scene::Arm as ArmScene;
+use crate::scene::{Arm as ArmScene, ArmCommand};
 
 /// Joint count of the simulated arm.
 pub const JOINTS: usize = 6;
@@ -32,7 +32,7 @@ impl ArmState {
 /// What drives an arm: one command for one control period at a time.
 pub trait Arm {
     /// Apply `command` for `duration_s`; returns the state after it.
-    fn command(&mut self, command: Option<&str>, duration_s: f64) -> ArmState;
+    fn command(&mut self, command: Option<ArmCommand>, duration_s: f64) -> ArmState;
     /// Stop all motion now.
     fn stop(&mut self);
     fn state(&self) -> ArmState;
@@ -73,14 +73,14 @@ impl SimArm {
 }
 
 impl Arm for SimArm {
-    fn command(&mut self, command: Option<&str>, duration_s: f64) -> ArmState {
+    fn command(&mut self, command: Option<ArmCommand>, duration_s: f64) -> ArmState {
         let step = self.speed_deg_per_s * duration_s.max(0.0);
         let (joint, delta) = match command {
-            Some("left") => (0, -step),
-            Some("right") => (0, step),
-            Some("up") => (1, step),
-            Some("down") => (1, -step),
-            _ => (0, 0.0),
+            Some(ArmCommand::Left) => (0, -step),
+            Some(ArmCommand::Right) => (0, step),
+            Some(ArmCommand::Up) => (1, step),
+            Some(ArmCommand::Down) => (1, -step),
+            Some(ArmCommand::Hold) | None => (0, 0.0),
         };
         let (lo, hi) = self.limits[joint];
         let target = self.joints[joint] + delta;
@@ -106,14 +106,14 @@ mod tests {
     #[test]
     fn commands_move_the_arm_and_it_stops_at_its_limits() {
         let mut arm = SimArm::new(&ArmScene::default());
-        let s = arm.command(Some("left"), 0.2);
+        let s = arm.command(Some(ArmCommand::Left), 0.2);
         assert_eq!(s.joints_deg[0], -2.0);
-        arm.command(Some("right"), 0.4);
+        arm.command(Some(ArmCommand::Right), 0.4);
         assert_eq!(arm.state().joints_deg[0], 2.0);
         arm.command(None, 0.2);
         assert_eq!(arm.state().joints_deg[0], 2.0);
         for _ in 0..100 {
-            arm.command(Some("left"), 0.2);
+            arm.command(Some(ArmCommand::Left), 0.2);
         }
         let s = arm.state();
         assert_eq!(s.joints_deg[0], -90.0);

@@ -27,6 +27,7 @@
 //! JSON of each message, shared by every sink); this file the [`Sink`] trait, [`RecordError`]
 //! and the MCAP [`Recorder`].
 
+use crate::scene::ArmCommand;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::Path;
@@ -51,7 +52,7 @@ pub trait Sink: Send {
         &mut self,
         t_s: f64,
         v: &[f64],
-        command: Option<&str>,
+        command: Option<ArmCommand>,
         arm: &ArmState,
     ) -> Result<(), RecordError>;
     /// The pads stimulated from `t_s` on (the first call, then only when the set changes).
@@ -124,7 +125,7 @@ impl<S: Encoding> Sink for S {
         &mut self,
         t_s: f64,
         v: &[f64],
-        command: Option<&str>,
+        command: Option<ArmCommand>,
         arm: &ArmState,
     ) -> Result<(), RecordError> {
         let (enc, out) = self.parts();

@@ -561,19 +561,80 @@ pub struct Control {
     pub templates: Vec<TemplateSpec>,
 }
 
+/// A decoder command: what a template issues and the arm carries out for one control period.
+/// `left`/`right` turn the base (−1/+1 of total motion), `up`/`down` move the shoulder, `hold`
+/// keeps still.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ArmCommand {
+    Left,
+    Right,
+    Up,
+    Down,
+    Hold,
+}
+
+impl ArmCommand {
+    pub const ALL: [ArmCommand; 5] = [
+        ArmCommand::Left,
+        ArmCommand::Right,
+        ArmCommand::Up,
+        ArmCommand::Down,
+        ArmCommand::Hold,
+    ];
+
+    /// The name scene files, summaries and recordings use.
+    pub fn name(self) -> &'static str {
+        match self {
+            ArmCommand::Left => "left",
+            ArmCommand::Right => "right",
+            ArmCommand::Up => "up",
+            ArmCommand::Down => "down",
+            ArmCommand::Hold => "hold",
+        }
+    }
+
+    /// The command of that name.
+    pub fn from_name(name: &str) -> Option<ArmCommand> {
+        ArmCommand::ALL.into_iter().find(|c| c.name() == name)
+    }
+
+    /// Its step of total motion (Figure 3): −1 left, +1 right, 0 otherwise.
+    pub fn motion(self) -> f64 {
+        match self {
+            ArmCommand::Left => -1.0,
+            ArmCommand::Right => 1.0,
+            _ => 0.0,
+        }
+    }
+}
+
+impl std::fmt::Display for ArmCommand {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// One decoder template.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TemplateSpec {
     pub name: String,
-    /// The command it issues (default: its name).
+    /// The command it issues (default: its name, which must then be a command's).
     #[serde(default)]
-    pub command: Option<String>,
+    pub command: Option<ArmCommand>,
     /// Pads at `value`: a pad set (`left`, `right`, `all`) or a list of electrode names.
     pub pads: PadSet,
     /// Activation on those pads (the paper: maximum, 1).
     #[serde(default = "one")]
     pub value: f64,
+}
+
+impl TemplateSpec {
+    /// The command it issues: `command`, else the command its name names.
+    pub fn issues(&self) -> Option<ArmCommand> {
+        self.command.or_else(|| ArmCommand::from_name(&self.name))
+    }
 }
 
 fn one() -> f64 {

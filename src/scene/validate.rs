@@ -276,6 +276,16 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
                 format!("`{}` appears twice", t.name),
             );
         }
+        if t.issues().is_none() {
+            c.fail(
+                &format!("control.templates.{i}.command"),
+                format!(
+                    "template `{}` names no command: give command = \"left\", \"right\", \
+                     \"up\", \"down\" or \"hold\"",
+                    t.name
+                ),
+            );
+        }
         c.within(&format!("control.templates.{i}.value"), t.value, 0.0, 1.0);
         if let PadSet::Named(n) = &t.pads
             && !["left", "right", "all"].contains(&n.as_str())

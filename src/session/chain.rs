@@ -80,7 +80,7 @@ impl Chain {
         self.backend.push_stimulated(row, stim);
         let decision = match self.backend.last_decision() {
             Some(d) => {
-                let arm = self.arm.command(d.command.as_deref(), d.period_s);
+                let arm = self.arm.command(d.command, d.period_s);
                 self.arm_yaw.push((d.t_s, arm.joints_deg[0]));
                 Some((d, arm))
             }

@@ -125,7 +125,7 @@ impl Outputs {
                 sink.spike(t_s, c)?;
             }
             if let Some((d, arm)) = decision {
-                sink.decision(d.t_s, &d.v, d.command.as_deref(), arm)?;
+                sink.decision(d.t_s, &d.v, d.command, arm)?;
             }
         }
         Ok(())

@@ -66,8 +66,8 @@ pub enum SessionError {
     Live(#[from] LiveError),
     #[error(transparent)]
     Lvm(#[from] LvmError),
-    #[error("arm: {0}")]
-    Arm(String),
+    #[error(transparent)]
+    Arm(#[from] crate::drivers::OpenArmError),
     #[error(transparent)]
     Plot(#[from] crate::io::plot::PlotError),
     #[error("{what} {}: {source}", path.display())]
@@ -183,8 +183,7 @@ impl Rig {
         let (culture, build_seconds) = open_culture(loaded, opts.culture.as_deref())?;
         let stimulus = Arc::new(Stimulus::from_scene(loaded, &culture.layout)?);
         let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
-        let arm = crate::drivers::open_arm(arm_choice, scene, &opts.arm_options)
-            .map_err(|e| SessionError::Arm(format!("{e:#}")))?;
+        let arm = crate::drivers::open_arm(arm_choice, scene, &opts.arm_options)?;
         let net = open_network(loaded, &culture)?;
         let engine = open_engine(net, &EngineOptions::from_scene(scene), notice)?;
         let net = engine.network().clone();

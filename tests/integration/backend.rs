@@ -318,6 +318,41 @@ fn three_templates_drive_a_second_axis() {
         ]),
         "control.templates.2.pads",
     );
+    // Commands are typed: a template whose name is no command needs a `command`, and one that
+    // names an unknown command is refused, naming the key.
+    assert_bad_input(
+        &culturesim(&[
+            "run",
+            path_str(&scene),
+            "--duration",
+            "1",
+            "--set",
+            "control.templates.2.name=forward",
+        ]),
+        "control.templates.2.command",
+    );
+    assert_bad_input(
+        &culturesim(&[
+            "run",
+            path_str(&scene),
+            "--duration",
+            "1",
+            "--set",
+            "control.templates.2.command=sideways",
+        ]),
+        "control.templates.2.command",
+    );
+    let o = culturesim(&[
+        "run",
+        path_str(&scene),
+        "--duration",
+        "1",
+        "--set",
+        "control.templates.2.name=forward",
+        "--set",
+        "control.templates.2.command=up",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
 }
 
 /// Total motion at the decoder instant nearest `t_s`.

@@ -2,6 +2,7 @@
 //! Foxglove protocol, and the recorder's closed-loop topics (`/camera`, `/perception`) read back
 //! with the `mcap` crate's reader.
 
+use culturesim::scene::ArmCommand;
 use std::collections::BTreeMap;
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
@@ -188,7 +189,7 @@ fn live_server_advertises_every_topic_and_sends_only_subscribed_messages() {
     server.dish_state(0.001, &[1.5, -2.0, 0.25]).unwrap();
     server.spike(0.001, 1).unwrap();
     server
-        .decision(0.002, &[0.5, -0.5], Some("left"), &arm())
+        .decision(0.002, &[0.5, -0.5], Some(ArmCommand::Left), &arm())
         .unwrap();
     server.decision(0.003, &[0.0, 0.0], None, &arm()).unwrap();
     server.stimulation(0.003, &[0, 2]).unwrap();
@@ -253,7 +254,7 @@ fn live_and_mcap_sinks_carry_the_same_schemas_and_message_bytes() {
         s.spike(0.0105, 2).unwrap();
         s.stimulation(0.011, &[]).unwrap(); // unchanged: not sent
         s.stimulation(0.012, &[1]).unwrap();
-        s.decision(0.02, &[0.1, 0.2], Some("right"), &arm())
+        s.decision(0.02, &[0.1, 0.2], Some(ArmCommand::Right), &arm())
             .unwrap();
         s.perception(0.03, &perceived()).unwrap();
     }

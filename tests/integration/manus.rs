@@ -16,8 +16,8 @@ use culturesim::drivers::manus::{
     EmulatorConfig, Event, Fault, LinkState, ManusConfig, ManusDriver, MotionBox,
 };
 use culturesim::drivers::{ArmOptions, open_arm};
-use culturesim::scene::ArmDriver;
 use culturesim::scene::{Arm as ArmScene, Scene};
+use culturesim::scene::{ArmCommand, ArmDriver};
 
 use crate::common::{assert_bad_input, code, culturesim, path_str, stderr, stdout};
 
@@ -40,7 +40,7 @@ fn driver(log: Option<&Path>) -> ManusDriver {
 
 /// `command` once per 0.2 s decoder period for `seconds` (one long period would trip the
 /// dead-man timer, by design).
-fn periods(d: &mut dyn Arm, command: Option<&str>, seconds: f64) {
+fn periods(d: &mut dyn Arm, command: Option<ArmCommand>, seconds: f64) {
     for _ in 0..(seconds / 0.2).round() as usize {
         d.command(command, 0.2);
     }
@@ -84,14 +84,14 @@ fn every_0x37f_gets_exactly_one_reply_over_a_long_run() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("long.log");
     let mut d = driver(Some(&log));
-    // 2000 decoder periods (400 s simulated): left, right, hold, unknown words.
+    // 2000 decoder periods (400 s simulated): left, right, none, hold, up, down.
     let words = [
-        Some("left"),
-        Some("right"),
+        Some(ArmCommand::Left),
+        Some(ArmCommand::Right),
         None,
-        Some("forward"),
-        Some("up"),
-        Some("down"),
+        Some(ArmCommand::Hold),
+        Some(ArmCommand::Up),
+        Some(ArmCommand::Down),
     ];
     for k in 0..2000usize {
         d.command(words[(k / 7) % words.len()], 0.2);
@@ -142,8 +142,8 @@ fn left_turns_negative_right_positive_at_the_scene_speed_and_stops_at_the_limits
     let mut d = driver(None);
     let mut sim = SimArm::new(&ArmScene::default());
     for _ in 0..5 {
-        d.command(Some("left"), 0.2);
-        sim.command(Some("left"), 0.2);
+        d.command(Some(ArmCommand::Left), 0.2);
+        sim.command(Some(ArmCommand::Left), 0.2);
     }
     assert!(
         (yaw(&d) - sim.state().joints_deg[0]).abs() <= LAG_DEG,
@@ -151,8 +151,8 @@ fn left_turns_negative_right_positive_at_the_scene_speed_and_stops_at_the_limits
         yaw(&d)
     );
     for _ in 0..15 {
-        d.command(Some("right"), 0.2);
-        sim.command(Some("right"), 0.2);
+        d.command(Some(ArmCommand::Right), 0.2);
+        sim.command(Some(ArmCommand::Right), 0.2);
     }
     assert!(
         (yaw(&d) - sim.state().joints_deg[0]).abs() <= LAG_DEG,
@@ -162,7 +162,7 @@ fn left_turns_negative_right_positive_at_the_scene_speed_and_stops_at_the_limits
     d.command(None, 0.2);
     let held = yaw(&d);
     for _ in 0..5 {
-        d.command(Some("hold"), 0.2);
+        d.command(Some(ArmCommand::Hold), 0.2);
     }
     assert!(
         (yaw(&d) - held).abs() <= 0.61,
@@ -171,7 +171,7 @@ fn left_turns_negative_right_positive_at_the_scene_speed_and_stops_at_the_limits
     );
     // Far left: stops before -90 (the scene's yaw_min_deg), within one cycle's motion.
     for _ in 0..100 {
-        d.command(Some("left"), 0.2);
+        d.command(Some(ArmCommand::Left), 0.2);
     }
     let s = d.state();
     assert!(
@@ -183,7 +183,7 @@ fn left_turns_negative_right_positive_at_the_scene_speed_and_stops_at_the_limits
     let emu = d.with_emulator(|e| e.joints_deg()[0]).unwrap();
     assert!((emu - s.joints_deg[0]).abs() < 0.05, "emulator {emu}");
     // And back the other way.
-    periods(&mut d, Some("right"), 1.0);
+    periods(&mut d, Some(ArmCommand::Right), 1.0);
     assert!(yaw(&d) > -85.0 && !d.state().at_limit);
 }
 
@@ -199,7 +199,7 @@ fn the_emulators_own_limit_warning_holds_the_command_until_another() {
     d.set_notifier(Box::new(|_| {}));
     d.settle().unwrap();
     for _ in 0..20 {
-        d.command(Some("left"), 0.2);
+        d.command(Some(ArmCommand::Left), 0.2);
     }
     assert_eq!(yaw(&d), -20.0);
     assert!(d.state().at_limit);
@@ -214,7 +214,7 @@ fn the_emulators_own_limit_warning_holds_the_command_until_another() {
         0,
         "the driver stopped pushing: {latched:?}"
     );
-    periods(&mut d, Some("right"), 1.0);
+    periods(&mut d, Some(ArmCommand::Right), 1.0);
     assert!(yaw(&d) > -12.0, "{}", yaw(&d));
 }
 
@@ -225,7 +225,7 @@ fn dead_man_stops_within_one_cycle_after_the_timeout() {
     let mut d = driver(Some(&log));
     let t_cmd = (d.now_s() * 1e6) as u64;
     // One command, then 2 s of nothing from the backend.
-    d.command(Some("left"), 2.0);
+    d.command(Some(ArmCommand::Left), 2.0);
     let after = yaw(&d);
     d.advance(1.0);
     assert_eq!(yaw(&d), after, "still moving after the dead-man stop");
@@ -255,12 +255,12 @@ fn dead_man_stops_within_one_cycle_after_the_timeout() {
 #[test]
 fn an_emulated_error_status_stops_the_driver_until_rearmed() {
     let mut d = driver(None);
-    periods(&mut d, Some("right"), 1.0);
+    periods(&mut d, Some(ArmCommand::Right), 1.0);
     let before = yaw(&d);
     assert!(before > 10.0 - LAG_DEG, "{before}");
     d.with_emulator(|e| e.raise(0xC4));
     for _ in 0..5 {
-        d.command(Some("right"), 0.2);
+        d.command(Some(ArmCommand::Right), 0.2);
     }
     let stopped = yaw(&d);
     assert!(
@@ -280,11 +280,11 @@ fn an_emulated_error_status_stops_the_driver_until_rearmed() {
     assert!(said.contains("0xc4 error: absolute encoder"), "{said}");
     // Cleared on the arm, the driver still refuses until re-armed.
     d.with_emulator(|e| e.clear_raised());
-    periods(&mut d, Some("right"), 1.0);
+    periods(&mut d, Some(ArmCommand::Right), 1.0);
     assert_eq!(yaw(&d), stopped);
     d.rearm().unwrap();
-    periods(&mut d, Some("right"), 0.4); // box confirm, then motion
-    periods(&mut d, Some("right"), 1.0);
+    periods(&mut d, Some(ArmCommand::Right), 0.4); // box confirm, then motion
+    periods(&mut d, Some(ArmCommand::Right), 1.0);
     assert!(yaw(&d) > stopped + 5.0, "{} vs {stopped}", yaw(&d));
     assert_eq!(Arm::fault(&d), None);
 }
@@ -294,10 +294,10 @@ fn a_silent_arm_is_a_lost_link_and_nothing_moves_after_it_returns_until_rearmed(
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("silent.log");
     let mut d = driver(Some(&log));
-    periods(&mut d, Some("left"), 1.0);
+    periods(&mut d, Some(ArmCommand::Left), 1.0);
     d.with_emulator(|e| e.set_silent(true));
     let t_silent = (d.now_s() * 1e6) as u64;
-    periods(&mut d, Some("left"), 1.0);
+    periods(&mut d, Some(ArmCommand::Left), 1.0);
     let r = d.report();
     assert_eq!(r.link, LinkState::Lost);
     assert!(
@@ -313,11 +313,11 @@ fn a_silent_arm_is_a_lost_link_and_nothing_moves_after_it_returns_until_rearmed(
     d.with_emulator(|e| e.set_silent(false));
     let t_back = (d.now_s() * 1e6) as u64;
     for _ in 0..10 {
-        d.command(Some("left"), 0.2);
+        d.command(Some(ArmCommand::Left), 0.2);
     }
     assert_eq!(d.report().link, LinkState::Up);
     let held = d.with_emulator(|e| e.joints_deg()[0]).unwrap();
-    periods(&mut d, Some("left"), 1.0);
+    periods(&mut d, Some(ArmCommand::Left), 1.0);
     assert_eq!(
         d.with_emulator(|e| e.joints_deg()[0]).unwrap(),
         held,
@@ -325,7 +325,7 @@ fn a_silent_arm_is_a_lost_link_and_nothing_moves_after_it_returns_until_rearmed(
     );
     d.rearm().unwrap();
     let t_rearm = (d.now_s() * 1e6) as u64;
-    periods(&mut d, Some("left"), 1.0);
+    periods(&mut d, Some(ArmCommand::Left), 1.0);
     assert!(d.with_emulator(|e| e.joints_deg()[0]).unwrap() < held - 5.0);
     d.shutdown();
     drop(d);
@@ -370,9 +370,16 @@ fn garbage_frames_are_counted_and_the_driver_keeps_working() {
         for g in garbage {
             d.with_emulator(|e| e.inject(g));
         }
-        d.command(Some(if round % 2 == 0 { "left" } else { "right" }), 0.2);
+        d.command(
+            Some(if round % 2 == 0 {
+                ArmCommand::Left
+            } else {
+                ArmCommand::Right
+            }),
+            0.2,
+        );
     }
-    periods(&mut d, Some("left"), 1.0);
+    periods(&mut d, Some(ArmCommand::Left), 1.0);
     let r = d.report();
     assert_eq!(r.counters.malformed, 3 * 4, "{:?}", r.counters);
     assert_eq!(r.counters.unknown, 3 * 3, "{:?}", r.counters);
@@ -393,7 +400,7 @@ fn the_candump_log_holds_only_valid_frames_and_parses_back() {
     let log = dir.path().join("run.log");
     let mut d = driver(Some(&log));
     for w in ["left", "left", "right", "up", "down", "hold"] {
-        d.command(Some(w), 0.2);
+        d.command(ArmCommand::from_name(w), 0.2);
     }
     d.stop();
     d.shutdown();
@@ -449,8 +456,8 @@ fn simulated_time_runs_are_repeatable_bit_for_bit() {
         let mut d = driver(Some(&log));
         let mut states = Vec::new();
         for k in 0..300usize {
-            let w = ["left", "right", "none"][(k * 7 + k / 5) % 3];
-            states.push(d.command(Some(w), 0.2));
+            let w = ["left", "right", "hold"][(k * 7 + k / 5) % 3];
+            states.push(d.command(ArmCommand::from_name(w), 0.2));
         }
         drop(d);
         (states, std::fs::read_to_string(&log).unwrap())
@@ -476,7 +483,7 @@ fn cartesian_mode_moves_left_to_negative_base_yaw() {
     };
     let mut d = driver_with(cfg, None);
     for _ in 0..10 {
-        d.command(Some("left"), 0.2);
+        d.command(Some(ArmCommand::Left), 0.2);
     }
     let y = d.report().cartesian.unwrap().position_mm.y;
     assert!(
@@ -490,7 +497,7 @@ fn cartesian_mode_moves_left_to_negative_base_yaw() {
 fn open_arm_builds_the_emulated_driver_and_refuses_bad_options() {
     let scene = Scene::default();
     let mut arm = open_arm(ArmDriver::ManusSim, &scene, &ArmOptions::default()).unwrap();
-    periods(arm.as_mut(), Some("right"), 1.0);
+    periods(arm.as_mut(), Some(ArmCommand::Right), 1.0);
     assert!(
         arm.state().joints_deg[0] > 10.0 - LAG_DEG,
         "{:?}",
@@ -535,7 +542,7 @@ fn emulator_now(d: &mut ManusDriver) -> (u64, u64, f64, i8) {
 /// reads; a hang guard of 60 s of wall time, not a speed check.
 fn command_until(
     d: &mut ManusDriver,
-    command: Option<&str>,
+    command: Option<ArmCommand>,
     done: impl Fn((u64, u64, f64, i8)) -> bool,
 ) -> (u64, u64, f64, i8) {
     let guard = std::time::Instant::now();
@@ -568,18 +575,19 @@ fn in_real_time_command_does_not_run_the_bus_and_the_arm_moves_on_the_emulators_
     // `command` only sets the request: a 60 s period returns long before 1000 slots (60 s of
     // the emulator's 60 ms cycles) have passed, as it would not if it ran them.
     let (_, slots0, yaw0, _) = emulator_now(&mut d);
-    d.command(Some("left"), 60.0);
+    d.command(Some(ArmCommand::Left), 60.0);
     let (_, slots1, _, _) = emulator_now(&mut d);
     assert!(
         slots1 - slots0 < 1000,
         "command ran the bus: {slots0} -> {slots1} slots"
     );
     // The commanded speed reaches the arm: J1 at -2 units (10 deg/s at 5 deg/s per unit).
-    let (t1, _, yaw1, units) = command_until(&mut d, Some("left"), |(_, _, _, u)| u != 0);
+    let (t1, _, yaw1, units) = command_until(&mut d, Some(ArmCommand::Left), |(_, _, _, u)| u != 0);
     assert_eq!(units, -2);
     // 0.8 s later on the emulator's own clock: moved left, never faster than commanded, and
     // at the commanded speed for the whole 0.8 s (nothing stopped it).
-    let (t2, _, yaw2, units) = command_until(&mut d, Some("left"), |(t, ..)| t >= t1 + 800_000);
+    let (t2, _, yaw2, units) =
+        command_until(&mut d, Some(ArmCommand::Left), |(t, ..)| t >= t1 + 800_000);
     assert_eq!(units, -2, "motion stopped");
     let elapsed_s = (t2 - t1) as f64 * 1e-6;
     let moved = yaw2 - yaw1;

@@ -61,6 +61,7 @@ pub use emulator::{Emulator, EmulatorConfig};
 pub use error::{ConfigError, ConnectError, ManusError, RearmError};
 pub use protocol::{CartesianPose, MotionBox};
 
+use crate::scene::ArmCommand;
 use std::path::Path;
 
 use super::ArmOptions;
@@ -290,13 +291,13 @@ impl ManusConfig {
     }
 
     /// The motion of a decoder command ("left", "right", "up", "down"; others hold).
-    pub fn command_move(&self, command: Option<&str>) -> Option<AxisMove> {
+    pub fn command_move(&self, command: Option<ArmCommand>) -> Option<AxisMove> {
         match command {
-            Some("left") => Some(self.left),
-            Some("right") => Some(self.right),
-            Some("up") => Some(self.up),
-            Some("down") => Some(self.down),
-            _ => None,
+            Some(ArmCommand::Left) => Some(self.left),
+            Some(ArmCommand::Right) => Some(self.right),
+            Some(ArmCommand::Up) => Some(self.up),
+            Some(ArmCommand::Down) => Some(self.down),
+            Some(ArmCommand::Hold) | None => None,
         }
     }
 }
@@ -440,20 +441,20 @@ mod tests {
         let cfg = ManusConfig::from_scene(&ArmScene::default());
         cfg.validate().unwrap();
         assert_eq!(
-            cfg.command_move(Some("left")),
+            cfg.command_move(Some(ArmCommand::Left)),
             Some(AxisMove {
                 axis: 0,
                 speed: -10.0
             })
         );
         assert_eq!(
-            cfg.command_move(Some("right")),
+            cfg.command_move(Some(ArmCommand::Right)),
             Some(AxisMove {
                 axis: 0,
                 speed: 10.0
             })
         );
-        assert_eq!(cfg.command_move(Some("forward")), None);
+        assert_eq!(cfg.command_move(Some(ArmCommand::Hold)), None);
         assert_eq!(cfg.command_move(None), None);
         assert_eq!(cfg.joint_limits_deg[0], (-90.0, 90.0));
         assert_eq!(cfg.ceiling(MotionBox::Cartesian, 0), 90);

@@ -3,6 +3,7 @@
 //! only when the set changes), a camera frame as a `foxglove.CompressedImage` (base64 PNG) and
 //! a perception. Times in seconds in the messages, ns as log times.
 
+use crate::scene::ArmCommand;
 use base64::Engine as _;
 use serde_json::{Value, json};
 
@@ -67,7 +68,7 @@ impl Encoder {
         out: &mut impl Transport,
         t_s: f64,
         v: &[f64],
-        command: Option<&str>,
+        command: Option<ArmCommand>,
         arm: &ArmState,
     ) -> Result<(), RecordError> {
         Self::emit(out, Topic::Activation, t_s, || {
@@ -75,7 +76,7 @@ impl Encoder {
         })?;
         if let Some(c) = command {
             Self::emit(out, Topic::Command, t_s, || {
-                Ok(json!({"t_s": t_s, "command": c}))
+                Ok(json!({"t_s": t_s, "command": c.name()}))
             })?;
         }
         Self::emit(out, Topic::ArmState, t_s, || {

@@ -11,6 +11,7 @@ use crate::drivers::manus::protocol::{
     StatusClass, Velocities,
 };
 use crate::drivers::manus::{AxisMove, ManusConfig};
+use crate::scene::ArmCommand;
 
 /// What the driver is asked to do.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,8 +127,8 @@ impl Core {
     // ---- commands ----
 
     /// A decoder command ("left", "right", "up", "down"; anything else, or none, holds).
-    pub fn set_command(&mut self, command: Option<&str>, now_us: u64) {
-        let label = command.unwrap_or("hold").to_string();
+    pub fn set_command(&mut self, command: Option<ArmCommand>, now_us: u64) {
+        let label = command.unwrap_or(ArmCommand::Hold).name().to_string();
         let request = match self.cfg.command_move(command) {
             Some(AxisMove { axis, speed }) => {
                 let mut speeds = [0.0; 6];
@@ -565,14 +566,14 @@ mod tests {
     #[test]
     fn no_motion_until_ready_then_the_mode_with_zeros_then_motion_once_confirmed() {
         let mut c = Core::new(cfg());
-        c.set_command(Some("left"), 0);
+        c.set_command(Some(ArmCommand::Left), 0);
         assert_eq!(cycle(&mut c, 0, 0x80, 0x02, 0), PcFrame::NoMotion); // 0x82 initialising
         assert_eq!(cycle(&mut c, 60, 0x80, 0x03, 0), joint(0)); // ready, box 0: ask for joint
         assert_eq!(cycle(&mut c, 120, 0x04, 0x00, 0), joint(-2)); // joint box confirmed: 10 deg/s
         assert_eq!(c.arm_state().joints_deg[0], 0.0);
         assert_eq!(cycle(&mut c, 180, 0x04, 0x00, -6), joint(-2));
         assert!((c.arm_state().joints_deg[0] + 0.6).abs() < 1e-9);
-        c.set_command(Some("right"), 190_000);
+        c.set_command(Some(ArmCommand::Right), 190_000);
         assert_eq!(cycle(&mut c, 240, 0x04, 0x00, -12), joint(2));
         c.set_command(None, 250_000);
         assert_eq!(cycle(&mut c, 300, 0x04, 0x00, -6), joint(0));
@@ -582,12 +583,12 @@ mod tests {
     #[test]
     fn soft_limit_zeroes_the_axis_before_it_crosses() {
         let mut c = Core::new(cfg());
-        c.set_command(Some("left"), 0);
+        c.set_command(Some(ArmCommand::Left), 0);
         cycle(&mut c, 0, 0x04, 0x00, -890); // -89.0 deg; -89.6 next: fine
-        c.set_command(Some("left"), 50_000);
+        c.set_command(Some(ArmCommand::Left), 50_000);
         assert_eq!(cycle(&mut c, 60, 0x04, 0x00, -896), joint(0));
         assert!(c.arm_state().at_limit);
-        c.set_command(Some("right"), 100_000);
+        c.set_command(Some(ArmCommand::Right), 100_000);
         assert_eq!(cycle(&mut c, 120, 0x04, 0x00, -896), joint(2));
         assert!(!c.arm_state().at_limit);
     }
@@ -595,7 +596,7 @@ mod tests {
     #[test]
     fn an_error_status_stops_and_latches_until_rearmed() {
         let mut c = Core::new(cfg());
-        c.set_command(Some("right"), 0);
+        c.set_command(Some(ArmCommand::Right), 0);
         cycle(&mut c, 0, 0x04, 0x00, 0);
         assert_eq!(cycle(&mut c, 60, 0x04, 0x00, 0), joint(2));
         // Error 0xC4 in joint box: zeros (stop_frames = 3), then 0x370.
@@ -619,10 +620,10 @@ mod tests {
                 .to_string()
                 .contains("still reports")
         );
-        c.set_command(Some("right"), 430_000);
+        c.set_command(Some(ArmCommand::Right), 430_000);
         assert_eq!(cycle(&mut c, 480, 0x04, 0x00, 0), PcFrame::NoMotion);
         c.rearm(490_000).unwrap();
-        c.set_command(Some("right"), 500_000);
+        c.set_command(Some(ArmCommand::Right), 500_000);
         assert_eq!(cycle(&mut c, 540, 0x04, 0x00, 0), joint(2));
         assert_eq!(c.report().counters.errors, 1);
     }
@@ -630,25 +631,25 @@ mod tests {
     #[test]
     fn a_warning_holds_the_command_until_a_different_one() {
         let mut c = Core::new(cfg());
-        c.set_command(Some("left"), 0);
+        c.set_command(Some(ArmCommand::Left), 0);
         cycle(&mut c, 0, 0x04, 0x00, 0);
         assert_eq!(cycle(&mut c, 60, 0x44, 0x04, 0), joint(0)); // 0x44 base at max rotation
         assert!(c.arm_state().at_limit);
-        c.set_command(Some("left"), 100_000);
+        c.set_command(Some(ArmCommand::Left), 100_000);
         assert_eq!(cycle(&mut c, 120, 0x04, 0x00, 0), joint(0));
-        c.set_command(Some("right"), 150_000);
+        c.set_command(Some(ArmCommand::Right), 150_000);
         assert_eq!(cycle(&mut c, 180, 0x04, 0x00, 0), joint(2));
     }
 
     #[test]
     fn dead_man_zeroes_motion_after_the_timeout() {
         let mut c = Core::new(cfg());
-        c.set_command(Some("left"), 0);
+        c.set_command(Some(ArmCommand::Left), 0);
         cycle(&mut c, 0, 0x04, 0x00, 0);
         assert_eq!(cycle(&mut c, 480, 0x04, 0x00, 0), joint(-2));
         assert_eq!(cycle(&mut c, 540, 0x04, 0x00, 0), joint(0)); // 0.54 s > 0.5 s
         assert_eq!(c.report().counters.deadman_stops, 1);
-        c.set_command(Some("left"), 550_000);
+        c.set_command(Some(ArmCommand::Left), 550_000);
         assert_eq!(cycle(&mut c, 600, 0x04, 0x00, 0), joint(-2));
     }
 
@@ -684,22 +685,22 @@ mod tests {
     #[test]
     fn a_lost_link_refuses_motion_until_slots_return_and_rearm() {
         let mut c = Core::new(cfg());
-        c.set_command(Some("left"), 0);
+        c.set_command(Some(ArmCommand::Left), 0);
         cycle(&mut c, 0, 0x04, 0x00, 0);
         assert_eq!(cycle(&mut c, 60, 0x04, 0x00, 0), joint(-2));
         c.poll(600_000);
         assert_eq!(c.report().link, LinkState::Lost);
         assert!(c.rearm(600_000).is_err());
-        c.set_command(Some("left"), 610_000);
+        c.set_command(Some(ArmCommand::Left), 610_000);
         // Back: the arm still has -2 latched, so zeros first, then 0x370.
         assert_eq!(cycle(&mut c, 620, 0x04, 0x00, 0), joint(0));
-        c.set_command(Some("left"), 630_000);
+        c.set_command(Some(ArmCommand::Left), 630_000);
         for k in 0..5 {
             let r = cycle(&mut c, 680 + k * 60, 0x04, 0x00, 0);
             assert!(r == joint(0) || r == PcFrame::NoMotion, "{r:?}");
         }
         c.rearm(1_000_000).unwrap();
-        c.set_command(Some("left"), 1_000_000);
+        c.set_command(Some(ArmCommand::Left), 1_000_000);
         assert_eq!(cycle(&mut c, 1020, 0x04, 0x00, 0), joint(-2));
     }
 }

@@ -22,6 +22,7 @@ mod runtime;
 pub use self::core::Core;
 pub use runtime::{EMULATOR_IFACE, Notifier};
 
+use crate::scene::ArmCommand;
 use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -191,7 +192,7 @@ impl ManusDriver {
     }
 
     /// Set the decoder command (see [`Core::set_command`]); does not advance time.
-    pub fn set_command(&mut self, command: Option<&str>) {
+    pub fn set_command(&mut self, command: Option<ArmCommand>) {
         self.with_core(|c, now| c.set_command(command, now));
     }
     pub fn jog(&mut self, mode: MotionBox, axis: usize, speed: f64) {
@@ -374,7 +375,7 @@ impl Arm for ManusDriver {
 
     /// Stepped: set the command and run `duration_s` of bus cycles. Threaded: set it and return
     /// the latest state at once (the bus thread does the rest).
-    fn command(&mut self, command: Option<&str>, duration_s: f64) -> ArmState {
+    fn command(&mut self, command: Option<ArmCommand>, duration_s: f64) -> ArmState {
         self.set_command(command);
         if matches!(self.inner, Inner::Stepped(_)) {
             self.advance(duration_s);
