@@ -1,0 +1,139 @@
+//! Scene sections of what reaches the culture and what is read from it: the stimulus (source,
+//! waveform, schedule of epochs, target), pad sets, and the readout noise (mV, Hz).
+
+use serde::{Deserialize, Serialize};
+
+#[allow(unused_imports, reason = "the sections name each other's types")]
+use super::*;
+
+/// Where the stimulus waveform comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StimulusSource {
+    /// Generated rectangular pulse train.
+    Pulses,
+    /// A channel of an LVM recording, one sample per 1 ms step.
+    Lvm,
+}
+
+/// Where the stimulus goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StimTarget {
+    Neurons,
+    Readout,
+}
+
+/// Which pads an epoch stimulates: `"none"`, `"left"` (columns 1–4), `"right"` (columns 5–8),
+/// `"all"`, or a list of electrode names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PadSet {
+    Named(String),
+    List(Vec<String>),
+}
+
+/// One epoch of the stimulus schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Epoch {
+    /// Length of the epoch, s.
+    pub duration_s: f64,
+    /// Pads stimulated during the epoch.
+    pub pads: PadSet,
+}
+
+/// The stimulus and its schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Stimulus {
+    pub source: StimulusSource,
+    /// Pulse amplitude, mV added to the membrane voltage at the pad centre.
+    pub amplitude_mv: f64,
+    /// Pulse width, ms.
+    pub pulse_width_ms: f64,
+    /// Pulse rate, Hz.
+    pub pulse_rate_hz: f64,
+    /// LVM recording for `source = "lvm"`, relative to the scene file.
+    pub lvm_file: Option<String>,
+    /// Channel (column name) of the recording to play.
+    pub lvm_channel: Option<String>,
+    /// Play the recording inverted.
+    pub lvm_invert: bool,
+    /// Gain from recorded volts to mV on the membrane (a recording in µV needs a large gain).
+    pub lvm_gain: f64,
+    /// Subtract the channel's mean before playing it (an MEA amplifier is AC-coupled; a DC
+    /// offset would otherwise become a constant input current).
+    pub lvm_ac_couple: bool,
+    /// Where the stimulus goes: `neurons` (injected into the neurons near the pads, and seen
+    /// as an artefact on the stimulated pads' signals) or `readout` (the artefact-only control:
+    /// added to the pad signals only, no neuron touched).
+    pub target: StimTarget,
+    /// Artefact on a stimulated pad's signal, mV of the voltage sum per mV of stimulus.
+    pub artefact_gain: f64,
+    /// Epochs in order; the run lasts their total unless `run.duration_s` says otherwise.
+    pub epochs: Vec<Epoch>,
+}
+
+impl Default for Stimulus {
+    /// The paper's simulated run: 5 s none, 20 s left, 10 s none, 20 s right, 5 s none.
+    fn default() -> Self {
+        let epoch = |duration_s: f64, pads: &str| Epoch {
+            duration_s,
+            pads: PadSet::Named(pads.to_string()),
+        };
+        Self {
+            source: StimulusSource::Pulses,
+            amplitude_mv: 30.0,
+            pulse_width_ms: 1.0,
+            pulse_rate_hz: 10.0,
+            lvm_file: None,
+            lvm_channel: None,
+            lvm_invert: false,
+            lvm_gain: 1000.0,
+            lvm_ac_couple: true,
+            target: StimTarget::Neurons,
+            artefact_gain: 1.0,
+            epochs: vec![
+                epoch(5.0, "none"),
+                epoch(20.0, "left"),
+                epoch(10.0, "none"),
+                epoch(20.0, "right"),
+                epoch(5.0, "none"),
+            ],
+        }
+    }
+}
+
+impl Stimulus {
+    /// Total length of the schedule, s.
+    pub fn schedule_s(&self) -> f64 {
+        self.epochs.iter().map(|e| e.duration_s).sum()
+    }
+}
+
+/// Pad readout: the scale of the recorded signal and an optional noise model (added by the
+/// host to both engines' output alike; the reference electrode stays flat).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Readout {
+    /// Volts written per mV of the distance-weighted voltage sum (1e-3: the sum in volts).
+    pub gain_v_per_mv: f64,
+    /// White noise added to every pad, RMS, in mV of the voltage sum.
+    pub noise_mv_rms: f64,
+    /// Mains hum: 0 (off), 50 or 60 Hz.
+    pub mains_hz: f64,
+    /// Mains hum amplitude, mV of the voltage sum.
+    pub mains_mv: f64,
+}
+
+impl Default for Readout {
+    fn default() -> Self {
+        Self {
+            gain_v_per_mv: 1e-3,
+            noise_mv_rms: 0.0,
+            mains_hz: 0.0,
+            mains_mv: 0.0,
+        }
+    }
+}
