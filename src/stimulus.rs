@@ -113,6 +113,21 @@ impl Stimulus {
                         data.delta_x
                     )));
                 }
+                // NaN is a missing sample (an empty cell) and plays as silence; an infinity is
+                // no recorded voltage, and a channel with no sample at all is no stimulus.
+                if let Some(i) = col.iter().position(|v| v.is_infinite()) {
+                    return Err(StimulusError::Recording(format!(
+                        "channel `{name}`: sample {i} is {}, not a voltage",
+                        col[i]
+                    )));
+                }
+                if !col.is_empty() && col.iter().all(|v| v.is_nan()) {
+                    return Err(StimulusError::Recording(format!(
+                        "channel `{name}` has no samples: every one of its {} cells is empty or \
+                         NaN",
+                        col.len()
+                    )));
+                }
                 let sign = if s.lvm_invert { -1.0 } else { 1.0 };
                 let finite: Vec<f64> = col.iter().copied().filter(|v| v.is_finite()).collect();
                 let mean = if s.lvm_ac_couple && !finite.is_empty() {
@@ -131,6 +146,12 @@ impl Stimulus {
                         }
                     })
                     .collect();
+                if let Some(i) = samples.iter().position(|v| !v.is_finite()) {
+                    return Err(StimulusError::Recording(format!(
+                        "channel `{name}`: sample {i} times stimulus.lvm_gain is beyond the range \
+                         of a 32-bit amplitude"
+                    )));
+                }
                 if samples.is_empty() {
                     return Err(StimulusError::Recording(
                         "the channel has no samples".into(),

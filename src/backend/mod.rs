@@ -145,7 +145,8 @@ impl Backend {
                 scene.detector.window as u64,
                 scene.detector.threshold_sd,
                 scene.detector.polarity,
-            ),
+            )
+            .with_noise(scene.detector.sd),
             activation: Activation::new(n, scene.activation.beta_per_s, scene.activation.delta),
             decoder: Decoder {
                 templates,

@@ -25,8 +25,10 @@ pub struct SceneArgs {
     /// Override a scene key, e.g. --set plating.density_per_mm2=800 (repeatable, in order).
     #[arg(long = "set", value_name = "KEY=VALUE", global = true)]
     pub set: Vec<String>,
-    /// Seed of every random draw (same as --set run.seed=N, applied last).
-    #[arg(long, value_name = "N", global = true)]
+    /// Seed of every random draw (same as --set run.seed=N, applied last), 0 to 2^63 − 1 (a
+    /// scene file holds it as a TOML integer, which is signed 64-bit).
+    #[arg(long, value_name = "N", global = true,
+          value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     pub seed: Option<u64>,
 }
 

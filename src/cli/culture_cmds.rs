@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 
 use super::args::{BuildArgs, InfoArgs, PrintSceneArgs};
 use super::{load, note, stdout};
@@ -10,12 +10,24 @@ use crate::culture::{self, file, map, stats};
 
 /// `culturesim build`: plate and grow, write the culture file (and its map).
 pub fn build(a: BuildArgs) -> Result<ExitCode> {
+    // A map path of an unknown format is refused before the work.
+    if let Some(m) = &a.map {
+        crate::io::plot::Format::of(m).map_err(anyhow::Error::msg)?;
+    }
     let loaded = load(Some(&a.scene), &a.scene_args)?;
     let built = culture::build(&loaded)?;
-    file::save(&built.culture, &a.output)?;
-    if let Some(png) = &a.map {
-        map::save_png(&built.culture, &built.map, png).map_err(anyhow::Error::msg)?;
+    // Both outputs are made first and put into place together: a failed map leaves an existing
+    // culture file as it was.
+    let mut staged = crate::io::files::Staged::default();
+    file::save_staged(&built.culture, &a.output, &mut staged)?;
+    if let Some(m) = &a.map {
+        let tmp = staged.reserve(m);
+        map::save_png(&built.culture, &built.map, &tmp)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", m.display()))?;
     }
+    staged
+        .commit()
+        .map_err(|e| anyhow::anyhow!("cannot put the outputs into place: {e}"))?;
     let st = stats::stats(&built.culture);
     note(&format!(
         "built {}: {} cells alive of {} plated, {} synapses (mean out-degree {:.2}); \
@@ -47,8 +59,37 @@ pub fn info(a: InfoArgs) -> Result<ExitCode> {
         }
         file::load(path)?
     } else {
-        // Not a culture file: read it as a scene and build it in memory.
-        let loaded = load(Some(path), &a.scene_args)?;
+        // Not a culture file: read it as a scene and build it in memory. An empty file would
+        // be the default scene, which is never what `info FILE` means.
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        if bytes.iter().all(u8::is_ascii_whitespace) {
+            bail!(
+                "{} is empty: neither a culture file nor a scene (`culturesim info` with no \
+                 keys would only describe the defaults: `culturesim scene` prints them)",
+                path.display()
+            );
+        }
+        let loaded = match load(Some(path), &a.scene_args) {
+            Ok(l) => l,
+            // A file that is not even TOML may be a damaged culture file: name both readings.
+            Err(e)
+                if matches!(
+                    e.downcast_ref::<crate::scene::SceneError>(),
+                    Some(
+                        crate::scene::SceneError::Io { .. }
+                            | crate::scene::SceneError::Parse { .. }
+                    )
+                ) =>
+            {
+                bail!(
+                    "{} is neither a culture file (it does not start with the culturesim magic \
+                     number) nor a scene: {e:#}",
+                    path.display()
+                )
+            }
+            Err(e) => return Err(e),
+        };
         culture::build(&loaded)?.culture
     };
     let st = stats::stats(&culture);

@@ -50,6 +50,17 @@ pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
         p.marks = r.spike_times_ms.iter().map(|&t| t as f64).collect();
         p.save(&path).map_err(anyhow::Error::msg)?;
     }
+    if r.faults > 0 {
+        super::note(&format!(
+            "{} diverged steps (first ending at {} ms): the integration left the range where it \
+             is stable (v below {} mV, or a non-finite state), so the spikes above are not the \
+             model's",
+            r.faults,
+            r.first_fault_ms.unwrap_or(0),
+            single::IZH_STABLE_MIN_MV
+        ));
+        return Ok(ExitCode::from(1));
+    }
     Ok(ExitCode::SUCCESS)
 }
 

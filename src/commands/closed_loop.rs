@@ -219,7 +219,8 @@ pub fn run_loop(
         let b0 = done;
         let n = batch.min(total_steps - done);
         // Camera frames due by the start of this batch (sim time); the latest one decides.
-        while next_frame as f64 * frame_period_s * 1000.0 <= b0 as f64 {
+        // The stop flag is honoured per frame too: a batch may have many frames due.
+        while !pacer.stopped() && next_frame as f64 * frame_period_s * 1000.0 <= b0 as f64 {
             let t_frame = next_frame as f64 * frame_period_s;
             next_frame += 1;
             let frame = match cam.capture(t_frame, &rig.chain.arm_state()) {

@@ -122,6 +122,18 @@ pub fn replay(
         for (s, &i) in state.iter_mut().zip(&index) {
             *s = row[i];
         }
+        // The backend's statistics would turn one NaN or infinity into nonsense for the window.
+        if let Some(j) = state.iter().position(|v| !v.is_finite()) {
+            result = Err(SessionError::Invalid(format!(
+                "{}:{}: channel `{}` has {} where a voltage is needed (an empty cell, NaN or \
+                 Inf): the backend cannot replay a missing sample",
+                path.display(),
+                reader.line(),
+                layout.electrodes[j].name,
+                state[j]
+            )));
+            break;
+        }
         stimulus.fill(k, 1, &mut amps);
         let pads = stimulus.epoch_at(k).map_or(&[][..], |e| e.pads.as_slice());
         if let Err(e) = chain.push(k, &state, &amps, pads) {

@@ -14,6 +14,10 @@ use serde::Deserialize;
 
 use crate::scene::{Dish, Electrodes, LayoutKind, PadSet};
 
+/// Most pads a layout file may list: above the largest arrays made (MaxWell's 26 400), and low
+/// enough that the per-pad work of `info` and the backend stays bounded.
+pub const MAX_ELECTRODES: usize = 65_536;
+
 /// One pad.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Electrode {
@@ -56,6 +60,8 @@ pub enum LayoutFileError {
     Read(#[from] std::io::Error),
     #[error(transparent)]
     Toml(#[from] toml::de::Error),
+    #[error("{0} [[electrode]] entries, more than the {MAX_ELECTRODES} supported")]
+    TooMany(usize),
     #[error("no [[electrode]] entries")]
     NoElectrodes,
     #[error("electrode {index} (`{name}`): coordinates and diameter must be finite, diameter > 0")]
@@ -208,7 +214,11 @@ fn load_layout_file(
     if file.electrode.is_empty() {
         return Err(err(LayoutFileError::NoElectrodes));
     }
+    if file.electrode.len() > MAX_ELECTRODES {
+        return Err(err(LayoutFileError::TooMany(file.electrode.len())));
+    }
     let centre = dish.size_um / 2.0;
+    let mut names = std::collections::HashSet::with_capacity(file.electrode.len());
     let mut out: Vec<Electrode> = Vec::with_capacity(file.electrode.len());
     for (i, el) in file.electrode.into_iter().enumerate() {
         let d = el.diameter_um.unwrap_or(e.diameter_um);
@@ -218,10 +228,11 @@ fn load_layout_file(
                 name: el.name,
             }));
         }
-        if el.name.is_empty() || !el.name.is_ascii() || el.name.contains(['\t', ',', '\r', '\n']) {
+        if !super::contents::valid_electrode_name(&el.name) {
             return Err(err(LayoutFileError::BadName { index: i }));
         }
-        if out.iter().any(|o| o.name == el.name) {
+        // A set, not a scan of `out`: a layout file of many pads must not take quadratic time.
+        if !names.insert(el.name.clone()) {
             return Err(err(LayoutFileError::DuplicateName(el.name)));
         }
         let pos = centre + DVec2::new(el.x_um, el.y_um);

@@ -21,7 +21,9 @@
 //! Writing goes to a temporary file beside the target and is renamed into place, so an existing
 //! file is never left half-written. Reading checks magic, version, length and checksum before
 //! parsing, bounds every length by the bytes present, then checks the CSR's consistency: a
-//! truncated, corrupted or newer file is an error, never a panic.
+//! truncated, corrupted or newer file is an error, never a panic. A checksum-valid file is then
+//! checked field by field against what `build` writes ([`super::contents`]): sizes positive,
+//! cells and pads on the dish, names unique and LVM-safe, no unknown flag bits.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -61,6 +63,15 @@ pub enum CultureFileError {
     NameTooLong { path: PathBuf, name: String },
     #[error("{path}: the scene is {bytes} bytes, more than the 4 GiB a culture file holds")]
     SceneTooLong { path: PathBuf, bytes: usize },
+    #[error("{path}: flags {flags:#010x} has bits this culturesim does not know (it writes 0)")]
+    UnknownFlags { path: PathBuf, flags: u32 },
+    #[error(
+        "{path}: impossible culture (checksum valid, contents not what `build` writes): {error}"
+    )]
+    Impossible {
+        path: PathBuf,
+        error: super::contents::Impossible,
+    },
     #[error("{path}: malformed culture at byte {offset}: {detail}")]
     Malformed {
         path: PathBuf,
@@ -180,6 +191,21 @@ fn write_u32s<W: Write>(w: &mut W, v: &[u32]) -> std::io::Result<()> {
 
 /// Write `culture` to `path` (atomically: a temporary file renamed into place).
 pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
+    let mut staged = crate::io::files::Staged::default();
+    save_staged(culture, path, &mut staged)?;
+    staged.commit().map_err(|error| CultureFileError::Io {
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+/// Write `culture` for `path` into `staged`: it is put into place with the command's other
+/// outputs, at their commit.
+pub fn save_staged(
+    culture: &Culture,
+    path: &Path,
+    staged: &mut crate::io::files::Staged,
+) -> Result<(), CultureFileError> {
     let io = |error| CultureFileError::Io {
         path: path.to_path_buf(),
         error,
@@ -201,20 +227,21 @@ pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
             bytes: culture.scene_toml.len(),
         });
     }
-    crate::io::files::write_atomically(path, |out| -> std::io::Result<()> {
-        let mut w = Crc {
-            inner: out,
-            hasher: crc32fast::Hasher::new(),
-        };
-        w.write_all(&MAGIC)?;
-        w.write_all(&VERSION.to_le_bytes())?;
-        w.write_all(&0u32.to_le_bytes())?;
-        w.write_all(&payload_len(culture).to_le_bytes())?;
-        write_payload(&mut w, culture)?;
-        let crc = w.hasher.clone().finalize();
-        w.inner.write_all(&crc.to_le_bytes())
-    })
-    .map_err(io)
+    staged
+        .write(path, |out| -> std::io::Result<()> {
+            let mut w = Crc {
+                inner: out,
+                hasher: crc32fast::Hasher::new(),
+            };
+            w.write_all(&MAGIC)?;
+            w.write_all(&VERSION.to_le_bytes())?;
+            w.write_all(&0u32.to_le_bytes())?;
+            w.write_all(&payload_len(culture).to_le_bytes())?;
+            write_payload(&mut w, culture)?;
+            let crc = w.hasher.clone().finalize();
+            w.inner.write_all(&crc.to_le_bytes())
+        })
+        .map_err(io)
 }
 
 /// Read a culture file.
@@ -255,6 +282,7 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Culture, CultureFileError> {
             detail: "format version 0 does not exist".into(),
         });
     }
+    let flags = u32::from_le_bytes(bytes[12..16].try_into().unwrap_or_default());
     let payload = u64::from_le_bytes(bytes[16..24].try_into().unwrap_or_default());
     let expected = (HEADER_LEN as u64)
         .checked_add(payload)
@@ -291,6 +319,10 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Culture, CultureFileError> {
             found,
         });
     }
+    // After the checksum: a damaged header is reported as damage, not as a newer feature.
+    if flags != 0 {
+        return Err(CultureFileError::UnknownFlags { path: p(), flags });
+    }
     let mut r = Reader {
         bytes: &bytes[..body_end],
         pos: HEADER_LEN,
@@ -303,6 +335,8 @@ pub fn parse(bytes: &[u8], path: &Path) -> Result<Culture, CultureFileError> {
             body_end - r.pos
         )));
     }
+    super::contents::check(&culture)
+        .map_err(|error| CultureFileError::Impossible { path: p(), error })?;
     Ok(culture)
 }
 

@@ -4,10 +4,12 @@
 //! [`build`] runs plating then growth for a scene; [`file`] saves and loads the binary culture
 //! file; [`stats`] computes what `culturesim info` prints; [`map`] draws it.
 
+pub mod contents;
 pub mod electrodes;
 pub mod file;
 pub mod growth;
 pub mod map;
+pub mod memory;
 pub mod plating;
 pub mod spatial;
 pub mod stats;
@@ -84,6 +86,8 @@ pub enum BuildError {
     Growth(#[from] GrowthError),
     #[error(transparent)]
     Layout(#[from] LayoutError),
+    #[error("{key}: {message}")]
+    Memory { key: &'static str, message: String },
 }
 
 /// A culture with what was made on the way (the adhesion map, for `--map`) and timings.
@@ -125,6 +129,10 @@ pub fn plate_scene(loaded: &LoadedScene) -> Result<(AdhesionMap, plating::Plated
 pub fn build(loaded: &LoadedScene) -> Result<Built, BuildError> {
     let scene = &loaded.scene;
     let seed = scene.run.seed;
+    // Again here, not only in validation: `bench` enlarges a validated scene's dish.
+    if let Some((key, message)) = memory::check(scene) {
+        return Err(BuildError::Memory { key, message });
+    }
     let layout = layout_for(loaded)?;
     // Pad sets must name pads of this layout.
     for (i, e) in scene.stimulus.epochs.iter().enumerate() {

@@ -1,6 +1,12 @@
 //! One isolated, noise-free neuron under constant current (`culturesim neuron`): the model
 //! checks against Izhikevich's published firing patterns and the LIF's analytic rate run here,
 //! on either engine.
+//!
+//! Faults: besides the engines' own (a state that left the finite range), an Izhikevich step that
+//! ends below [`IZH_STABLE_MIN_MV`] is counted as one. There the explicit 0.5 ms half-step is
+//! unstable (|1 + h·∂v'/∂v| > 1), so v oscillates with growing amplitude until it "spikes": a
+//! strong hyperpolarising current (`--current=-1000`) would otherwise report a spike train that
+//! is an artefact of the integration, not the model.
 
 use super::model::{self, LifParams};
 use super::{BatchOutput, Engine, EngineError, EngineOptions, Network, open};
@@ -43,7 +49,17 @@ pub struct SingleRun {
     /// Membrane voltage after each step (the spike peak on spike steps), mV.
     pub trace_mv: Vec<f64>,
     pub adapter: String,
+    /// Steps whose state left the finite range (the engine's faults) or the half-step's
+    /// stable range ([`IZH_STABLE_MIN_MV`]): the run's output is not the model's.
+    pub faults: u64,
+    /// Time of the first diverged step, ms (the step's end), if any.
+    pub first_fault_ms: Option<u64>,
 }
+
+/// The lowest membrane potential at which the Izhikevich half-step v ← v + h·v'(v) (h = 0.5 ms)
+/// is stable: |1 + h·(2·K2·v + K1)| ≤ 1 needs v ≥ (−2/h − K1) / (2·K2) = −112.5 mV.
+pub const IZH_STABLE_MIN_MV: f64 =
+    (-2.0 / 0.5 - super::layout::IZH_K1 as f64) / (2.0 * super::layout::IZH_K2 as f64);
 
 /// The network of one neuron of this type.
 pub fn single_network(t: SingleType) -> Network {
@@ -78,7 +94,21 @@ pub fn run_single(
         timing: false,
     };
     let (mut e, _) = open(net, &opts)?;
-    run_on(e.as_mut(), current, duration_ms, batch)
+    let mut r = run_on(e.as_mut(), current, duration_ms, batch)?;
+    if let SingleType::Izhikevich(_) = t {
+        // Stamped like spikes: step n ends at n + 1 ms.
+        let unstable: Vec<u64> = (0..r.trace_mv.len() as u64)
+            .filter(|&k| r.trace_mv[k as usize] < IZH_STABLE_MIN_MV)
+            .map(|k| k + 1)
+            .collect();
+        r.faults += unstable.len() as u64;
+        r.first_fault_ms = r
+            .first_fault_ms
+            .into_iter()
+            .chain(unstable.first().copied())
+            .min();
+    }
+    Ok(r)
 }
 
 /// Run a single-neuron network already open on an engine.
@@ -93,9 +123,16 @@ pub fn run_on(
     let mut left = duration_ms;
     let stim = vec![current; batch];
     let mut out = BatchOutput::default();
+    let mut faults = 0u64;
+    let mut first_fault_ms = None;
     while left > 0 {
         let steps = (left as usize).min(batch);
         e.step_batch(&stim[..steps], steps, &mut out)?;
+        if out.faults > 0 {
+            faults += out.faults;
+            // The batch's end: the engine counts faults per batch, not per step.
+            first_fault_ms.get_or_insert(out.first_step + steps as u64);
+        }
         for &(s, _) in &out.spikes {
             spikes.push(out.first_step + s as u64 + 1);
         }
@@ -108,5 +145,7 @@ pub fn run_on(
         spike_times_ms: spikes,
         trace_mv: trace,
         adapter: e.adapter(),
+        faults,
+        first_fault_ms,
     })
 }

@@ -166,7 +166,15 @@ pub fn parse_scene_text(
                 .or_insert_with(|| toml::Value::Table(toml::Table::new()));
             match run {
                 toml::Value::Table(t) => {
-                    t.insert("seed".into(), toml::Value::Integer(seed as i64));
+                    // Never wrapped: a TOML integer is signed, so the largest seeds do not fit.
+                    let value = i64::try_from(seed).map_err(|_| SceneError::Parse {
+                        location: "--seed".into(),
+                        message: format!(
+                            "{seed} is more than {}, the largest seed a scene file holds",
+                            i64::MAX
+                        ),
+                    })?;
+                    t.insert("seed".into(), toml::Value::Integer(value));
                 }
                 _ => {
                     return Err(SceneError::Parse {

@@ -499,6 +499,18 @@ pub enum Polarity {
     Both,
 }
 
+/// How the spike detector estimates each channel's noise σ over its window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseEstimate {
+    /// Mean and standard deviation (the paper's detector).
+    #[default]
+    Std,
+    /// Median and σ = median(|x − median|) / 0.6745 (Quiroga, Nadasdy and Ben-Shaul 2004):
+    /// robust to the spikes inside the window, which inflate the standard deviation.
+    Median,
+}
+
 /// Spike detector (paper: mean and SD of the first 3000 dish states, threshold 3 SD).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -508,6 +520,8 @@ pub struct Detector {
     /// Threshold in standard deviations from the mean.
     pub threshold_sd: f64,
     pub polarity: Polarity,
+    /// Noise estimate: `std` (mean, SD) or `median` (median, MAD / 0.6745).
+    pub sd: NoiseEstimate,
     /// Blanking after each stimulus sample on a stimulated pad, ms: no detection there meanwhile
     /// (the pads that stimulate are the pads that record). 0 = off.
     pub blank_ms: f64,
@@ -522,6 +536,7 @@ impl Default for Detector {
             window: 3000,
             threshold_sd: 3.0,
             polarity: Polarity::Positive,
+            sd: NoiseEstimate::Std,
             blank_ms: 1.0,
             artefact_subtraction: true,
         }

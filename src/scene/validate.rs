@@ -4,6 +4,17 @@
 
 use super::{AdhesionSource, LayoutKind, PadSet, Scene, StimulusSource};
 
+/// Longest run, loop, epoch or decoder period, s (115 days of 1 ms steps: `--duration`'s cap).
+pub const MAX_DURATION_S: f64 = 1e7;
+/// Highest camera frame rate, frames/s: one frame per 1 ms dish state.
+pub const MAX_FPS: f64 = 1000.0;
+/// Longest detector window, dish states (100 s at 1 kHz).
+pub const MAX_DETECTOR_WINDOW: u32 = 100_000;
+/// Most steps of one random walk (`growth.walk_max_steps`).
+pub const MAX_WALK_STEPS: u32 = 1_000_000;
+/// Most walks per neuron (`growth.walk_max_walks`).
+pub const MAX_WALKS: u32 = 10_000;
+
 /// One invalid value.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Invalid {
@@ -119,6 +130,13 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         );
     }
 
+    // Memory: sizes within every cap can still need more than the machine has.
+    if c.errors.is_empty()
+        && let Some((key, message)) = crate::culture::memory::check(s)
+    {
+        c.fail(key, message);
+    }
+
     // Growth.
     c.within(
         "growth.mean_out_degree",
@@ -131,11 +149,25 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.probability("growth.peak_probability", s.growth.peak_probability);
     c.within("growth.cutoff_sd", s.growth.cutoff_sd, 0.5, 10.0);
     c.positive("growth.walk_step_um", s.growth.walk_step_um);
-    if s.growth.walk_max_steps == 0 {
-        c.fail("growth.walk_max_steps", "must be at least 1".into());
+    // Upper bounds: growth's work is cells × walks × steps, and a count that parses is not
+    // yet one that finishes.
+    if !(1..=MAX_WALK_STEPS).contains(&s.growth.walk_max_steps) {
+        c.fail(
+            "growth.walk_max_steps",
+            format!(
+                "must be within [1, {MAX_WALK_STEPS}], got {}",
+                s.growth.walk_max_steps
+            ),
+        );
     }
-    if s.growth.walk_max_walks == 0 {
-        c.fail("growth.walk_max_walks", "must be at least 1".into());
+    if !(1..=MAX_WALKS).contains(&s.growth.walk_max_walks) {
+        c.fail(
+            "growth.walk_max_walks",
+            format!(
+                "must be within [1, {MAX_WALKS}], got {}",
+                s.growth.walk_max_walks
+            ),
+        );
     }
     c.positive("growth.contact_radius_um", s.growth.contact_radius_um);
 
@@ -147,6 +179,31 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         "synapses.conduction_velocity_um_per_ms",
         s.synapses.conduction_velocity_um_per_ms,
     );
+    if c.errors.is_empty() {
+        // The longest connection growth can make: no farther than the dish's diagonal, nor
+        // than the model reaches. Its delay must fit the engines' 8-bit delay field.
+        let g = &s.growth;
+        let reach = match g.model {
+            super::GrowthModel::Gaussian => g.cutoff_um(),
+            super::GrowthModel::RandomWalk => {
+                g.walk_step_um * g.walk_max_steps as f64 + g.contact_radius_um
+            }
+        };
+        let longest = reach.min(s.dish.size_um * std::f64::consts::SQRT_2);
+        let v = s.synapses.conduction_velocity_um_per_ms;
+        let max = crate::engine::layout::MAX_DELAY_MS as f64;
+        if (longest / v).round() > max {
+            c.fail(
+                "synapses.conduction_velocity_um_per_ms",
+                format!(
+                    "{v} µm/ms gives connections up to {longest:.0} µm long a delay of {:.0} ms, \
+                     more than the {max} ms the engines hold: use more than {:.3} µm/ms",
+                    (longest / v).round(),
+                    longest / (max + 0.5)
+                ),
+            );
+        }
+    }
 
     // Neurons.
     c.probability("neurons.excitatory_fraction", s.neurons.excitatory_fraction);
@@ -183,7 +240,13 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     // Stimulus.
     c.finite("stimulus.amplitude_mv", s.stimulus.amplitude_mv);
     c.positive("stimulus.pulse_width_ms", s.stimulus.pulse_width_ms);
-    c.non_negative("stimulus.pulse_rate_hz", s.stimulus.pulse_rate_hz);
+    // One dish state per ms: a pulse rate above 1 kHz cannot be played.
+    c.within(
+        "stimulus.pulse_rate_hz",
+        s.stimulus.pulse_rate_hz,
+        0.0,
+        1000.0,
+    );
     if s.stimulus.pulse_rate_hz > 0.0
         && s.stimulus.pulse_width_ms * s.stimulus.pulse_rate_hz > 1000.0
     {
@@ -211,7 +274,12 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         }
     }
     for (i, e) in s.stimulus.epochs.iter().enumerate() {
-        c.non_negative(&format!("stimulus.epochs.{i}.duration_s"), e.duration_s);
+        c.within(
+            &format!("stimulus.epochs.{i}.duration_s"),
+            e.duration_s,
+            0.0,
+            MAX_DURATION_S,
+        );
         match &e.pads {
             PadSet::Named(name) if !["none", "left", "right", "all"].contains(&name.as_str()) => c
                 .fail(
@@ -247,8 +315,14 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
             format!("must be 0 (off), 50 or 60, got {}", s.backend.notch_hz),
         );
     }
-    if s.detector.window == 0 {
-        c.fail("detector.window", "must be at least 1 dish state".into());
+    if !(1..=MAX_DETECTOR_WINDOW).contains(&s.detector.window) {
+        c.fail(
+            "detector.window",
+            format!(
+                "must be within [1, {MAX_DETECTOR_WINDOW}] dish states, got {}",
+                s.detector.window
+            ),
+        );
     }
     c.positive("detector.threshold_sd", s.detector.threshold_sd);
     c.within("detector.blank_ms", s.detector.blank_ms, 0.0, 1000.0);
@@ -256,6 +330,15 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.non_negative("activation.beta_per_s", s.activation.beta_per_s);
     c.positive("activation.delta", s.activation.delta);
     c.positive("control.period_s", s.control.period_s);
+    if s.control.period_s.is_finite() && s.control.period_s > MAX_DURATION_S {
+        c.fail(
+            "control.period_s",
+            format!(
+                "must be at most {MAX_DURATION_S} s, got {}",
+                s.control.period_s
+            ),
+        );
+    }
     c.non_negative("control.deadband", s.control.deadband);
     if s.control.templates.is_empty() {
         c.fail(
@@ -337,7 +420,14 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     if s.camera.height_px == 0 || s.camera.height_px > 8192 {
         c.fail("camera.height_px", "must be within [1, 8192]".into());
     }
-    c.positive("camera.fps", s.camera.fps);
+    // A frame per dish state at most: each frame is rendered and perceived, and frames due are
+    // caught up before every batch.
+    if c.finite("camera.fps", s.camera.fps) && !(s.camera.fps > 0.0 && s.camera.fps <= MAX_FPS) {
+        c.fail(
+            "camera.fps",
+            format!("must be within (0, {MAX_FPS}], got {}", s.camera.fps),
+        );
+    }
     if c.finite("camera.fov_deg", s.camera.fov_deg)
         && !(s.camera.fov_deg > 0.0 && s.camera.fov_deg < 180.0)
     {
@@ -401,6 +491,15 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.probability("perception.min_value", s.perception.min_value);
     c.probability("perception.min_fraction", s.perception.min_fraction);
     c.positive("loop.duration_s", s.closed_loop.duration_s);
+    if s.closed_loop.duration_s.is_finite() && s.closed_loop.duration_s > MAX_DURATION_S {
+        c.fail(
+            "loop.duration_s",
+            format!(
+                "must be at most {MAX_DURATION_S} s, got {}",
+                s.closed_loop.duration_s
+            ),
+        );
+    }
     if !(1..=1000).contains(&s.closed_loop.batch_ms) {
         c.fail(
             "loop.batch_ms",
@@ -411,6 +510,12 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     // Run.
     if let Some(d) = s.run.duration_s {
         c.positive("run.duration_s", d);
+        if d.is_finite() && d > MAX_DURATION_S {
+            c.fail(
+                "run.duration_s",
+                format!("must be at most {MAX_DURATION_S} s, got {d}"),
+            );
+        }
     }
     if !(1..=10_000).contains(&s.run.batch_steps) {
         c.fail(

@@ -233,3 +233,240 @@ fn failed_write_keeps_the_old_file() {
         .collect();
     assert_eq!(names.len(), 1, "{names:?}");
 }
+
+// ------------------------------------------------------------------ hardening
+
+/// A small, valid culture made by hand: 2 cells, 1 synapse, 2 pads on a 100 µm dish.
+fn tiny_culture() -> culturesim::culture::Culture {
+    use culturesim::culture::{CellKind, Cells, Csr, Culture, Electrode, Layout};
+    use glam::Vec2;
+    Culture {
+        seed: 1,
+        scene_toml: String::new(),
+        dish_um: 100.0,
+        site_um: 10.0,
+        cells_plated: 3,
+        cells: Cells {
+            pos_um: vec![Vec2::new(5.0, 5.0), Vec2::new(50.0, 50.0)],
+            kind: vec![CellKind::Excitatory, CellKind::Inhibitory],
+        },
+        synapses: Csr {
+            row_ptr: vec![0, 1, 1],
+            target: vec![1],
+            weight: vec![0.5],
+            delay_ms: vec![2],
+        },
+        layout: Layout {
+            electrodes: vec![
+                Electrode {
+                    name: "a".into(),
+                    pos_um: Vec2::new(20.0, 20.0),
+                    diameter_um: 30.0,
+                },
+                Electrode {
+                    name: "b".into(),
+                    pos_um: Vec2::new(80.0, 80.0),
+                    diameter_um: 30.0,
+                },
+            ],
+            radius_um: 50.0,
+            reference: None,
+        },
+    }
+}
+
+/// Class 1: checksum-valid files (written by the crate's own writer, which re-checksums) whose
+/// contents `build` could not have written are refused on load, naming the field; `info` of one
+/// is exit 2, not a panic or an abort.
+#[test]
+fn checksum_valid_impossible_cultures_are_refused() {
+    type Edit = fn(&mut culturesim::culture::Culture);
+    let cases: [(&str, Edit, &str); 14] = [
+        (
+            "far cell",
+            |c| c.cells.pos_um[1].x = 3.0e9,
+            "cell 1 position",
+        ),
+        (
+            "negative cell",
+            |c| c.cells.pos_um[0].y = -1.0,
+            "cell 0 position",
+        ),
+        ("negative dish", |c| c.dish_um = -100.0, "dish_um"),
+        ("zero dish", |c| c.dish_um = 0.0, "dish_um"),
+        ("zero site", |c| c.site_um = 0.0, "site_um"),
+        ("tiny site", |c| c.site_um = 1e-6, "site_um"),
+        ("zero radius", |c| c.layout.radius_um = 0.0, "radius_um"),
+        (
+            "absurd plated",
+            |c| c.cells_plated = u64::MAX,
+            "cells_plated",
+        ),
+        (
+            "empty name",
+            |c| c.layout.electrodes[0].name.clear(),
+            "electrode 0 name",
+        ),
+        (
+            "duplicate name",
+            |c| c.layout.electrodes[1].name = "a".into(),
+            "appears twice",
+        ),
+        (
+            "non-ASCII name",
+            |c| c.layout.electrodes[0].name = "é".into(),
+            "electrode 0 name",
+        ),
+        (
+            "tab in name",
+            |c| c.layout.electrodes[1].name = "x\ty".into(),
+            "electrode 1 name",
+        ),
+        (
+            "pad off the dish",
+            |c| c.layout.electrodes[1].pos_um.x = 1e6,
+            "electrode 1",
+        ),
+        (
+            "delay too long",
+            |c| c.synapses.delay_ms[0] = 65_535,
+            "delay_ms[0]",
+        ),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.culture");
+    file::save(&tiny_culture(), &good).unwrap();
+    assert_eq!(file::load(&good).unwrap(), tiny_culture());
+    for (what, edit, needle) in cases {
+        let mut c = tiny_culture();
+        edit(&mut c);
+        let p = dir
+            .path()
+            .join(format!("{}.culture", what.replace(' ', "_")));
+        file::save(&c, &p).unwrap();
+        match file::load(&p) {
+            Err(e @ CultureFileError::Impossible { .. }) => {
+                let m = e.to_string();
+                assert!(m.contains(needle), "{what}: {m}");
+                assert!(m.contains(path_str(&p)), "{what}: {m}");
+            }
+            other => panic!("{what}: {other:?}"),
+        }
+    }
+    // Through the binary: the far cell used to panic `info` (index out of bounds) or abort it.
+    let mut far = tiny_culture();
+    far.cells.pos_um[1].x = 3.0e9;
+    let p = dir.path().join("far.culture");
+    file::save(&far, &p).unwrap();
+    assert_bad_input(
+        &culturesim(&["info", path_str(&p)]),
+        "outside the 100 µm dish",
+    );
+    let o = culturesim(&[
+        "run",
+        "scenes/paper_left_right.toml",
+        "--culture",
+        path_str(&p),
+        "--duration",
+        "0.01",
+    ]);
+    assert_bad_input(&o, "cell 1 position");
+}
+
+/// Class 1: unknown flag bits (the header edited and the checksum recomputed) are refused.
+#[test]
+fn unknown_flag_bits_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("flags.culture");
+    file::save(&tiny_culture(), &p).unwrap();
+    let mut bytes = std::fs::read(&p).unwrap();
+    bytes[12] = 0x04;
+    let end = bytes.len() - 4;
+    let crc = crc32fast::hash(&bytes[..end]);
+    bytes[end..].copy_from_slice(&crc.to_le_bytes());
+    let e = file::parse(&bytes, &p).unwrap_err();
+    assert!(
+        matches!(e, CultureFileError::UnknownFlags { flags: 4, .. }),
+        "{e}"
+    );
+}
+
+/// Class 3: nothing is renamed into place until every output is made: a map that cannot be
+/// written leaves the existing culture file as it was, and no temporary file behind.
+#[test]
+fn a_failed_map_keeps_the_old_culture_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("keep.culture");
+    let first = built_bytes(dir.path(), "keep.culture", &[]);
+    let seed2 = ["--seed", "2"];
+    // Unknown map format: refused before the work.
+    let bad_ext = dir.path().join("map.gif");
+    let mut args = vec![
+        "build",
+        "scenes/paper_left_right.toml",
+        "-o",
+        path_str(&out),
+    ];
+    args.extend_from_slice(&seed2);
+    let mut a = args.clone();
+    a.extend_from_slice(&["--map", path_str(&bad_ext)]);
+    assert_bad_input(&culturesim(&a), "map.gif");
+    assert_eq!(std::fs::read(&out).unwrap(), first);
+    // A map in a folder that does not exist: fails after the culture is made.
+    let no_dir = dir.path().join("missing/map.png");
+    let mut a = args.clone();
+    a.extend_from_slice(&["--map", path_str(&no_dir)]);
+    assert_eq!(code(&culturesim(&a)), 2);
+    assert_eq!(std::fs::read(&out).unwrap(), first);
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+}
+
+/// Class 4: an output that is a symbolic link keeps being a link (the file it points to is
+/// replaced), and one that is a FIFO (a special file, like `/dev/null`) is written through, not
+/// replaced by a regular file. Made in a temporary folder; `/dev` is never touched.
+#[test]
+fn special_files_and_links_are_written_through() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let real = dir.path().join("real.culture");
+    let link = dir.path().join("link.culture");
+    std::fs::write(&real, b"old").unwrap();
+    std::os::unix::fs::symlink(&real, &link).unwrap();
+    file::save(&tiny_culture(), &link).unwrap();
+    assert!(
+        std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    assert_eq!(file::load(&real).unwrap(), tiny_culture());
+
+    let fifo = dir.path().join("fifo.culture");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read(&fifo).unwrap())
+    };
+    file::save(&tiny_culture(), &fifo).unwrap();
+    let bytes = reader.join().unwrap();
+    assert_eq!(file::parse(&bytes, &fifo).unwrap(), tiny_culture());
+    let meta = std::fs::symlink_metadata(&fifo).unwrap();
+    assert!(
+        meta.file_type().is_fifo(),
+        "the FIFO was replaced: {meta:?}"
+    );
+    // Nothing was left beside it.
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 3, "{names:?}");
+}

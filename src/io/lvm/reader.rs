@@ -88,6 +88,8 @@ pub struct LvmReader<R: BufRead> {
     /// `buf` holds a data row not yet handed out.
     pub(super) pending: bool,
     pub(super) at_eof: bool,
+    /// `buf` is the file's last line and has no line end: the file was cut there.
+    pub(super) unterminated: bool,
 }
 
 impl LvmReader<io::BufReader<std::fs::File>> {
@@ -125,6 +127,7 @@ impl<R: BufRead> LvmReader<R> {
             state: State::Between,
             pending: false,
             at_eof: false,
+            unterminated: false,
         };
         if !r.read_line()? {
             return Err(r.error_at(
@@ -216,6 +219,7 @@ impl<R: BufRead> LvmReader<R> {
             return Ok(false);
         }
         self.line_no += 1;
+        self.unterminated = self.buf.last() != Some(&b'\n');
         if self.buf.last() == Some(&b'\n') {
             self.buf.pop();
         } else if self.buf.len() > MAX_LINE_BYTES {
@@ -295,6 +299,14 @@ impl<R: BufRead> LvmReader<R> {
     /// Parse the data row in `buf` into `row`.
     pub(super) fn parse_row(&mut self, row: &mut Vec<f64>) -> Result<(), LvmError> {
         let n = self.channels.len();
+        // LabVIEW ends every row with a line end: a last row without one was cut (mid-row or
+        // mid-number), and its cells are not the samples that were written.
+        if self.unterminated {
+            return Err(self.error(format!(
+                "the file ends inside this row (no line end after {}): the file is truncated",
+                quote(&self.buf)
+            )));
+        }
         row.clear();
         row.resize(n, f64::NAN);
         let sep = self.sep;
