@@ -53,7 +53,7 @@ pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
     if r.faults > 0 {
         super::note(&format!(
             "{} diverged steps (first ending at {} ms): the integration left the range where it \
-             is stable (v below {} mV, or a non-finite state), so the spikes above are not the \
+             is stable (v below {:.1} mV, or a non-finite state), so the spikes above are not the \
              model's",
             r.faults,
             r.first_fault_ms.unwrap_or(0),

@@ -95,20 +95,41 @@ pub fn run_single(
     };
     let (mut e, _) = open(net, &opts)?;
     let mut r = run_on(e.as_mut(), current, duration_ms, batch)?;
-    if let SingleType::Izhikevich(_) = t {
-        // Stamped like spikes: step n ends at n + 1 ms.
-        let unstable: Vec<u64> = (0..r.trace_mv.len() as u64)
-            .filter(|&k| r.trace_mv[k as usize] < IZH_STABLE_MIN_MV)
-            .map(|k| k + 1)
-            .collect();
-        r.faults += unstable.len() as u64;
-        r.first_fault_ms = r
-            .first_fault_ms
-            .into_iter()
-            .chain(unstable.first().copied())
-            .min();
+    if let SingleType::Izhikevich(class) = t {
+        let (n, first) = unstable_steps(model::preset(class), current, duration_ms);
+        r.faults += n;
+        r.first_fault_ms = r.first_fault_ms.into_iter().chain(first).min();
     }
     Ok(r)
+}
+
+/// Steps of a noise-free Izhikevich neuron under `current` whose half-steps start or end below
+/// [`IZH_STABLE_MIN_MV`], and the end (ms) of the first. The intermediate half-step is not in
+/// the engines' output (a diverging step reports the spike peak), so the neuron's recurrence is
+/// replayed here on the host — the same scheme as the engines, checked, not trusted bit for bit.
+pub fn unstable_steps(p: model::IzhParams, current: f32, duration_ms: u64) -> (u64, Option<u64>) {
+    use super::layout::{IZH_K0, IZH_K1, IZH_K2, V_PEAK};
+    let dv = |v: f32, u: f32| ((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u + current;
+    let (mut v, mut u) = (p.c, p.b * p.c);
+    let (mut n, mut first) = (0u64, None);
+    for k in 0..duration_ms {
+        let v1 = v + 0.5 * dv(v, u);
+        let v2 = v1 + 0.5 * dv(v1, u);
+        u += p.a * (p.b * v2 - u);
+        let low = IZH_STABLE_MIN_MV as f32;
+        if v < low || v1 < low || v2 < low || !v2.is_finite() {
+            n += 1;
+            first.get_or_insert(k + 1);
+        }
+        if !(v2.is_finite() && u.is_finite()) {
+            (v, u) = (p.c, p.b * p.c);
+        } else if v2 >= V_PEAK {
+            (v, u) = (p.c, u + p.d);
+        } else {
+            v = v2;
+        }
+    }
+    (n, first)
 }
 
 /// Run a single-neuron network already open on an engine.

@@ -250,3 +250,95 @@ fn closed_stdout_is_not_a_panic() {
     let out = child.wait_with_output().unwrap();
     assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
 }
+
+// ------------------------------------------------------------------ hardening
+
+/// Class 8: the largest seeds are refused with the range, never wrapped to −1; `info` of a file
+/// that is neither a culture nor a scene names both readings; an empty file is no scene.
+#[test]
+fn seeds_and_unreadable_info_targets_say_what_is_wrong() {
+    let o = Cli::info(SCENE).seed("18446744073709551615").run();
+    assert_bad_input(&o, "9223372036854775807");
+    assert!(!stderr(&o).contains("-1"), "{}", stderr(&o));
+    let dir = tempfile::tempdir().unwrap();
+    let bin = dir.path().join("noise.bin");
+    std::fs::write(&bin, [0xffu8, 0xfe, 0, 1, 2]).unwrap();
+    let o = Cli::info(&bin).run();
+    assert_bad_input(&o, "neither a culture file");
+    assert!(stderr(&o).contains("nor a scene"), "{}", stderr(&o));
+    let empty = dir.path().join("empty.toml");
+    std::fs::write(&empty, "\n").unwrap();
+    assert_bad_input(&Cli::info(&empty).run(), "is empty");
+}
+
+/// Class 6: `loop --set camera.fps=1e9` is refused at once (it used to never finish), and a
+/// layout file of 300 000 electrodes is refused in linear time; one of 20 000 loads quickly.
+#[test]
+fn huge_rates_and_layouts_finish_in_bounded_time() {
+    let t = std::time::Instant::now();
+    let o = Cli::raw(&["loop", SCENE, "--fast", "--duration", "1"])
+        .set("camera.fps=1e9")
+        .run();
+    assert_bad_input(&o, "camera.fps");
+    assert!(t.elapsed().as_secs_f64() < 10.0, "{:?}", t.elapsed());
+
+    let dir = tempfile::tempdir().unwrap();
+    let layout = dir.path().join("layout.toml");
+    let scene = dir.path().join("s.toml");
+    std::fs::write(
+        &scene,
+        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
+    )
+    .unwrap();
+    let write_layout = |n: usize| {
+        let mut text = String::with_capacity(n * 48);
+        for i in 0..n {
+            text.push_str(&format!(
+                "[[electrode]]\nname = \"e{i}\"\nx_um = {}.0\ny_um = {}.0\n",
+                i % 1000,
+                i / 1000 % 1000
+            ));
+        }
+        std::fs::write(&layout, text).unwrap();
+    };
+    write_layout(300_000);
+    let t = std::time::Instant::now();
+    assert_bad_input(&Cli::info(&scene).run(), "65536 supported");
+    assert!(t.elapsed().as_secs_f64() < 20.0, "{:?}", t.elapsed());
+    write_layout(20_000);
+    let t = std::time::Instant::now();
+    let v = json_of(&Cli::info(&scene).set("dish.size_um=2500").json().run());
+    assert_eq!(v["electrodes"], 20_000);
+    assert!(t.elapsed().as_secs_f64() < 20.0, "{:?}", t.elapsed());
+}
+
+/// Class 7: an LVM cut mid-row (mid-number) is an error naming the line, in `replay`; NaN or
+/// Inf cells in a replay are refused, naming the line and channel.
+#[test]
+fn truncated_and_non_finite_replays_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let lvm = dir.path().join("r.lvm");
+    let o = Cli::raw(&["run", SCENE, "--duration", "0.02", "--engine", "cpu"])
+        .flag("--lvm", path_str(&lvm))
+        .flag("--summary", path_str(&dir.path().join("s.json")))
+        .run();
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let text = std::fs::read_to_string(&lvm).unwrap();
+    let lines = text.trim_end().lines().count();
+    // Cut in the middle of the last row's last number.
+    let cut = dir.path().join("cut.lvm");
+    std::fs::write(&cut, &text[..text.trim_end().len() - 3]).unwrap();
+    let o = Cli::raw(&["replay", path_str(&cut)]).run();
+    assert_bad_input(&o, &format!("cut.lvm:{lines}"));
+    assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
+    // A NaN cell in row 5.
+    let mut rows: Vec<String> = text.lines().map(String::from).collect();
+    let first_row = lines - 20;
+    let mut cells: Vec<String> = rows[first_row + 4].split('\t').map(String::from).collect();
+    cells[3] = "NaN".into();
+    rows[first_row + 4] = cells.join("\t");
+    let nan = dir.path().join("nan.lvm");
+    std::fs::write(&nan, rows.join("\r\n") + "\r\n").unwrap();
+    let o = Cli::raw(&["replay", path_str(&nan)]).run();
+    assert_bad_input(&o, &format!("nan.lvm:{}", first_row + 5));
+}

@@ -303,3 +303,58 @@ fn heterogeneity_spreads_parameters_as_izhikevich_2003() {
     }
     assert!(cs.len() > 1000, "too little spread");
 }
+
+/// Class 8: a strongly hyperpolarising current makes the explicit half-step diverge (v below
+/// −112.5 mV oscillates with growing amplitude until it "spikes"); those spikes are counted as
+/// faults and `neuron` exits 1 saying so, instead of reporting 99 spikes in 100 ms.
+#[test]
+fn a_diverging_single_neuron_is_a_fault_exit_1() {
+    use culturesim::engine::single::{IZH_STABLE_MIN_MV, run_single};
+    // (−4 − K1) / (2·K2) with the engines' f32 constants.
+    assert!(
+        (IZH_STABLE_MIN_MV + 112.5).abs() < 1e-5,
+        "{IZH_STABLE_MIN_MV}"
+    );
+    let r = run_single(
+        SingleType::Izhikevich(NeuronClass::Rs),
+        -1000.0,
+        100,
+        culturesim::scene::EngineChoice::Cpu,
+    )
+    .unwrap();
+    assert!(
+        r.faults > 0 && r.first_fault_ms == Some(1),
+        "{} {:?}",
+        r.faults,
+        r.first_fault_ms
+    );
+    // A healthy run has none.
+    let ok = run_single(
+        SingleType::Izhikevich(NeuronClass::Rs),
+        10.0,
+        1000,
+        culturesim::scene::EngineChoice::Cpu,
+    )
+    .unwrap();
+    assert_eq!(ok.faults, 0);
+    let o = culturesim(&[
+        "neuron",
+        "--type",
+        "rs",
+        "--current=-1000",
+        "--duration-ms",
+        "100",
+    ]);
+    assert_eq!(code(&o), 1, "{}", stderr(&o));
+    assert!(stderr(&o).contains("diverged"), "{}", stderr(&o));
+    let o = culturesim(&[
+        "neuron",
+        "--type",
+        "rs",
+        "--current",
+        "10",
+        "--duration-ms",
+        "100",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+}

@@ -218,3 +218,79 @@ fn printed_scene_round_trips() {
     let again = parse(&printed, &[]).unwrap();
     assert_eq!(again, scene_with(&["run.seed=4"]));
 }
+
+// ------------------------------------------------------------------ hardening
+
+/// The first validation error's text (key and message).
+fn invalid(sets: &[&str]) -> String {
+    match parse("", sets) {
+        Err(e @ SceneError::Invalid { .. }) => e.to_string(),
+        other => panic!("{sets:?}: expected a validation error, got {other:?}"),
+    }
+}
+
+/// Class 2: sizes inside every cap that would need tens of GiB are refused before any
+/// allocation, naming the key and the memory.
+#[test]
+fn sizes_that_need_more_memory_than_the_machine_are_refused_early() {
+    let t = std::time::Instant::now();
+    let m = invalid(&["dish.size_um=1000000"]);
+    assert!(
+        m.contains("plating.density_per_mm2") && m.contains("GiB"),
+        "{m}"
+    );
+    // A fine site grid is the other large buffer (the plasma fractal's f64 grid); whether it
+    // exceeds a machine depends on the machine, so its estimate is checked here.
+    let mut fine = Scene::default();
+    fine.dish.size_um = 1.9e6;
+    fine.plating.density_per_mm2 = 0.001;
+    let e = culturesim::culture::memory::estimate(&fine);
+    assert_eq!(e.key, "dish.site_um");
+    assert!(e.bytes > 40.0 * (1u64 << 30) as f64, "{e:?}");
+    // bench's enlarged dish goes through the same check at build.
+    let big = Scene::default().scaled_to_neurons(1 << 40);
+    let e = culturesim::culture::build(&culturesim::scene::LoadedScene::from_scene(big))
+        .err()
+        .expect("refused");
+    assert!(e.to_string().contains("GiB"), "{e}");
+    assert!(
+        t.elapsed().as_secs_f64() < 5.0,
+        "not early: {:?}",
+        t.elapsed()
+    );
+}
+
+/// Class 5: a conduction velocity whose delays the engines cannot hold is refused at
+/// validation, naming the key (it used to be stored as 65 535 ms and refused only by `run`).
+#[test]
+fn delays_beyond_the_engines_are_refused_at_validation() {
+    let m = invalid(&["synapses.conduction_velocity_um_per_ms=0.5"]);
+    assert!(
+        m.contains("synapses.conduction_velocity_um_per_ms") && m.contains("255"),
+        "{m}"
+    );
+    // 600 µm of Gaussian reach at 3 µm/ms is 200 ms: fine.
+    assert!(parse("", &["synapses.conduction_velocity_um_per_ms=3"]).is_ok());
+}
+
+/// Class 6: every rate and count has an upper bound.
+#[test]
+fn rates_and_counts_have_upper_bounds() {
+    for (set, key) in [
+        ("camera.fps=1e9", "camera.fps"),
+        ("stimulus.pulse_rate_hz=1e6", "stimulus.pulse_rate_hz"),
+        ("detector.window=4000000000", "detector.window"),
+        ("growth.walk_max_steps=4000000000", "growth.walk_max_steps"),
+        ("growth.walk_max_walks=4000000000", "growth.walk_max_walks"),
+        ("loop.duration_s=1e300", "loop.duration_s"),
+        ("run.duration_s=1e300", "run.duration_s"),
+        ("control.period_s=1e300", "control.period_s"),
+        (
+            "stimulus.epochs.0.duration_s=1e300",
+            "stimulus.epochs.0.duration_s",
+        ),
+    ] {
+        let m = invalid(&[set]);
+        assert!(m.contains(key), "{set}: {m}");
+    }
+}
