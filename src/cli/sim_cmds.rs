@@ -29,7 +29,7 @@ fn with_engine(
     if let Some(d) = duration
         && !(d > 0.0 && d.is_finite() && d <= 1e7)
     {
-        bail!("--duration {d}: must be a positive number of seconds");
+        bail!("--duration {d}: must be a positive number of seconds, at most 1e7 (115 days)");
     }
     Ok(args)
 }
@@ -50,6 +50,18 @@ fn faults_code(stats: &Stats) -> ExitCode {
 /// `culturesim run`.
 pub fn run(a: RunArgs) -> Result<ExitCode> {
     let args = with_engine(&a.scene_args, a.engine, a.duration)?;
+    // One output must not overwrite the other.
+    if let (Some(lvm), Some(summary)) = (&a.lvm, &a.outputs.summary)
+        && (lvm == summary
+            || std::fs::canonicalize(lvm)
+                .ok()
+                .is_some_and(|l| std::fs::canonicalize(summary).ok().is_some_and(|s| s == l)))
+    {
+        bail!(
+            "--lvm and --summary are the same file ({}): give each its own",
+            lvm.display()
+        );
+    }
     let loaded = load(Some(&a.scene), &args)?;
     let opts = RunOptions {
         culture: a.culture,

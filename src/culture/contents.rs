@@ -31,6 +31,11 @@ fn fail(field: impl Into<String>, detail: String) -> Result<(), Impossible> {
     })
 }
 
+/// Finite and greater than zero (NaN is neither).
+fn positive(x: f32) -> bool {
+    x.is_finite() && x > 0.0
+}
+
 /// Is `name` an electrode name the LVM header and the scene keys can carry? (The rule the
 /// layout-file loader applies.)
 pub fn valid_electrode_name(name: &str) -> bool {
@@ -40,7 +45,7 @@ pub fn valid_electrode_name(name: &str) -> bool {
 /// The first field of `c` outside what `build` writes, if any.
 pub fn check(c: &Culture) -> Result<(), Impossible> {
     let dish = c.dish_um;
-    if !(dish > 0.0) {
+    if !positive(dish) {
         return fail(
             "dish_um",
             format!("the dish size must be positive, got {dish}"),
@@ -86,7 +91,7 @@ pub fn check(c: &Culture) -> Result<(), Impossible> {
         );
     }
     let l = &c.layout;
-    if !(l.radius_um > 0.0) {
+    if !positive(l.radius_um) {
         return fail(
             "radius_um",
             format!("the electrode radius must be positive, got {}", l.radius_um),
@@ -121,7 +126,7 @@ pub fn check(c: &Culture) -> Result<(), Impossible> {
                 ),
             );
         }
-        if !(e.diameter_um > 0.0) {
+        if !positive(e.diameter_um) {
             return fail(
                 format!("electrode {i} (`{}`) diameter_um", e.name),
                 format!("must be positive, got {}", e.diameter_um),

@@ -10,6 +10,7 @@ mod common;
 mod culture;
 mod engines;
 mod formats;
+mod fuzz;
 mod live;
 mod manus;
 mod models;

@@ -250,8 +250,7 @@ fn sizes_that_need_more_memory_than_the_machine_are_refused_early() {
     // bench's enlarged dish goes through the same check at build.
     let big = Scene::default().scaled_to_neurons(1 << 40);
     let e = culturesim::culture::build(&culturesim::scene::LoadedScene::from_scene(big))
-        .err()
-        .expect("refused");
+        .expect_err("refused");
     assert!(e.to_string().contains("GiB"), "{e}");
     assert!(
         t.elapsed().as_secs_f64() < 5.0,

@@ -1,0 +1,171 @@
+//! Property-based fuzzing (proptest) of the four parsers of untrusted input: the scene loader,
+//! the culture-file reader, the LVM reader and the Manus CAN frame decoder. Each target must
+//! never panic, and every error must be a message (non-empty text). The suite runs a few
+//! thousand cases in all; `CULTURESIM_FUZZ_CASES=N` raises each target's count for a longer
+//! run (README, Hardening).
+
+use std::path::Path;
+
+use culturesim::culture::file;
+use culturesim::drivers::manus::protocol::{Frame, Ids, decode_arm, decode_pc};
+use culturesim::io::lvm::{LvmWriteOptions, LvmWriter, parse_lvm};
+use culturesim::scene::parse_scene_text;
+use proptest::prelude::*;
+
+/// Cases per target: `CULTURESIM_FUZZ_CASES`, else `default`.
+fn cases(default: u32) -> ProptestConfig {
+    let n = std::env::var("CULTURESIM_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default);
+    ProptestConfig {
+        cases: n,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
+}
+
+/// Scene text made of real keys and values, so the fuzzer reaches validation, not only the
+/// TOML parser.
+fn scene_text() -> impl Strategy<Value = String> {
+    let key = prop::sample::select(vec![
+        "dish.size_um",
+        "dish.site_um",
+        "plating.density_per_mm2",
+        "plating.survival",
+        "growth.mean_out_degree",
+        "growth.walk_max_steps",
+        "synapses.conduction_velocity_um_per_ms",
+        "camera.fps",
+        "detector.window",
+        "detector.sd",
+        "stimulus.pulse_rate_hz",
+        "run.seed",
+        "electrodes.radius_um",
+    ]);
+    let value = prop::sample::select(vec![
+        "0",
+        "-1",
+        "1e9",
+        "1e300",
+        "nan",
+        "inf",
+        "0.1",
+        "30",
+        "\"median\"",
+        "\"x\"",
+        "[]",
+        "true",
+        "18446744073709551615",
+    ]);
+    prop::collection::vec((key, value), 0..6).prop_map(|kv| {
+        kv.iter()
+            .map(|(k, v)| {
+                let (table, key) = k.split_once('.').unwrap_or(("run", k));
+                format!("[{table}]\n{key} = {v}\n")
+            })
+            .collect()
+    })
+}
+
+fn small_culture_bytes() -> Vec<u8> {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("c.culture");
+    let mut scene = culturesim::scene::Scene::default();
+    scene.plating.density_per_mm2 = 20.0;
+    let built =
+        culturesim::culture::build(&culturesim::scene::LoadedScene::from_scene(scene)).unwrap();
+    file::save(&built.culture, &p).unwrap();
+    std::fs::read(&p).unwrap()
+}
+
+fn small_lvm() -> String {
+    let names: Vec<String> = ["12", "13", "14"].map(String::from).to_vec();
+    let mut w = LvmWriter::new(Vec::new(), &names, 0.001, 20, &LvmWriteOptions::default()).unwrap();
+    for k in 0..20 {
+        w.write_row(&[k as f64 * 1e-6, -1e-5, 0.5]).unwrap();
+    }
+    String::from_utf8(w.finish().unwrap()).unwrap()
+}
+
+proptest! {
+    #![proptest_config(cases(1000))]
+
+    #[test]
+    fn scene_loader_never_panics(text in scene_text(), noise in ".{0,40}") {
+        for t in [text.clone(), format!("{text}{noise}")] {
+            if let Err(e) = parse_scene_text(&t, "fuzz.toml", &[], None) {
+                prop_assert!(!e.to_string().is_empty());
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(cases(500))]
+
+    #[test]
+    fn culture_reader_never_panics(
+        edits in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..8),
+        rechecksum in any::<bool>(),
+        cut in any::<Option<prop::sample::Index>>(),
+    ) {
+        thread_local!(static GOOD: Vec<u8> = small_culture_bytes());
+        let mut bytes = GOOD.with(Clone::clone);
+        for (at, b) in &edits {
+            let i = at.index(bytes.len());
+            bytes[i] = *b;
+        }
+        if let Some(c) = cut {
+            bytes.truncate(c.index(bytes.len()));
+        }
+        // Re-checksummed, the damage reaches the field checks behind the CRC.
+        if rechecksum && bytes.len() >= 28 {
+            let end = bytes.len() - 4;
+            let crc = crc32fast::hash(&bytes[..end]);
+            bytes[end..].copy_from_slice(&crc.to_le_bytes());
+        }
+        if let Err(e) = file::parse(&bytes, Path::new("fuzz.culture")) {
+            prop_assert!(e.to_string().contains("fuzz.culture"));
+        }
+    }
+
+    #[test]
+    fn lvm_reader_never_panics(
+        edits in prop::collection::vec((any::<prop::sample::Index>(), prop::sample::select(
+            vec![b'\t', b'\n', b'\r', b',', b'.', b'-', b'e', b'9', b'N', b' ', 0u8, 0xff]
+        )), 0..6),
+        cut in any::<prop::sample::Index>(),
+    ) {
+        thread_local!(static GOOD: String = small_lvm());
+        let mut bytes = GOOD.with(|g| g.clone().into_bytes());
+        for (at, b) in &edits {
+            let i = at.index(bytes.len());
+            bytes[i] = *b;
+        }
+        bytes.truncate(cut.index(bytes.len() + 1));
+        let text = String::from_utf8_lossy(&bytes);
+        if let Err(e) = parse_lvm(&text) {
+            prop_assert!(!e.to_string().is_empty());
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(cases(2000))]
+
+    #[test]
+    fn can_decoder_never_panics(
+        id in 0u32..0x800,
+        data in prop::collection::vec(any::<u8>(), 0..=8),
+    ) {
+        let ids = Ids::default();
+        let f = Frame::new(id, &data).unwrap();
+        if let Err(e) = decode_arm(&f, &ids) {
+            prop_assert!(!e.to_string().is_empty());
+        }
+        if let Err(e) = decode_pc(&f, &ids) {
+            prop_assert!(!e.to_string().is_empty());
+        }
+    }
+}
