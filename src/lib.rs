@@ -20,3 +20,4 @@ pub mod io;
 pub mod scene;
 pub mod session;
 pub mod stimulus;
+pub mod sweep;

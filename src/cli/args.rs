@@ -68,6 +68,9 @@ pub enum Command {
     Arm(arm::ArmArgs),
     /// Print a scene with every key and default written out, after --set and --seed.
     Scene(PrintSceneArgs),
+    /// Run a sweep file's points (a grid or a list of scene keys) here in parallel or as a
+    /// Slurm array job, and write their results to one table.
+    Sweep(SweepArgs),
 }
 
 /// Plate and grow the culture a scene describes and write it to a culture file.
@@ -259,4 +262,34 @@ pub struct PrintSceneArgs {
     pub scene: Option<PathBuf>,
     #[command(flatten)]
     pub scene_args: SceneArgs,
+}
+
+/// Run a sweep file's points here in parallel or as a Slurm array job; one table of results.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Sweep file (TOML): the scene, the points (a grid or a list), the table's columns.
+    pub file: PathBuf,
+    /// Points run at once on this machine, each on one thread (default: the number of cores).
+    #[arg(
+        long,
+        value_name = "N",
+        value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..),
+        conflicts_with_all = ["slurm", "collect", "point"]
+    )]
+    pub jobs: Option<usize>,
+    /// Submit the points not yet done as a Slurm array job, wait for it, write the table.
+    #[arg(long, conflicts_with_all = ["collect", "point"])]
+    pub slurm: bool,
+    /// Options for sbatch, split as a shell would, e.g. "--partition=short --mem=2G".
+    #[arg(long, value_name = "ARGS", requires = "slurm", allow_hyphen_values = true)]
+    pub slurm_args: Option<String>,
+    /// With --slurm: print the job id and return at once (write the table later with --collect).
+    #[arg(long, requires = "slurm")]
+    pub no_wait: bool,
+    /// Write the table from the points that are done; run nothing.
+    #[arg(long, conflicts_with = "point")]
+    pub collect: bool,
+    /// Run point K only, in this process (what each local child and each Slurm task runs).
+    #[arg(long, value_name = "K")]
+    pub point: Option<usize>,
 }

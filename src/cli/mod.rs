@@ -16,6 +16,7 @@ pub mod args;
 pub mod arm;
 mod culture_cmds;
 mod sim_cmds;
+pub mod sweep_cmd;
 mod tool_cmds;
 
 pub use args::{Cli, Command, OutputArgs, SceneArgs};
@@ -47,6 +48,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Bench(a) => tool_cmds::bench(a),
         Command::Devices(a) => tool_cmds::devices(a),
         Command::Arm(a) => arm::main(&a),
+        Command::Sweep(a) => sweep_cmd::sweep(a),
     }
 }
 

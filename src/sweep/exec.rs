@@ -1,0 +1,158 @@
+//! One point, run in this process (`culturesim sweep FILE --point K`, what the local runner's
+//! children and each Slurm task run), and the test of whether a point is done.
+//!
+//! Files in `OUT/points/<K>/`, each written atomically (a temporary file renamed over the
+//! target): `point.json` first (the point's number, its values, its `--set` overrides, and
+//! `SLURM_ARRAY_JOB_ID`/`SLURM_ARRAY_TASK_ID`/`SLURM_JOB_ID` when Slurm ran it), then
+//! `summary.json` (the `run` or `loop` summary, as `culturesim run --summary` writes it) last,
+//! so a complete `summary.json` marks the point done; or `failed.json` (`{"point", "error"}`)
+//! when the point failed. A run stopped by Ctrl-C or SIGTERM writes no summary (it is not
+//! complete) and is run again by the next sweep.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use serde_json::json;
+
+use super::{Output, Point, Sweep, SweepCommand, SweepError};
+use crate::commands::closed_loop::{LoopOptions, run_loop};
+use crate::commands::run::{RunOptions, run};
+use crate::io::files::write_atomically;
+use crate::io::record::{Recorder, Sink};
+
+/// Slurm's variables recorded in `point.json` (proof of where a point ran).
+const SLURM_VARS: [&str; 3] = ["SLURM_ARRAY_JOB_ID", "SLURM_ARRAY_TASK_ID", "SLURM_JOB_ID"];
+
+/// `summary.json` of point `K` is complete and `point.json` says it ran with this point's
+/// overrides (a point whose values changed in the sweep file is not done).
+pub fn is_done(sweep: &Sweep, point: &Point) -> bool {
+    let dir = sweep.point_dir(point.index);
+    let Some(meta) = read_json(&dir.join("point.json")) else {
+        return false;
+    };
+    let sets = sweep.point_sets(point);
+    meta.get("sets") == Some(&json!(sets))
+        && read_json(&dir.join("summary.json")).is_some_and(|s| s.is_object())
+}
+
+/// A JSON file, `None` if missing or not valid JSON.
+pub fn read_json(path: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(path).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Write `value` as pretty JSON to `path`, atomically.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), SweepError> {
+    let io = |error| SweepError::Io {
+        what: "cannot write",
+        path: path.to_path_buf(),
+        error,
+    };
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| io(std::io::Error::other(e)))?
+        + "\n";
+    write_atomically(path, |w| std::io::Write::write_all(w, text.as_bytes())).map_err(io)
+}
+
+/// Record a point's failure in `failed.json` (best effort: the caller reports it anyway).
+pub fn record_failure(sweep: &Sweep, point: usize, message: &str) {
+    let dir = sweep.point_dir(point);
+    if std::fs::create_dir_all(&dir).is_ok() {
+        let _ = write_json(
+            &dir.join("failed.json"),
+            &json!({"point": point, "error": message}),
+        );
+    }
+}
+
+/// Run point `k` here; on failure `failed.json` says why and the error is returned.
+pub fn run_point(
+    sweep: &Sweep,
+    k: usize,
+    stop: Option<Arc<AtomicBool>>,
+    notice: &mut dyn FnMut(&str),
+) -> Result<(), SweepError> {
+    let point = sweep.point(k)?;
+    let dir = sweep.point_dir(k);
+    std::fs::create_dir_all(&dir).map_err(|error| SweepError::Io {
+        what: "cannot create",
+        path: dir.clone(),
+        error,
+    })?;
+    let _ = std::fs::remove_file(dir.join("failed.json"));
+    let result = run_here(sweep, point, &dir, stop, notice);
+    if let Err(e) = &result {
+        record_failure(sweep, k, &e.to_string());
+    }
+    result
+}
+
+fn run_here(
+    sweep: &Sweep,
+    point: &Point,
+    dir: &Path,
+    stop: Option<Arc<AtomicBool>>,
+    notice: &mut dyn FnMut(&str),
+) -> Result<(), SweepError> {
+    let k = point.index;
+    let fail = |message: String| SweepError::Point { point: k, message };
+    let sets = sweep.point_sets(point);
+    let loaded = crate::scene::load_scene(Some(&sweep.scene), &sets, None)
+        .map_err(|e| fail(e.to_string()))?;
+    let wants = |o: Output| sweep.outputs.contains(&o);
+    let plots = wants(Output::Plots).then(|| dir.join("plots"));
+    let record = wants(Output::Mcap).then(|| dir.join("recording.mcap"));
+    let started = std::time::Instant::now();
+    let summary = match sweep.command {
+        SweepCommand::Run => {
+            let opts = RunOptions {
+                lvm: wants(Output::Lvm).then(|| dir.join("pad_voltages.lvm")),
+                stop,
+                plots,
+                record,
+                ..Default::default()
+            };
+            let s = run(&loaded, &opts, notice).map_err(|e| fail(e.to_string()))?;
+            if s.interrupted {
+                return Err(fail("interrupted before the end of its run".into()));
+            }
+            serde_json::to_value(&s)
+        }
+        SweepCommand::Loop => {
+            let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+            if let Some(p) = &record {
+                let names =
+                    crate::session::channel_names(&loaded).map_err(|e| fail(e.to_string()))?;
+                let rec = Recorder::create(p, &names).map_err(|e| fail(e.to_string()))?;
+                sinks.push(Box::new(rec));
+            }
+            let opts = LoopOptions {
+                fast: true,
+                sinks,
+                stop,
+                plots,
+                ..Default::default()
+            };
+            let s = run_loop(&loaded, opts, notice).map_err(|e| fail(e.to_string()))?;
+            if s.interrupted {
+                return Err(fail("interrupted before the end of its loop".into()));
+            }
+            serde_json::to_value(&s)
+        }
+    }
+    .map_err(|e| fail(format!("summary not serialisable: {e}")))?;
+    let mut meta = json!({
+        "point": k,
+        "values": sweep.keys.iter().zip(&point.values)
+            .filter_map(|(key, v)| v.as_ref().map(|v| (key.clone(), json!(v))))
+            .collect::<serde_json::Map<_, _>>(),
+        "sets": sets,
+        "wall_seconds": started.elapsed().as_secs_f64(),
+    });
+    for var in SLURM_VARS {
+        meta[var.to_ascii_lowercase()] = std::env::var(var).map_or(json!(null), |v| json!(v));
+    }
+    write_json(&dir.join("point.json"), &meta)?;
+    write_json(&dir.join("summary.json"), &summary)
+}
