@@ -83,7 +83,11 @@ pub fn run_point(
     let _ = std::fs::remove_file(dir.join("failed.json"));
     let result = run_here(sweep, point, &dir, stop, notice);
     if let Err(e) = &result {
-        record_failure(sweep, k, &e.to_string());
+        let message = match e {
+            SweepError::Point { message, .. } => message.clone(),
+            e => e.to_string(),
+        };
+        record_failure(sweep, k, &message);
     }
     result
 }

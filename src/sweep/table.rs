@@ -4,7 +4,7 @@
 //!
 //! Cells are written as the JSON of the summary has them (`serde_json`'s own formatting of
 //! numbers: `30.0` stays `30.0`, integers stay integers), strings bare, lists and tables as
-//! compact JSON, a missing key or a `null` as an empty cell; swept values go through the same
+//! compact JSON, a missing key or a `null` as an empty cell, an error on one line; swept values go through the same
 //! conversion, so the same point gives the same row wherever it ran. Quoting is the `csv`
 //! crate's.
 
@@ -40,6 +40,12 @@ pub fn cell(value: Option<&Value>) -> String {
         Some(Value::String(s)) => s.clone(),
         Some(v) => v.to_string(),
     }
+}
+
+/// A message on one line (validation errors list their keys on lines of their own).
+fn one_line(message: &str) -> String {
+    let parts: Vec<&str> = message.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    parts.join(" ")
 }
 
 /// Write `OUT/results.csv` (atomically) from whatever points are done.
@@ -83,7 +89,7 @@ pub fn write_table(sweep: &Sweep) -> Result<TableReport, SweepError> {
                     .unwrap_or_else(|| {
                         "not done: no complete summary.json (not run yet, or stopped)".into()
                     });
-                row.extend(["failed".to_string(), error]);
+                row.extend(["failed".to_string(), one_line(&error)]);
                 row.extend(sweep.columns.iter().map(|_| String::new()));
             }
         }

@@ -18,3 +18,4 @@ mod regression;
 mod scenes;
 mod sessions;
 mod shaders;
+mod sweeps;

@@ -1,0 +1,217 @@
+//! `culturesim sweep`: the same 2×2 grid gives the same `results.csv` locally and as a Slurm
+//! array job (each point's `point.json` carries the `SLURM_ARRAY_TASK_ID` it ran under); a
+//! restarted sweep runs no finished point again; a bad value fails its point alone (exit 1); a
+//! bad sweep file is refused naming the key and the line (exit 2) before anything runs; a sweep
+//! killed mid-way resumes to the same table. Runs are 2–6 s of the paper culture on the CPU.
+//!
+//! The Slurm test needs a cluster answering `sinfo` (`scripts/slurm-local.sh` starts one on this
+//! machine): it fails where `CULTURESIM_REQUIRE_SLURM=1` (CI) and skips, saying why, elsewhere.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::common::{code, culturesim, default_scene_path, path_str, stderr};
+
+/// A sweep file in `dir` with `out = "out"`, the paper scene, a CPU engine and short runs.
+fn sweep_file(dir: &Path, duration_s: f64, points: &str) -> PathBuf {
+    let text = format!(
+        "scene = {scene:?}\nout = \"out\"\n\
+         columns = [\"final_total_motion\", \"spikes_total\", \"mean_rate_hz\", \"seed\"]\n\
+         [set]\n\"run.duration_s\" = {duration_s:?}\n\"run.engine\" = \"cpu\"\n{points}",
+        scene = path_str(&default_scene_path()),
+    );
+    let path = dir.join("sweep.toml");
+    std::fs::write(&path, text).expect("write sweep file");
+    path
+}
+
+const GRID_2X2: &str = "[grid]\n\"stimulus.amplitude_mv\" = [20, 40.0]\n\"run.seed\" = [1, 2]\n";
+
+fn sweep(file: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["sweep", path_str(file)];
+    args.extend_from_slice(extra);
+    culturesim(&args)
+}
+
+fn table(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("out/results.csv")).expect("results.csv")
+}
+
+fn point_json(dir: &Path, k: usize) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join(format!("out/points/{k}/point.json")))
+        .expect("point.json");
+    serde_json::from_str(&text).expect("point.json is JSON")
+}
+
+/// A cluster that answers `sinfo` with a usable node; panics where CI promises one.
+fn slurm_ready() -> bool {
+    let up = Command::new("sinfo")
+        .args(["-h", "-o", "%T"])
+        .output()
+        .map(|o| {
+            let s = String::from_utf8_lossy(&o.stdout);
+            o.status.success() && s.lines().any(|l| l.contains("idle") || l.contains("mix"))
+        })
+        .unwrap_or(false);
+    if !up {
+        let why = "no Slurm cluster answers `sinfo` (start one with scripts/slurm-local.sh)";
+        if std::env::var("CULTURESIM_REQUIRE_SLURM").is_ok_and(|v| v == "1") {
+            panic!("CULTURESIM_REQUIRE_SLURM=1 but {why}");
+        }
+        eprintln!("skipping the Slurm sweep test: {why}");
+    }
+    up
+}
+
+#[test]
+fn a_grid_gives_the_same_table_locally_and_as_a_slurm_array_job() {
+    let local = tempfile::tempdir().unwrap();
+    let file = sweep_file(local.path(), 6.0, GRID_2X2);
+    let out = sweep(&file, &["--jobs", "2"]);
+    assert_eq!(code(&out), 0, "{}", stderr(&out));
+    let expected = table(local.path());
+    let lines: Vec<&str> = expected.lines().collect();
+    assert_eq!(
+        lines[0],
+        "point,stimulus.amplitude_mv,run.seed,status,error,final_total_motion,spikes_total,\
+         mean_rate_hz,seed"
+    );
+    assert_eq!(lines.len(), 5, "{expected}");
+    assert!(lines[2].starts_with("1,20,2,ok,,"), "{expected}");
+    assert!(lines[3].starts_with("2,40.0,1,ok,,"), "{expected}");
+    assert!(!expected.contains("failed"), "{expected}");
+
+    if !slurm_ready() {
+        return;
+    }
+    let cluster = tempfile::tempdir().unwrap();
+    let file = sweep_file(cluster.path(), 6.0, GRID_2X2);
+    let out = sweep(&file, &["--slurm", "--slurm-args", "--job-name=culturesim-test"]);
+    assert_eq!(code(&out), 0, "{}", stderr(&out));
+    assert_eq!(table(cluster.path()), expected, "Slurm and local tables differ");
+    let script = std::fs::read_to_string(cluster.path().join("out/sweep.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-3"), "{script}");
+    let mut tasks: Vec<String> = (0..4)
+        .map(|k| {
+            let meta = point_json(cluster.path(), k);
+            meta["slurm_array_task_id"]
+                .as_str()
+                .unwrap_or_else(|| panic!("point {k} did not run under Slurm: {meta}"))
+                .to_string()
+        })
+        .collect();
+    tasks.sort();
+    assert_eq!(tasks, ["0", "1", "2", "3"]);
+    let logs = std::fs::read_dir(cluster.path().join("out/slurm")).unwrap().count();
+    assert_eq!(logs, 4, "one log per task");
+    // Everything is done: a second --slurm submits nothing.
+    let again = sweep(&file, &["--slurm"]);
+    assert_eq!(code(&again), 0, "{}", stderr(&again));
+    assert!(stderr(&again).contains("nothing to submit"), "{}", stderr(&again));
+}
+
+#[test]
+fn a_restarted_sweep_runs_no_finished_point_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = sweep_file(dir.path(), 2.0, GRID_2X2);
+    assert_eq!(code(&sweep(&file, &["--jobs", "2"])), 0);
+    let first = table(dir.path());
+    let metas: Vec<_> = (0..4).map(|k| point_json(dir.path(), k)).collect();
+    let out = sweep(&file, &["--jobs", "2"]);
+    assert_eq!(code(&out), 0, "{}", stderr(&out));
+    assert!(stderr(&out).contains("4 already done, ran 0"), "{}", stderr(&out));
+    for (k, m) in metas.iter().enumerate() {
+        assert_eq!(&point_json(dir.path(), k), m, "point {k} ran again");
+    }
+    // A half-written summary (as a killed writer would never leave, but a user might) is not
+    // done: only that point runs again.
+    std::fs::write(dir.path().join("out/points/2/summary.json"), "{\"engine\": ").unwrap();
+    let out = sweep(&file, &[]);
+    assert_eq!(code(&out), 0, "{}", stderr(&out));
+    assert!(stderr(&out).contains("3 already done, ran 1"), "{}", stderr(&out));
+    assert_eq!(table(dir.path()), first);
+    // --collect writes the same table without running anything.
+    std::fs::remove_file(dir.path().join("out/results.csv")).unwrap();
+    assert_eq!(code(&sweep(&file, &["--collect"])), 0);
+    assert_eq!(table(dir.path()), first);
+}
+
+#[test]
+fn a_point_with_a_bad_value_fails_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let points = "[[points]]\n\"stimulus.pulse_rate_hz\" = 10\n\
+                  [[points]]\n\"stimulus.pulse_rate_hz\" = -3\n\
+                  [[points]]\n\"stimulus.pulse_rate_hz\" = 20\n\"run.seed\" = 5\n";
+    let file = sweep_file(dir.path(), 2.0, points);
+    let out = sweep(&file, &["--jobs", "2"]);
+    assert_eq!(code(&out), 1, "{}", stderr(&out));
+    assert!(stderr(&out).contains("point 1 failed"), "{}", stderr(&out));
+    let text = table(dir.path());
+    let rows: Vec<&str> = text.lines().collect();
+    assert!(rows[0].starts_with("point,stimulus.pulse_rate_hz,run.seed,status,error,"));
+    assert!(rows[1].starts_with("0,10,,ok,,"), "{text}");
+    assert!(rows[2].starts_with("1,-3,,failed,"), "{text}");
+    assert!(rows[2].contains("must not be negative"), "{text}");
+    assert!(rows[3].starts_with("2,20,5,ok,,"), "{text}");
+}
+
+#[test]
+fn a_bad_sweep_file_is_refused_naming_the_key_and_line() {
+    // The generated file's lines 1–6 are scene, out, columns, [set] and its two keys; the
+    // tail starts at line 7. (head, tail, what stderr must name, the line it must name)
+    let cases = [
+        ("", "[grid]\n\"stimulus.amplitudex\" = [1, 2]\n", "grid.stimulus.amplitudex", Some(8)),
+        ("", "[grid]\n\"run.seed\" = []\n", "grid.run.seed", Some(8)),
+        ("", "[grid]\n", "grid: empty", None),
+        ("", "\"plating.nope\" = 1\n[grid]\n\"run.seed\" = [1]\n", "set.plating.nope", Some(7)),
+        ("colums = [\"x\"]\n", "[grid]\n\"run.seed\" = [1]\n", "unknown field `colums`", Some(1)),
+    ];
+    for (head, tail, needle, line) in cases {
+        let dir = tempfile::tempdir().unwrap();
+        let file = sweep_file(dir.path(), 2.0, tail);
+        let text = std::fs::read_to_string(&file).unwrap();
+        std::fs::write(&file, format!("{head}{text}")).unwrap();
+        let out = sweep(&file, &[]);
+        crate::common::assert_bad_input(&out, needle);
+        let err = stderr(&out);
+        if let Some(line) = line {
+            assert!(
+                err.contains(&format!(":{line}:")) || err.contains(&format!("line {line}")),
+                "{needle}: no line {line} in {err}"
+            );
+        }
+        assert!(!dir.path().join("out").exists(), "ran despite a bad file");
+    }
+}
+
+#[test]
+fn a_sweep_killed_mid_way_resumes_to_the_same_table() {
+    let points = "[grid]\n\"run.seed\" = [1, 2, 3, 4, 5, 6]\n";
+    let reference = tempfile::tempdir().unwrap();
+    let file = sweep_file(reference.path(), 2.0, points);
+    assert_eq!(code(&sweep(&file, &["--jobs", "2"])), 0);
+
+    let dir = tempfile::tempdir().unwrap();
+    let file = sweep_file(dir.path(), 2.0, points);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
+        .args(["sweep", path_str(&file), "--jobs", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start the sweep");
+    let first = dir.path().join("out/points/0/summary.json");
+    let t0 = Instant::now();
+    while !first.exists() && t0.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.kill().expect("kill the sweep"); // SIGKILL: no handler, no clean-up
+    child.wait().unwrap();
+    assert!(first.exists(), "the first point never finished");
+    assert!(!dir.path().join("out/results.csv").exists(), "the sweep was not killed mid-way");
+    // The child it had started may still be running; the resumed sweep does not need it.
+    let out = sweep(&file, &["--jobs", "2"]);
+    assert_eq!(code(&out), 0, "{}", stderr(&out));
+    assert!(!stderr(&out).contains(" 0 already done"), "{}", stderr(&out));
+    assert_eq!(table(dir.path()), table(reference.path()));
+}
