@@ -281,7 +281,12 @@ pub struct SweepArgs {
     #[arg(long, conflicts_with_all = ["collect", "point"])]
     pub slurm: bool,
     /// Options for sbatch, split as a shell would, e.g. "--partition=short --mem=2G".
-    #[arg(long, value_name = "ARGS", requires = "slurm", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "ARGS",
+        requires = "slurm",
+        allow_hyphen_values = true
+    )]
     pub slurm_args: Option<String>,
     /// With --slurm: print the job id and return at once (write the table later with --collect).
     #[arg(long, requires = "slurm")]

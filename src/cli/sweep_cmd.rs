@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 
 use super::args::SweepArgs;
-use super::{note, stop_on_signal, stdout};
+use super::{note, stdout, stop_on_signal};
 use crate::sweep::local::{LocalOptions, run_local};
 use crate::sweep::table::{TableReport, write_table};
 use crate::sweep::{Sweep, slurm};

@@ -49,9 +49,8 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), Swee
         path: path.to_path_buf(),
         error,
     };
-    let text = serde_json::to_string_pretty(value)
-        .map_err(|e| io(std::io::Error::other(e)))?
-        + "\n";
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| io(std::io::Error::other(e)))? + "\n";
     write_atomically(path, |w| std::io::Write::write_all(w, text.as_bytes())).map_err(io)
 }
 

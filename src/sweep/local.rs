@@ -146,9 +146,12 @@ fn run_child(sweep: &Sweep, k: usize, opts: &LocalOptions) -> Result<(), String>
     let recorded = super::exec::read_json(&dir.join("failed.json"))
         .and_then(|f| f.get("error")?.as_str().map(str::to_string));
     Err(recorded.unwrap_or_else(|| {
-        let last = std::fs::read_to_string(&log_path)
-            .ok()
-            .and_then(|t| t.lines().rev().find(|l| !l.trim().is_empty()).map(str::to_string));
+        let last = std::fs::read_to_string(&log_path).ok().and_then(|t| {
+            t.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        });
         let how = match status.code() {
             Some(c) => format!("exited with code {c}"),
             None => exit_signal(&status),

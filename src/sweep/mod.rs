@@ -192,7 +192,10 @@ impl Sweep {
         if let Some(t) = raw.timeout_s
             && !(t > 0.0 && t.is_finite())
         {
-            return Err(invalid("timeout_s", format!("{t}: must be positive seconds")));
+            return Err(invalid(
+                "timeout_s",
+                format!("{t}: must be positive seconds"),
+            ));
         }
         if raw.command == SweepCommand::Loop && raw.outputs.contains(&Output::Lvm) {
             return Err(invalid(
@@ -214,20 +217,27 @@ impl Sweep {
             .map(|(k, v)| points::set_arg(&k, &v))
             .collect::<Vec<_>>();
         let scene_location = scene.display().to_string();
-        crate::scene::parse_scene_text(&scene_text, &scene_location, &sets, None).map_err(
-            |e| match &e {
+        crate::scene::parse_scene_text(&scene_text, &scene_location, &sets, None).map_err(|e| {
+            match &e {
                 SceneError::BadSet { arg, message } => {
                     let key = arg.split_once('=').map_or(arg.as_str(), |(k, _)| k);
                     invalid(&format!("set.{key}"), message.clone())
                 }
                 _ => SweepError::Scene(e),
-            },
-        )?;
+            }
+        })?;
         let (keys, points) = points::expand(raw.grid.as_ref(), raw.points.as_deref(), &spans)
             .map_err(|(key, message)| invalid(&key, message))?;
         let from_grid = raw.grid.is_some();
-        points::check_keys(&keys, &points, &scene_text, &scene_location, &sets, from_grid)
-            .map_err(|(key, message)| invalid(&key, message))?;
+        points::check_keys(
+            &keys,
+            &points,
+            &scene_text,
+            &scene_location,
+            &sets,
+            from_grid,
+        )
+        .map_err(|(key, message)| invalid(&key, message))?;
         Ok(Sweep {
             file: file.to_path_buf(),
             scene,

@@ -51,7 +51,12 @@ impl Spans<'_> {
         let span = item
             .span()
             .or_else(|| item.as_table().and_then(|t| t.span()))?;
-        Some(self.text[..span.start.min(self.text.len())].matches('\n').count() + 1)
+        Some(
+            self.text[..span.start.min(self.text.len())]
+                .matches('\n')
+                .count()
+                + 1,
+        )
     }
 
     /// Dotted keys under the table at `prefix`, in the order written.
@@ -171,7 +176,10 @@ fn expand_grid(
 ) -> Result<(Vec<String>, Vec<Point>), (String, String)> {
     let entries = ordered(grid, spans, &["grid"])?;
     if entries.is_empty() {
-        return Err(("grid".into(), "empty: give at least one key and its list".into()));
+        return Err((
+            "grid".into(),
+            "empty: give at least one key and its list".into(),
+        ));
     }
     let mut keys = Vec::new();
     let mut lists = Vec::new();
@@ -187,7 +195,12 @@ fn expand_grid(
         total = total
             .checked_mul(list.len())
             .filter(|&n| n <= MAX_POINTS)
-            .ok_or_else(|| (at.clone(), format!("the grid has more than {MAX_POINTS} points")))?;
+            .ok_or_else(|| {
+                (
+                    at.clone(),
+                    format!("the grid has more than {MAX_POINTS} points"),
+                )
+            })?;
         keys.push(key);
         lists.push(list);
     }
@@ -211,7 +224,10 @@ fn expand_points(
     spans: &Spans,
 ) -> Result<(Vec<String>, Vec<Point>), (String, String)> {
     if tables.is_empty() {
-        return Err(("points".into(), "empty: give at least one [[points]] table".into()));
+        return Err((
+            "points".into(),
+            "empty: give at least one [[points]] table".into(),
+        ));
     }
     if tables.len() > MAX_POINTS {
         return Err(("points".into(), format!("more than {MAX_POINTS} points")));
@@ -283,9 +299,14 @@ pub fn check_keys(
 
 /// A `--set` failure that no value could mend: the key itself is wrong.
 fn is_structural(message: &str) -> bool {
-    ["unknown field", "is a value, not a table", "is a list: index", "entries, no index"]
-        .iter()
-        .any(|m| message.contains(m))
+    [
+        "unknown field",
+        "is a value, not a table",
+        "is a list: index",
+        "entries, no index",
+    ]
+    .iter()
+    .any(|m| message.contains(m))
 }
 
 #[cfg(test)]

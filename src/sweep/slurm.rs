@@ -148,7 +148,10 @@ pub fn active(id: &str) -> Result<bool, SweepError> {
         if stderr.contains("Invalid job id") {
             return Ok(false);
         }
-        return Err(SweepError::Slurm(format!("squeue failed: {}", stderr.trim())));
+        return Err(SweepError::Slurm(format!(
+            "squeue failed: {}",
+            stderr.trim()
+        )));
     }
     Ok(String::from_utf8_lossy(&out.stdout)
         .lines()

@@ -44,7 +44,11 @@ pub fn cell(value: Option<&Value>) -> String {
 
 /// A message on one line (validation errors list their keys on lines of their own).
 fn one_line(message: &str) -> String {
-    let parts: Vec<&str> = message.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+    let parts: Vec<&str> = message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
     parts.join(" ")
 }
 

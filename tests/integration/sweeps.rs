@@ -87,9 +87,16 @@ fn a_grid_gives_the_same_table_locally_and_as_a_slurm_array_job() {
     }
     let cluster = tempfile::tempdir().unwrap();
     let file = sweep_file(cluster.path(), 6.0, GRID_2X2);
-    let out = sweep(&file, &["--slurm", "--slurm-args", "--job-name=culturesim-test"]);
+    let out = sweep(
+        &file,
+        &["--slurm", "--slurm-args", "--job-name=culturesim-test"],
+    );
     assert_eq!(code(&out), 0, "{}", stderr(&out));
-    assert_eq!(table(cluster.path()), expected, "Slurm and local tables differ");
+    assert_eq!(
+        table(cluster.path()),
+        expected,
+        "Slurm and local tables differ"
+    );
     let script = std::fs::read_to_string(cluster.path().join("out/sweep.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-3"), "{script}");
     let mut tasks: Vec<String> = (0..4)
@@ -103,12 +110,18 @@ fn a_grid_gives_the_same_table_locally_and_as_a_slurm_array_job() {
         .collect();
     tasks.sort();
     assert_eq!(tasks, ["0", "1", "2", "3"]);
-    let logs = std::fs::read_dir(cluster.path().join("out/slurm")).unwrap().count();
+    let logs = std::fs::read_dir(cluster.path().join("out/slurm"))
+        .unwrap()
+        .count();
     assert_eq!(logs, 4, "one log per task");
     // Everything is done: a second --slurm submits nothing.
     let again = sweep(&file, &["--slurm"]);
     assert_eq!(code(&again), 0, "{}", stderr(&again));
-    assert!(stderr(&again).contains("nothing to submit"), "{}", stderr(&again));
+    assert!(
+        stderr(&again).contains("nothing to submit"),
+        "{}",
+        stderr(&again)
+    );
 }
 
 #[test]
@@ -120,16 +133,28 @@ fn a_restarted_sweep_runs_no_finished_point_again() {
     let metas: Vec<_> = (0..4).map(|k| point_json(dir.path(), k)).collect();
     let out = sweep(&file, &["--jobs", "2"]);
     assert_eq!(code(&out), 0, "{}", stderr(&out));
-    assert!(stderr(&out).contains("4 already done, ran 0"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("4 already done, ran 0"),
+        "{}",
+        stderr(&out)
+    );
     for (k, m) in metas.iter().enumerate() {
         assert_eq!(&point_json(dir.path(), k), m, "point {k} ran again");
     }
     // A half-written summary (as a killed writer would never leave, but a user might) is not
     // done: only that point runs again.
-    std::fs::write(dir.path().join("out/points/2/summary.json"), "{\"engine\": ").unwrap();
+    std::fs::write(
+        dir.path().join("out/points/2/summary.json"),
+        "{\"engine\": ",
+    )
+    .unwrap();
     let out = sweep(&file, &[]);
     assert_eq!(code(&out), 0, "{}", stderr(&out));
-    assert!(stderr(&out).contains("3 already done, ran 1"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("3 already done, ran 1"),
+        "{}",
+        stderr(&out)
+    );
     assert_eq!(table(dir.path()), first);
     // --collect writes the same table without running anything.
     std::fs::remove_file(dir.path().join("out/results.csv")).unwrap();
@@ -161,11 +186,26 @@ fn a_bad_sweep_file_is_refused_naming_the_key_and_line() {
     // The generated file's lines 1–6 are scene, out, columns, [set] and its two keys; the
     // tail starts at line 7. (head, tail, what stderr must name, the line it must name)
     let cases = [
-        ("", "[grid]\n\"stimulus.amplitudex\" = [1, 2]\n", "grid.stimulus.amplitudex", Some(8)),
+        (
+            "",
+            "[grid]\n\"stimulus.amplitudex\" = [1, 2]\n",
+            "grid.stimulus.amplitudex",
+            Some(8),
+        ),
         ("", "[grid]\n\"run.seed\" = []\n", "grid.run.seed", Some(8)),
         ("", "[grid]\n", "grid: empty", None),
-        ("", "\"plating.nope\" = 1\n[grid]\n\"run.seed\" = [1]\n", "set.plating.nope", Some(7)),
-        ("colums = [\"x\"]\n", "[grid]\n\"run.seed\" = [1]\n", "unknown field `colums`", Some(1)),
+        (
+            "",
+            "\"plating.nope\" = 1\n[grid]\n\"run.seed\" = [1]\n",
+            "set.plating.nope",
+            Some(7),
+        ),
+        (
+            "colums = [\"x\"]\n",
+            "[grid]\n\"run.seed\" = [1]\n",
+            "unknown field `colums`",
+            Some(1),
+        ),
     ];
     for (head, tail, needle, line) in cases {
         let dir = tempfile::tempdir().unwrap();
@@ -208,10 +248,17 @@ fn a_sweep_killed_mid_way_resumes_to_the_same_table() {
     child.kill().expect("kill the sweep"); // SIGKILL: no handler, no clean-up
     child.wait().unwrap();
     assert!(first.exists(), "the first point never finished");
-    assert!(!dir.path().join("out/results.csv").exists(), "the sweep was not killed mid-way");
+    assert!(
+        !dir.path().join("out/results.csv").exists(),
+        "the sweep was not killed mid-way"
+    );
     // The child it had started may still be running; the resumed sweep does not need it.
     let out = sweep(&file, &["--jobs", "2"]);
     assert_eq!(code(&out), 0, "{}", stderr(&out));
-    assert!(!stderr(&out).contains(" 0 already done"), "{}", stderr(&out));
+    assert!(
+        !stderr(&out).contains(" 0 already done"),
+        "{}",
+        stderr(&out)
+    );
     assert_eq!(table(dir.path()), table(reference.path()));
 }
