@@ -19,3 +19,4 @@ mod regression;
 mod scenes;
 mod sessions;
 mod shaders;
+mod sweeps;
