@@ -1,7 +1,10 @@
 //! The one integration-test binary, with modules by concern: `cli` (the binary's commands and
 //! exit codes), `scenes` (loading, overrides, validation), `culture` (plating and growth
-//! statistics against what the model promises), `formats` (the culture file), `regression`
-//! (golden values of a seeded scene).
+//! statistics against what the model promises), `formats` (the culture file, LVM), `fuzz`
+//! (property-based: every parser of untrusted input), `regression` (the golden hash of a seeded
+//! scene), `engines`, `models`, `parity` and `shaders` (the two engines and their shaders),
+//! `sessions` (whole summaries between engines), `backend`, `closed_loop`, `live`, `manus`
+//! (the chain after the dish states), `sweeps` (local and Slurm).
 
 mod backend;
 mod cli;

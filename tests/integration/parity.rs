@@ -5,7 +5,7 @@
 //!   and for the paper-size network with noise and stimulation.
 //! - the CPU engine with 1 and 2 threads: identical output.
 //! - the same seed twice: identical output.
-//! - the closed loop (`loop --fast`) on both engines: the same spikes, commands and arm path.
+//! - the closed loop (`loop --fast`) on both engines: its whole summary, in `sessions`.
 //! - `relaxed` GPU float mode: reported, not pinned (the driver may fuse multiply-adds).
 //!
 //! GPU tests run where the build found a Vulkan driver (an ICD manifest, or
@@ -241,35 +241,5 @@ fn large_rasters_come_back_whole() {
     );
     if let Some(d) = first_difference(&a, &b) {
         panic!("{d}");
-    }
-}
-
-#[test]
-#[cfg_attr(
-    not(gpu_tests),
-    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
-)]
-fn closed_loop_on_gpu_decides_as_on_cpu() {
-    assert_gpu_opens();
-    let run = |engine: &str| {
-        json_of(&culturesim(&[
-            "loop",
-            "scenes/closed_loop_tracking.toml",
-            "--fast",
-            "--engine",
-            engine,
-            "--duration",
-            "8",
-        ]))
-    };
-    let (cpu, gpu) = (run("cpu"), run("gpu"));
-    assert_eq!(gpu["engine"], "gpu");
-    for key in [
-        "spikes_total",
-        "commands",
-        "camera_azimuth_deg",
-        "channel_spike_counts",
-    ] {
-        assert_eq!(cpu[key], gpu[key], "{key}");
     }
 }

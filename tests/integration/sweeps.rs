@@ -177,7 +177,10 @@ fn a_point_with_a_bad_value_fails_alone() {
     assert!(rows[0].starts_with("point,stimulus.pulse_rate_hz,run.seed,status,error,"));
     assert!(rows[1].starts_with("0,10,,ok,,"), "{text}");
     assert!(rows[2].starts_with("1,-3,,failed,"), "{text}");
-    assert!(rows[2].contains("must not be negative"), "{text}");
+    assert!(
+        rows[2].contains("stimulus.pulse_rate_hz: must be within [0, 1000], got -3"),
+        "{text}"
+    );
     assert!(rows[3].starts_with("2,20,5,ok,,"), "{text}");
 }
 
