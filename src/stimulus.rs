@@ -201,7 +201,15 @@ pub fn schedule(scene: &Scene, layout: &Layout) -> Result<Vec<ScheduledEpoch>, L
     let mut out = Vec::new();
     for (i, e) in scene.stimulus.epochs.iter().enumerate() {
         let len = (e.duration_s * 1000.0).round() as u64;
-        let pads = layout.pads(&e.pads, &format!("stimulus.epochs.{i}.pads"))?;
+        let key = format!("stimulus.epochs.{i}.pads");
+        let pads = layout.pads(&e.pads, &key)?;
+        // Named sets leave the reference out; a list naming it would be silently ignored.
+        if let Some(r) = layout.reference.filter(|r| pads.contains(r)) {
+            return Err(LayoutError::ReferenceStimulated {
+                key,
+                name: layout.electrodes[r].name.clone(),
+            });
+        }
         let label = match &e.pads {
             crate::scene::PadSet::Named(n) => n.clone(),
             crate::scene::PadSet::List(l) => l.join(","),

@@ -51,6 +51,11 @@ pub enum LayoutError {
     Reference(String),
     #[error("{key}: no electrode named `{name}` in the layout")]
     UnknownPad { key: String, name: String },
+    #[error(
+        "{key}: `{name}` is the reference electrode (electrodes.reference), which stimulates \
+         nothing: leave it out"
+    )]
+    ReferenceStimulated { key: String, name: String },
 }
 
 /// What is wrong with a layout file.

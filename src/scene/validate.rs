@@ -129,6 +129,15 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
             "adhesion = \"image\" needs plating.image = \"FILE.png\"".into(),
         );
     }
+    // An image the map never reads would be silently ignored: say which key is missing.
+    if s.plating.adhesion != AdhesionSource::Image && s.plating.image.is_some() {
+        c.fail(
+            "plating.image",
+            "is set but plating.adhesion is not \"image\": set plating.adhesion = \"image\" to \
+             plate on it, or remove plating.image"
+                .into(),
+        );
+    }
 
     // Memory: sizes within every cap can still need more than the machine has.
     if c.errors.is_empty()

@@ -150,6 +150,8 @@ fn impossible_values_are_rejected() {
         ("plating.survival=1.01", "plating.survival"),
         ("plating.roughness=0", "plating.roughness"),
         ("plating.adhesion=image", "plating.image"),
+        // An image with the plasma map would be silently ignored.
+        ("plating.image=\"map.png\"", "plating.image"),
         (
             "neurons.excitatory_fraction=-0.2",
             "neurons.excitatory_fraction",

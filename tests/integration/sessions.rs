@@ -192,3 +192,19 @@ fn an_unstimulated_loop_has_no_faults() {
     ]));
     assert_eq!(s["faults"], 0);
 }
+
+#[test]
+fn stimulating_the_reference_electrode_is_refused_naming_the_epoch() {
+    let o = culturesim(&[
+        "run",
+        "scenes/paper_left_right.toml",
+        "--engine",
+        "cpu",
+        "--duration",
+        "1",
+        "--set",
+        "stimulus.epochs.1.pads=[\"15\", \"16\"]",
+    ]);
+    assert_bad_input(&o, "stimulus.epochs.1.pads");
+    assert_bad_input(&o, "`15` is the reference electrode");
+}
