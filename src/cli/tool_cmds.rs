@@ -64,6 +64,10 @@ pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Fewest neurons `bench` scales a culture to: below about ten the scaled dish has only a few
+/// sites, and their adhesion cannot hold the scene's density.
+const MIN_BENCH_NEURONS: usize = 100;
+
 /// `culturesim bench`: engines over culture sizes.
 pub fn bench(a: BenchArgs) -> Result<ExitCode> {
     if !(a.duration > 0.0 && a.duration <= 1e5) {
@@ -72,11 +76,19 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
             a.duration
         );
     }
-    if a.neurons.is_empty() || a.neurons.iter().any(|&n| n == 0 || n > engine::MAX_NEURONS) {
+    if let Some(&n) = a
+        .neurons
+        .iter()
+        .find(|&&n| !(MIN_BENCH_NEURONS..=engine::MAX_NEURONS).contains(&n))
+    {
         bail!(
-            "--neurons: each count must be within [1, {}]",
+            "--neurons {n}: each count must be within [{MIN_BENCH_NEURONS}, {}] (a smaller \
+             culture's dish has too few sites for the scene's density)",
             engine::MAX_NEURONS
         );
+    }
+    if a.neurons.is_empty() {
+        bail!("--neurons: give at least one count");
     }
     let kinds: Vec<EngineKind> = if a.engine.is_empty() {
         let mut k = vec![EngineKind::Cpu];

@@ -158,6 +158,11 @@ pub fn run_loop(
         )));
     }
     let total_steps = (duration_s * 1000.0).round() as u64;
+    if total_steps == 0 {
+        return Err(SessionError::Invalid(format!(
+            "--duration {duration_s}: shorter than one 1 ms step: give 0.001 s or more"
+        )));
+    }
     let mut cam = camera::open(&scene.camera, opts.camera.as_deref())?;
     let perception = Perception::new(&scene.perception);
     let mut arm_options = opts.arm_options.clone();

@@ -105,6 +105,11 @@ pub fn run(
         ));
     }
     let total_steps = (duration_s * 1000.0).round() as u64;
+    if total_steps == 0 {
+        return Err(SessionError::Invalid(format!(
+            "the run is {duration_s} s long, shorter than one 1 ms step: give --duration 0.001 or more"
+        )));
+    }
     if scene.arm.driver != ArmDriver::Sim {
         notice("arm: `run` drives the simulated arm; arm.driver applies to `culturesim loop`");
     }

@@ -208,3 +208,38 @@ fn stimulating_the_reference_electrode_is_refused_naming_the_epoch() {
     assert_bad_input(&o, "stimulus.epochs.1.pads");
     assert_bad_input(&o, "`15` is the reference electrode");
 }
+
+#[test]
+fn bench_refuses_cultures_too_small_to_plate_naming_the_flag() {
+    let o = culturesim(&["bench", "--neurons", "1", "--engine", "cpu"]);
+    assert_bad_input(&o, "--neurons 1");
+    assert_bad_input(&o, "[100,");
+}
+
+#[test]
+fn a_run_shorter_than_one_step_is_refused_and_writes_no_lvm() {
+    let dir = tempfile::tempdir().unwrap();
+    let lvm = dir.path().join("zero.lvm");
+    let o = culturesim(&[
+        "run",
+        "scenes/paper_left_right.toml",
+        "--engine",
+        "cpu",
+        "--duration",
+        "0.0001",
+        "--lvm",
+        path_str(&lvm),
+    ]);
+    assert_bad_input(&o, "shorter than one 1 ms step");
+    assert!(!lvm.exists(), "an LVM of no rows was written");
+    let o = culturesim(&[
+        "loop",
+        "scenes/closed_loop_tracking.toml",
+        "--fast",
+        "--engine",
+        "cpu",
+        "--duration",
+        "0.0004",
+    ]);
+    assert_bad_input(&o, "shorter than one 1 ms step");
+}
