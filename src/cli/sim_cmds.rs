@@ -104,8 +104,9 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
         stop: Some(stop_on_signal()),
         plots: a.outputs.plots.clone(),
         record: a.outputs.record.clone(),
+        scene_given: a.scene.is_some(),
     };
-    let s = replay_lvm(&loaded, &a.lvm, &opts)?;
+    let s = replay_lvm(&loaded, &a.lvm, &opts, &mut |line| note(line))?;
     note(&format!(
         "replayed {} dish states ({:.1} s) in {:.2} s: {} commands, total motion {}",
         s.dish_states,

@@ -14,8 +14,9 @@ use crate::backend::{Backend, BackendSummary};
 use crate::io::lvm::LvmReader;
 use crate::io::record::{Recorder, Sink};
 use crate::scene::{ArmDriver, LoadedScene};
+use crate::session::stimrecord::{self, StimRecord};
 use crate::session::{ArmRecord, Chain, Outputs, Pacer, PlotData, SessionError};
-use crate::stimulus::Stimulus;
+use crate::stimulus::{ScheduledEpoch, Stimulus};
 
 /// What to replay.
 #[derive(Debug, Clone, Default)]
@@ -28,6 +29,140 @@ pub struct ReplayOptions {
     pub plots: Option<PathBuf>,
     /// Record every message to this MCAP file.
     pub record: Option<PathBuf>,
+    /// The user named a scene: without a stimulation record beside the recording, its schedule
+    /// says what was stimulated when.
+    pub scene_given: bool,
+}
+
+/// What was stimulated when, for artefact blanking and subtraction.
+enum Stimulation {
+    /// The recording's own stimulation record.
+    Record(StimRecord),
+    /// The scene's schedule (no record, a scene given).
+    Scene(Box<Stimulus>),
+    /// Nothing known: no blanking, no subtraction.
+    None(usize),
+}
+
+impl Stimulation {
+    /// Step `k`'s stimulus per electrode into `amps`; the pads stimulated.
+    fn fill(&mut self, k: u64, amps: &mut Vec<f32>) -> Vec<usize> {
+        match self {
+            Stimulation::Record(r) => {
+                amps.clear();
+                amps.extend_from_slice(r.at(k));
+                r.pads()
+            }
+            Stimulation::Scene(s) => {
+                s.fill(k, 1, amps);
+                s.epoch_at(k).map(|e| e.pads.clone()).unwrap_or_default()
+            }
+            Stimulation::None(n) => {
+                amps.clear();
+                amps.resize(*n, 0.0);
+                Vec::new()
+            }
+        }
+    }
+}
+
+/// The stimulated intervals for the plots' shading: a pad set held with gaps under
+/// [`Shading::MERGE_MS`] (between pulses) is one interval, labelled `left`/`right` when it is
+/// that half; at most [`Shading::MAX`] kept.
+struct Shading {
+    done: Vec<ScheduledEpoch>,
+    /// The interval open now: start, last stimulated step, pads.
+    open: Option<(u64, u64, Vec<usize>)>,
+    halves: [Vec<usize>; 2],
+    names: Vec<String>,
+}
+
+impl Shading {
+    const MERGE_MS: u64 = 500;
+    const MAX: usize = 10_000;
+
+    fn new(layout: &crate::culture::Layout, names: &[String]) -> Result<Shading, SessionError> {
+        let half = |n: &str| layout.pads(&crate::scene::PadSet::Named(n.into()), "plots");
+        Ok(Shading {
+            done: Vec::new(),
+            open: None,
+            halves: [half("left")?, half("right")?],
+            names: names.to_vec(),
+        })
+    }
+
+    fn push(&mut self, k: u64, pads: &[usize]) {
+        if pads.is_empty() {
+            return;
+        }
+        match &mut self.open {
+            Some((_, last, p)) if p.as_slice() == pads && k - *last <= Self::MERGE_MS => *last = k,
+            _ => {
+                self.close();
+                self.open = Some((k, k, pads.to_vec()));
+            }
+        }
+    }
+
+    fn close(&mut self) {
+        if let Some((start, last, pads)) = self.open.take()
+            && self.done.len() < Self::MAX
+        {
+            let label = if pads == self.halves[0] {
+                "left".to_string()
+            } else if pads == self.halves[1] {
+                "right".to_string()
+            } else {
+                let names: Vec<&str> = pads.iter().map(|&p| self.names[p].as_str()).collect();
+                names.join(",")
+            };
+            self.done.push(ScheduledEpoch {
+                start,
+                end: last + 1,
+                pads,
+                label,
+            });
+        }
+    }
+
+    fn finish(mut self) -> Vec<ScheduledEpoch> {
+        self.close();
+        self.done
+    }
+}
+
+/// The recording's stimulation record when it has one; else the scene's schedule when a scene
+/// was given; else none, with a notice.
+fn stimulation_of(
+    loaded: &LoadedScene,
+    layout: &crate::culture::Layout,
+    lvm: &Path,
+    names: &[String],
+    scene_given: bool,
+    notice: &mut dyn FnMut(&str),
+) -> Result<Stimulation, SessionError> {
+    let record = stimrecord::path_for(lvm);
+    if record.exists() {
+        notice(&format!(
+            "replay: stimulation from {} (the recording's own record)",
+            record.display()
+        ));
+        return Ok(Stimulation::Record(StimRecord::read(&record, names)?));
+    }
+    if scene_given {
+        notice(
+            "replay: no stimulation record beside the recording: the scene's schedule says what was stimulated when",
+        );
+        return Ok(Stimulation::Scene(Box::new(Stimulus::from_scene(
+            loaded, layout,
+        )?)));
+    }
+    notice(&format!(
+        "replay: no stimulation record ({}) and no --scene: replayed as unstimulated (no artefact \
+         blanking or subtraction)",
+        record.display()
+    ));
+    Ok(Stimulation::None(names.len()))
 }
 
 /// What `replay` reports (key names are a contract, see the README).
@@ -50,6 +185,7 @@ pub fn replay(
     loaded: &LoadedScene,
     path: &Path,
     opts: &ReplayOptions,
+    notice: &mut dyn FnMut(&str),
 ) -> Result<ReplaySummary, SessionError> {
     let scene = &loaded.scene;
     let layout = crate::culture::layout_for(loaded)?;
@@ -88,8 +224,9 @@ pub fn replay(
         )));
     }
     let backend = Backend::new(scene, &layout)?;
-    let stimulus = Stimulus::from_scene(loaded, &layout)?;
     let names: Vec<String> = layout.electrodes.iter().map(|e| e.name.clone()).collect();
+    let mut source = stimulation_of(loaded, &layout, path, &names, opts.scene_given, notice)?;
+    let mut shading = Shading::new(&layout, &names)?;
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
     if let Some(p) = &opts.record {
         sinks.push(Box::new(Recorder::create(p, &names)?));
@@ -133,9 +270,9 @@ pub fn replay(
             )));
             break;
         }
-        stimulus.fill(k, 1, &mut amps);
-        let pads = stimulus.epoch_at(k).map_or(&[][..], |e| e.pads.as_slice());
-        if let Err(e) = chain.push(k, &state, &amps, pads) {
+        let pads = source.fill(k, &mut amps);
+        shading.push(k, &pads);
+        if let Err(e) = chain.push(k, &state, &amps, &pads) {
             result = Err(e);
             break;
         }
@@ -150,7 +287,7 @@ pub fn replay(
             dir,
             data,
             &end.summary,
-            &stimulus.epochs,
+            &shading.finish(),
             k as f64 / 1000.0,
         )?;
     }

@@ -87,8 +87,10 @@ impl Chain {
             None => None,
         };
         self.outputs.step(
+            t,
             self.backend.time_s(),
             row,
+            stim,
             stim_pads,
             self.backend.last_spikes(),
             decision.as_ref().map(|(d, a)| (*d, a)),

@@ -2,7 +2,8 @@
 //! every [`Sink`] — MCAP recording, live view — in one order: stimulation, dish state, spikes,
 //! decision), and [`RunStats`], the engine's counts that feed every summary.
 //!
-//! Memory stays bounded: each dish state goes to a spool file beside the LVM (raw f64 rows).
+//! Memory stays bounded: each dish state goes to a spool file beside the LVM (raw f64 rows),
+//! and each change of a pad's stimulus to the LVM's stimulation record ([`super::stimrecord`]).
 //! When the session ends — at its duration, early when the stop flag is raised, or on an error —
 //! the LVM is written from the spool with the true number of samples in its header, to a
 //! temporary name renamed into place, and the spool is removed; an interrupted run therefore
@@ -15,6 +16,7 @@ use serde::Serialize;
 
 use super::SessionError;
 use super::pacing::realtime_factor;
+use super::stimrecord::StimWriter;
 use crate::backend::Decision;
 use crate::camera::{Frame, Perceived};
 use crate::drivers::arm::ArmState;
@@ -88,6 +90,8 @@ impl RunStats {
 #[derive(Default)]
 pub struct Outputs {
     spool: Option<Spool>,
+    /// The LVM's stimulation record, beside it.
+    stim: Option<StimWriter>,
     sinks: Vec<Box<dyn Sink>>,
 }
 
@@ -99,24 +103,45 @@ impl Outputs {
         sinks: Vec<Box<dyn Sink>>,
         width: usize,
     ) -> Result<Outputs, SessionError> {
-        let spool = match lvm {
-            Some(t) => Some(Spool::create(t, width)?),
-            None => None,
+        let (spool, stim) = match lvm {
+            Some(t) => {
+                // A device or FIFO (`--lvm /dev/null`) has no folder to put a record beside.
+                let regular = matches!(
+                    crate::io::files::target(&t.path),
+                    crate::io::files::Target::Regular(_)
+                );
+                let stim = match regular {
+                    true => Some(StimWriter::create(&t.path, &t.channels)?),
+                    false => None,
+                };
+                (Some(Spool::create(t, width)?), stim)
+            }
+            None => (None, None),
         };
-        Ok(Outputs { spool, sinks })
+        Ok(Outputs { spool, stim, sinks })
     }
 
-    /// One dish state and what it produced, at `t_s` (the end of its step).
+    /// Dish state `t` and what it produced, at `t_s` (the end of its step); `stim`: each pad's
+    /// stimulus at that step, `stim_pads` the pads stimulated.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "one step's messages, each its own argument"
+    )]
     pub fn step(
         &mut self,
+        t: u64,
         t_s: f64,
         row: &[f64],
+        stim: &[f32],
         stim_pads: &[usize],
         detected: &[usize],
         decision: Option<(&Decision, &ArmState)>,
     ) -> Result<(), SessionError> {
         if let Some(sp) = self.spool.as_mut() {
             sp.push(row)?;
+        }
+        if let Some(w) = self.stim.as_mut() {
+            w.push(t, stim)?;
         }
         for sink in self.sinks.iter_mut() {
             sink.stimulation(t_s, stim_pads)?;
@@ -145,6 +170,9 @@ impl Outputs {
         let mut result = Ok(());
         if let Some(sp) = self.spool {
             result = sp.finish();
+        }
+        if let Some(w) = self.stim {
+            result = result.and(w.finish());
         }
         for sink in self.sinks {
             if let Err(e) = sink.finish() {

@@ -18,6 +18,7 @@ pub mod dish;
 pub mod emit;
 pub mod figures;
 pub mod pacing;
+pub mod stimrecord;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -66,6 +67,8 @@ pub enum SessionError {
     Live(#[from] LiveError),
     #[error(transparent)]
     Lvm(#[from] LvmError),
+    #[error(transparent)]
+    StimRecord(#[from] stimrecord::StimRecordError),
     #[error(transparent)]
     Arm(#[from] crate::drivers::OpenArmError),
     #[error(transparent)]

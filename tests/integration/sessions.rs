@@ -243,3 +243,83 @@ fn a_run_shorter_than_one_step_is_refused_and_writes_no_lvm() {
     ]);
     assert_bad_input(&o, "shorter than one 1 ms step");
 }
+
+/// `run --lvm`, then the stimulation record beside it.
+fn run_with_lvm(scene: &str, lvm: &std::path::Path) -> Value {
+    json_of(&culturesim(&[
+        "run",
+        scene,
+        "--engine",
+        "cpu",
+        "--duration",
+        "8",
+        "--lvm",
+        path_str(lvm),
+    ]))
+}
+
+#[test]
+fn replay_takes_the_stimulation_from_the_recordings_own_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let lvm = dir.path().join("run.lvm");
+    let run = run_with_lvm("scenes/paper_left_right.toml", &lvm);
+    let record = dir.path().join("run.stimulation.csv");
+    let text = std::fs::read_to_string(&record).expect("the run wrote its stimulation record");
+    assert!(
+        text.starts_with("step,electrode,amplitude_mv\n5000,"),
+        "{text:.200}"
+    );
+    // Without --scene: the record, not an assumed schedule, says what was stimulated.
+    let o = culturesim(&["replay", path_str(&lvm)]);
+    assert!(
+        stderr(&o).contains("the recording's own record"),
+        "{}",
+        stderr(&o)
+    );
+    let replay = json_of(&o);
+    assert!(!run["commands"].as_array().unwrap().is_empty());
+    for key in ["channel_spike_counts", "commands", "total_motion"] {
+        assert_eq!(run[key], replay[key], "{key}");
+    }
+    // A damaged record is an error naming its line.
+    std::fs::write(&record, "step,electrode,amplitude_mv\n5000,99,30\n").unwrap();
+    assert_bad_input(
+        &culturesim(&["replay", path_str(&lvm)]),
+        "run.stimulation.csv:2",
+    );
+}
+
+#[test]
+fn a_recording_without_a_record_or_scene_is_replayed_unstimulated() {
+    let dir = tempfile::tempdir().unwrap();
+    let lvm = dir.path().join("quiet.lvm");
+    let run = run_with_lvm("scenes/control_no_stimulation.toml", &lvm);
+    std::fs::remove_file(dir.path().join("quiet.stimulation.csv")).unwrap();
+    let o = culturesim(&["replay", path_str(&lvm)]);
+    assert!(
+        stderr(&o).contains("replayed as unstimulated"),
+        "{}",
+        stderr(&o)
+    );
+    let replay = json_of(&o);
+    // The plain detector: what the unstimulated run's own backend detected, on every pad (the
+    // paper's schedule would have blanked the left pads from 5 s).
+    assert_eq!(run["channel_spike_counts"], replay["channel_spike_counts"]);
+    // With --scene, the scene's schedule is used instead, and it changes what is detected.
+    let o = culturesim(&[
+        "replay",
+        path_str(&lvm),
+        "--scene",
+        "scenes/paper_left_right.toml",
+    ]);
+    assert!(
+        stderr(&o).contains("the scene's schedule"),
+        "{}",
+        stderr(&o)
+    );
+    let scheduled = json_of(&o);
+    assert_ne!(
+        run["channel_spike_counts"],
+        scheduled["channel_spike_counts"]
+    );
+}
