@@ -559,6 +559,12 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
                 .into(),
         );
     }
+    // Pad names, against the built-in layout (a layout file is read, and checked, with the
+    // culture): a name no electrode has, or the reference in a stimulus epoch, named by key and
+    // line here rather than when the run starts.
+    if c.errors.is_empty() && s.electrodes.layout == LayoutKind::Mcs60mea200 {
+        check_pad_names(&mut c, s);
+    }
     c.errors
 }
 
@@ -579,5 +585,50 @@ mod tests {
         assert_eq!(e.len(), 1);
         assert_eq!(e[0].key, "plating.density_per_mm2");
         assert!(e[0].message.contains("1102.2"), "{}", e[0].message);
+    }
+}
+
+/// Every listed pad of the stimulus epochs and the templates names an electrode of the built-in
+/// layout; the reference is in it and stimulated by no epoch.
+fn check_pad_names(c: &mut Checker, s: &Scene) {
+    let layout = match crate::culture::Layout::from_scene(&s.dish, &s.electrodes, None) {
+        Ok(l) => l,
+        Err(crate::culture::LayoutError::Reference(name)) => {
+            c.fail(
+                "electrodes.reference",
+                format!("no electrode named `{name}` in the layout"),
+            );
+            return;
+        }
+        Err(_) => return,
+    };
+    let lists = s
+        .stimulus
+        .epochs
+        .iter()
+        .enumerate()
+        .map(|(i, e)| (format!("stimulus.epochs.{i}.pads"), &e.pads, true))
+        .chain(
+            s.control
+                .templates
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (format!("control.templates.{i}.pads"), &t.pads, false)),
+        );
+    for (key, pads, stimulated) in lists {
+        let PadSet::List(names) = pads else { continue };
+        for name in names {
+            match layout.index_of(name) {
+                None => c.fail(&key, format!("no electrode named `{name}` in the layout")),
+                Some(i) if stimulated && Some(i) == layout.reference => c.fail(
+                    &key,
+                    format!(
+                        "`{name}` is the reference electrode (electrodes.reference), which \
+                         stimulates nothing: leave it out"
+                    ),
+                ),
+                Some(_) => {}
+            }
+        }
     }
 }

@@ -410,10 +410,20 @@ fn ctrl_c_leaves_a_valid_lvm_and_summary() {
         text.contains(&format!("Samples\t{steps}\t")),
         "header count"
     );
-    // No spool or temporary files left.
-    let names: Vec<_> = std::fs::read_dir(dir.path())
+    // No spool or temporary files left: the summary, the LVM and its stimulation record.
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
-        .map(|e| e.unwrap().file_name())
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
-    assert_eq!(names.len(), 2, "{names:?}");
+    names.sort();
+    assert_eq!(
+        names,
+        ["int.json", "int.lvm", "int.stimulation.csv"],
+        "{names:?}"
+    );
+    let record = std::fs::read_to_string(dir.path().join("int.stimulation.csv")).unwrap();
+    assert!(
+        record.starts_with("step,electrode,amplitude_mv\n"),
+        "{record:.100}"
+    );
 }

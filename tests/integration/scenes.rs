@@ -175,6 +175,16 @@ fn impossible_values_are_rejected() {
             "stimulus.epochs.0.duration_s",
         ),
         ("stimulus.epochs.2.pads=middle", "stimulus.epochs.2.pads"),
+        // Listed pads are checked against the layout when the scene loads, with their line.
+        (
+            "stimulus.epochs.1.pads=[\"12\", \"99\"]",
+            "stimulus.epochs.1.pads",
+        ),
+        (
+            "control.templates.0.pads=[\"99\"]",
+            "control.templates.0.pads",
+        ),
+        ("electrodes.reference=\"99\"", "electrodes.reference"),
         ("stimulus.pulse_width_ms=200", "stimulus.pulse_width_ms"),
         ("stimulus.source=lvm", "stimulus.lvm_file"),
         ("backend.notch_hz=55", "backend.notch_hz"),
