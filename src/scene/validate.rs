@@ -568,26 +568,6 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.errors
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn defaults_are_valid() {
-        assert_eq!(validate(&Scene::default()), vec![]);
-    }
-
-    #[test]
-    fn density_error_names_the_maximum() {
-        let mut s = Scene::default();
-        s.plating.density_per_mm2 = 5000.0;
-        let e = validate(&s);
-        assert_eq!(e.len(), 1);
-        assert_eq!(e[0].key, "plating.density_per_mm2");
-        assert!(e[0].message.contains("1102.2"), "{}", e[0].message);
-    }
-}
-
 /// Every listed pad of the stimulus epochs and the templates names an electrode of the built-in
 /// layout; the reference is in it and stimulated by no epoch.
 fn check_pad_names(c: &mut Checker, s: &Scene) {
@@ -630,5 +610,25 @@ fn check_pad_names(c: &mut Checker, s: &Scene) {
                 Some(_) => {}
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        assert_eq!(validate(&Scene::default()), vec![]);
+    }
+
+    #[test]
+    fn density_error_names_the_maximum() {
+        let mut s = Scene::default();
+        s.plating.density_per_mm2 = 5000.0;
+        let e = validate(&s);
+        assert_eq!(e.len(), 1);
+        assert_eq!(e[0].key, "plating.density_per_mm2");
+        assert!(e[0].message.contains("1102.2"), "{}", e[0].message);
     }
 }
