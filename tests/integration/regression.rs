@@ -48,13 +48,13 @@ fn default_scene_seed_1_is_pinned() {
 
 const GOLDEN: (u64, usize, usize, usize, u32) = (6278, 2951, 2328, 65276, 3644426032);
 
-/// Steps of the state hash (the scene's first epoch is unstimulated for 5 s, so these 2 s run
-/// the culture on its background noise alone).
-const STATE_STEPS: usize = 2000;
+/// Steps of the state hash: the scene's unstimulated first 5 s and the first second of left
+/// pulses, so `inject` is in it.
+const STATE_STEPS: usize = 6000;
 const STATE_BATCH: usize = 100;
 /// CRC-32 of every batch's raster and pad readout and of the saved state after
 /// [`STATE_STEPS`] steps (see [`state_hash`]).
-const GOLDEN_STATE: u32 = 0x0f2e_961f;
+const GOLDEN_STATE: u32 = 0x1a48_382d;
 
 /// The default scene's network and its stimulus, as the `run` command builds them.
 fn scene_network_and_stimulus() -> (Network, Stimulus) {
@@ -99,7 +99,7 @@ fn state_hash(engine: &mut dyn Engine, stimulus: &Stimulus) -> u32 {
 }
 
 #[test]
-fn default_scene_state_after_2000_steps_is_pinned() {
+fn default_scene_state_after_6000_steps_is_pinned() {
     let (net, stimulus) = scene_network_and_stimulus();
     let mut cpu = CpuEngine::new(net, 1 << 20);
     let got = state_hash(&mut cpu, &stimulus);
