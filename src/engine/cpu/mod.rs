@@ -12,12 +12,14 @@
 mod deliver;
 mod inject;
 mod integrate;
+mod integrate_one;
 mod readout;
 pub(crate) mod spin;
 
 pub use deliver::deliver;
 pub use inject::inject;
-pub use integrate::{IntegrateWork, integrate, integrate_one};
+pub use integrate::{IntegrateWork, integrate};
+pub use integrate_one::integrate_one;
 pub use readout::readout;
 
 /// The Izhikevich constants and the fault limit, where they were first published (they live

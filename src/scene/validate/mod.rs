@@ -2,6 +2,8 @@
 //! sizes, probabilities outside [0, 1], a density the grid cannot hold, ...). Each error names the
 //! dotted key; the loader adds the file and line.
 
+mod pads;
+
 use super::{AdhesionSource, LayoutKind, PadSet, Scene, StimulusSource};
 
 /// Longest run, loop, epoch or decoder period, s (115 days of 1 ms steps: `--duration`'s cap).
@@ -563,54 +565,9 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     // culture): a name no electrode has, or the reference in a stimulus epoch, named by key and
     // line here rather than when the run starts.
     if c.errors.is_empty() && s.electrodes.layout == LayoutKind::Mcs60mea200 {
-        check_pad_names(&mut c, s);
+        pads::check_pad_names(&mut c, s);
     }
     c.errors
-}
-
-/// Every listed pad of the stimulus epochs and the templates names an electrode of the built-in
-/// layout; the reference is in it and stimulated by no epoch.
-fn check_pad_names(c: &mut Checker, s: &Scene) {
-    let layout = match crate::culture::Layout::from_scene(&s.dish, &s.electrodes, None) {
-        Ok(l) => l,
-        Err(crate::culture::LayoutError::Reference(name)) => {
-            c.fail(
-                "electrodes.reference",
-                format!("no electrode named `{name}` in the layout"),
-            );
-            return;
-        }
-        Err(_) => return,
-    };
-    let lists = s
-        .stimulus
-        .epochs
-        .iter()
-        .enumerate()
-        .map(|(i, e)| (format!("stimulus.epochs.{i}.pads"), &e.pads, true))
-        .chain(
-            s.control
-                .templates
-                .iter()
-                .enumerate()
-                .map(|(i, t)| (format!("control.templates.{i}.pads"), &t.pads, false)),
-        );
-    for (key, pads, stimulated) in lists {
-        let PadSet::List(names) = pads else { continue };
-        for name in names {
-            match layout.index_of(name) {
-                None => c.fail(&key, format!("no electrode named `{name}` in the layout")),
-                Some(i) if stimulated && Some(i) == layout.reference => c.fail(
-                    &key,
-                    format!(
-                        "`{name}` is the reference electrode (electrodes.reference), which \
-                         stimulates nothing: leave it out"
-                    ),
-                ),
-                Some(_) => {}
-            }
-        }
-    }
 }
 
 #[cfg(test)]

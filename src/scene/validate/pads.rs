@@ -1,0 +1,51 @@
+//! Validation of listed pad names against the built-in electrode layout (MCS 60MEA200/30): each
+//! stimulus epoch's and template's listed pads name an electrode, the reference electrode exists
+//! and no epoch stimulates it. Checked when the scene loads, so the errors carry key and line.
+
+use super::Checker;
+use crate::scene::{PadSet, Scene};
+
+/// Every listed pad of the stimulus epochs and the templates names an electrode of the built-in
+/// layout; the reference is in it and stimulated by no epoch.
+pub(super) fn check_pad_names(c: &mut Checker, s: &Scene) {
+    let layout = match crate::culture::Layout::from_scene(&s.dish, &s.electrodes, None) {
+        Ok(l) => l,
+        Err(crate::culture::LayoutError::Reference(name)) => {
+            c.fail(
+                "electrodes.reference",
+                format!("no electrode named `{name}` in the layout"),
+            );
+            return;
+        }
+        Err(_) => return,
+    };
+    let lists = s
+        .stimulus
+        .epochs
+        .iter()
+        .enumerate()
+        .map(|(i, e)| (format!("stimulus.epochs.{i}.pads"), &e.pads, true))
+        .chain(
+            s.control
+                .templates
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (format!("control.templates.{i}.pads"), &t.pads, false)),
+        );
+    for (key, pads, stimulated) in lists {
+        let PadSet::List(names) = pads else { continue };
+        for name in names {
+            match layout.index_of(name) {
+                None => c.fail(&key, format!("no electrode named `{name}` in the layout")),
+                Some(i) if stimulated && Some(i) == layout.reference => c.fail(
+                    &key,
+                    format!(
+                        "`{name}` is the reference electrode (electrodes.reference), which \
+                         stimulates nothing: leave it out"
+                    ),
+                ),
+                Some(_) => {}
+            }
+        }
+    }
+}
