@@ -46,21 +46,22 @@ enum Stimulation {
 
 impl Stimulation {
     /// Step `k`'s stimulus per electrode into `amps`; the pads stimulated.
-    fn fill(&mut self, k: u64, amps: &mut Vec<f32>) -> Vec<usize> {
+    fn fill(&mut self, k: u64, amps: &mut Vec<f32>) -> &[usize] {
         match self {
             Stimulation::Record(r) => {
+                let (a, pads) = r.at(k);
                 amps.clear();
-                amps.extend_from_slice(r.at(k));
-                r.pads()
+                amps.extend_from_slice(a);
+                pads
             }
             Stimulation::Scene(s) => {
                 s.fill(k, 1, amps);
-                s.epoch_at(k).map(|e| e.pads.clone()).unwrap_or_default()
+                s.epoch_at(k).map_or(&[], |e| e.pads.as_slice())
             }
             Stimulation::None(n) => {
                 amps.clear();
                 amps.resize(*n, 0.0);
-                Vec::new()
+                &[]
             }
         }
     }
@@ -271,8 +272,8 @@ pub fn replay(
             break;
         }
         let pads = source.fill(k, &mut amps);
-        shading.push(k, &pads);
-        if let Err(e) = chain.push(k, &state, &amps, &pads) {
+        shading.push(k, pads);
+        if let Err(e) = chain.push(k, &state, &amps, pads) {
             result = Err(e);
             break;
         }

@@ -250,9 +250,12 @@ impl Rig {
     ) -> Result<&BatchOutput, SessionError> {
         let pads = self.net.pads();
         if self.readout_only {
-            self.zero.clear();
-            self.zero.resize(amps.len(), 0.0);
-            self.engine.step_batch(&self.zero, n, &mut self.out)?;
+            // Zeros are never written, so the buffer only grows.
+            if self.zero.len() < amps.len() {
+                self.zero.resize(amps.len(), 0.0);
+            }
+            self.engine
+                .step_batch(&self.zero[..amps.len()], n, &mut self.out)?;
         } else {
             self.engine.step_batch(amps, n, &mut self.out)?;
         }
@@ -265,12 +268,6 @@ impl Rig {
             on_step(&ev);
         }
         Ok(&self.out)
-    }
-
-    /// The summary numbers of what ran.
-    pub fn stats(&self, wall_seconds: f64) -> Stats {
-        let exc = self.net.excitatory.iter().filter(|&&e| e).count();
-        self.stats.report(self.net.neurons(), exc, wall_seconds)
     }
 
     /// Stop the arm and finish every output; what the chain recorded, and the first error

@@ -46,10 +46,6 @@ impl Pacer {
         }
     }
 
-    pub fn realtime(&self) -> bool {
-        self.realtime
-    }
-
     /// The stop flag was raised.
     pub fn stopped(&self) -> bool {
         self.stop

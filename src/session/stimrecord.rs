@@ -92,6 +92,7 @@ pub struct StimRecord {
     changes: Vec<(u64, usize, f32)>,
     next: usize,
     amps: Vec<f32>,
+    pads: Vec<usize>,
 }
 
 /// Why a stimulation record could not be read.
@@ -158,26 +159,28 @@ impl StimRecord {
             changes,
             next: 0,
             amps: vec![0.0; names.len()],
+            pads: Vec::new(),
         })
     }
 
-    /// The stimulus per electrode at step `t` (called with t = 0, 1, 2, …).
-    pub fn at(&mut self, t: u64) -> &[f32] {
+    /// The stimulus per electrode at step `t` (called with t = 0, 1, 2, …), and the electrodes
+    /// stimulated then (non-zero amplitude; recomputed only when a row changed them).
+    pub fn at(&mut self, t: u64) -> (&[f32], &[usize]) {
+        let mut changed = false;
         while let Some(&(s, p, a)) = self.changes.get(self.next) {
             if s > t {
                 break;
             }
             self.amps[p] = a;
             self.next += 1;
+            changed = true;
         }
-        &self.amps
-    }
-
-    /// The electrodes stimulated now (non-zero amplitude).
-    pub fn pads(&self) -> Vec<usize> {
-        (0..self.amps.len())
-            .filter(|&p| self.amps[p] != 0.0)
-            .collect()
+        if changed {
+            self.pads.clear();
+            self.pads
+                .extend((0..self.amps.len()).filter(|&p| self.amps[p] != 0.0));
+        }
+        (&self.amps, &self.pads)
     }
 }
 
@@ -209,7 +212,7 @@ mod tests {
         assert_eq!(path.file_name().unwrap(), "run.stimulation.csv");
         let mut r = StimRecord::read(&path, &names).unwrap();
         for (t, a) in steps.iter().enumerate() {
-            assert_eq!(r.at(t as u64), a.as_slice(), "step {t}");
+            assert_eq!(r.at(t as u64).0, a.as_slice(), "step {t}");
         }
     }
 
