@@ -174,6 +174,34 @@ fn the_default_culture_bursts_within_the_published_ranges() {
     }
 }
 
+/// The README's variant (Culture dynamics, "Known shortfalls"): excitation at the edge of
+/// ignition, a busier background and slow E→E recovery give bursts of varying extent — some
+/// local, most dish-wide — while every other statistic stays in its published range.
+#[test]
+fn a_culture_at_the_edge_of_ignition_bursts_with_varying_extent() {
+    let variant = [
+        "neurons.noise_exc=2.5",
+        "neurons.noise_inh=1.0",
+        "synapses.weight_exc=16",
+        "plasticity.ee.tau_rec_ms=5000",
+    ];
+    let s = run_scene("scenes/control_no_stimulation.toml", "300", "1", &variant);
+    let b = &s["bursts"]["neurons"];
+    let r = &b["recruitment"];
+    assert!(f(&r["p10"]) < 0.5, "local bursts: {b}");
+    assert!(f(&r["p50"]) > 0.5, "dish-wide bursts: {b}");
+    assert!((1.0..=30.0).contains(&f(&b["rate_per_min"])), "{b}");
+    assert!(f(&b["burstiness_index"]) >= 0.4, "{b}");
+    assert!((0.3..=1.5).contains(&f(&b["ibi_cv"])), "{b}");
+    // The default culture's bursts are all dish-wide (the shortfall the variant answers).
+    let d = run_scene("scenes/control_no_stimulation.toml", "300", "1", &[]);
+    assert!(
+        f(&d["bursts"]["neurons"]["recruitment"]["p10"]) > 0.9,
+        "{}",
+        d["bursts"]
+    );
+}
+
 #[test]
 fn drugs_move_the_culture_in_the_published_directions() {
     let scene = "scenes/control_no_stimulation.toml";
