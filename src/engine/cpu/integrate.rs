@@ -43,6 +43,12 @@ pub struct IntegrateWork {
     noise: NoiseCache,
     /// Started by [`IntegrateWork::start_helper`]; `None` runs every step on rayon or here.
     pair: Option<SpinPair>,
+    /// Whether the adaptation or NMDA-like sections of the state may be non-zero: set by the
+    /// first step that can make them so (a cell with an adaptation step, or an NMDA gain), or
+    /// by [`IntegrateWork::slow_state_restored`]. Until then `integrate` skips them (their
+    /// decay, their addition to the input and their stores): with both at +0 and no step or
+    /// gain to move them, the skipped operations leave every bit as it is.
+    slow_live: bool,
 }
 
 impl IntegrateWork {
@@ -52,6 +58,7 @@ impl IntegrateWork {
             flags: vec![0; n],
             noise: NoiseCache::default(),
             pair: None,
+            slow_live: false,
         }
     }
 
@@ -66,6 +73,14 @@ impl IntegrateWork {
     /// Forget the kept odd halves of the noise pairs (after a restore: the state is another).
     pub fn forget_noise(&mut self) {
         self.noise.pair = None;
+    }
+
+    /// The state now holds `adapt` and `nmda` sections from elsewhere (a restore): from the
+    /// first non-zero value on, every step integrates them.
+    pub fn slow_state_restored(&mut self, adapt: &[f32], nmda: &[f32]) {
+        if adapt.iter().chain(nmda).any(|&x| x.to_bits() != 0) {
+            self.slow_live = true;
+        }
     }
 }
 
@@ -182,7 +197,14 @@ fn integrate_with(
     work: &mut IntegrateWork,
 ) {
     let n = sim.n_neurons as usize;
-    let IntegrateWork { flags, noise, pair } = work;
+    let IntegrateWork {
+        flags,
+        noise,
+        pair,
+        slow_live,
+    } = work;
+    *slow_live |= neurons.any_adapt || stp.g_nmda != 0.0;
+    let slow = *slow_live;
     flags.resize(n, 0);
     let t = stp.step;
     let mode = if t & 1 == 0 {
@@ -224,6 +246,7 @@ fn integrate_with(
             key: (sim.key0, sim.key1),
             t,
             mode,
+            slow,
         };
         match pair {
             // Two halves: here and on the spinning helper.
@@ -327,6 +350,8 @@ struct StepCtx<'a> {
     key: (u32, u32),
     t: u32,
     mode: NoiseMode,
+    /// Integrate the adaptation and NMDA-like currents (see `IntegrateWork::slow_live`).
+    slow: bool,
 }
 
 /// One chunk of neurons: `first` and the chunk's slices of state, this step's ring slots and
@@ -426,6 +451,7 @@ fn chunk_generic(ctx: &StepCtx, c: Chunk) {
         key,
         t,
         mode,
+        slow,
         ..
     } = *ctx;
     let Chunk {
@@ -499,11 +525,16 @@ fn chunk_generic(ctx: &StepCtx, c: Chunk) {
             flags: &mut flags[start..start + m],
         };
         let stim = stp.stimulated != 0;
-        match (stim, p.any_bias) {
-            (false, false) => by_model::<false, false>(sim, stp, p, g, &noise[..m], lanes),
-            (false, true) => by_model::<false, true>(sim, stp, p, g, &noise[..m], lanes),
-            (true, false) => by_model::<true, false>(sim, stp, p, g, &noise[..m], lanes),
-            (true, true) => by_model::<true, true>(sim, stp, p, g, &noise[..m], lanes),
+        let nz = &noise[..m];
+        match (stim, p.any_bias, slow) {
+            (false, false, true) => by_model::<false, false, true>(sim, stp, p, g, nz, lanes),
+            (false, true, true) => by_model::<false, true, true>(sim, stp, p, g, nz, lanes),
+            (true, false, true) => by_model::<true, false, true>(sim, stp, p, g, nz, lanes),
+            (true, true, true) => by_model::<true, true, true>(sim, stp, p, g, nz, lanes),
+            (false, false, false) => by_model::<false, false, false>(sim, stp, p, g, nz, lanes),
+            (false, true, false) => by_model::<false, true, false>(sim, stp, p, g, nz, lanes),
+            (true, false, false) => by_model::<true, false, false>(sim, stp, p, g, nz, lanes),
+            (true, true, false) => by_model::<true, true, false>(sim, stp, p, g, nz, lanes),
         }
         start += m;
     }
@@ -638,9 +669,14 @@ mod tests {
 
     /// `steps` steps from `first` in batches of 10: `integrate_with(simd, …)` against
     /// `integrate_one` over every neuron in order, compared after every step, bit for bit.
-    fn compare(simd: Simd, model: u32, n: usize, first: u32, pair: bool) -> (u64, u64) {
+    /// With `slow` off: no cell has an adaptation step and the NMDA gain is 0 on every step
+    /// (the static synapses of the Brian2 peer), so `integrate` skips the slow currents.
+    fn compare(simd: Simd, model: u32, n: usize, first: u32, pair: bool, slow: bool) -> (u64, u64) {
         let sim = sim(n, model);
-        let params = neurons(n);
+        let mut params = neurons(n);
+        if !slow {
+            params.iter_mut().for_each(|p| p.adapt_step = 0.0);
+        }
         let soa = NeuronSoa {
             a: params.iter().map(|p| p.a).collect(),
             b: params.iter().map(|p| p.b).collect(),
@@ -651,6 +687,7 @@ mod tests {
             bias: params.iter().map(|p| p.bias).collect(),
             kind: params.iter().map(|p| p.kind).collect(),
             any_bias: true,
+            any_adapt: slow,
         };
         let (table, ..) = table();
         let table = table.values();
@@ -684,7 +721,11 @@ mod tests {
             let (mut counters_r, mut raster_r) = (counters.clone(), raster.clone());
             for s in 0..batch as u32 {
                 let t = first + b0 + s;
-                let stp = StepParams::new(t, s, gains(t));
+                let mut g = gains(t);
+                if !slow {
+                    g.nmda = 0.0;
+                }
+                let stp = StepParams::new(t, s, g);
                 let slot = (t % sim.ring_slots) as usize;
                 let plane = sim.ring_slots as usize * n;
                 for i in 0..n {
@@ -727,7 +768,9 @@ mod tests {
                         i,
                     );
                 }
-                let what = format!("{simd:?}, model {model}, {n} neurons, pair {pair}, step {t}");
+                let what = format!(
+                    "{simd:?}, model {model}, {n} neurons, pair {pair}, slow {slow}, step {t}"
+                );
                 if let Some(k) =
                     (0..state.len()).find(|&k| state[k].to_bits() != state_r[k].to_bits())
                 {
@@ -768,10 +811,13 @@ mod tests {
             for model in [MODEL_IZHIKEVICH, MODEL_LIF] {
                 // One chunk (odd length, odd start: the fresh odd-step noise path first), rayon's
                 // chunks, and the two halves of the spinning pair.
+                // Each with the slow currents and without (the skipped path).
                 for (n, first, pair) in [(3001, 7, false), (20_001, 0, false), (20_001, 3, true)] {
-                    let (spikes, faults) = compare(simd, model, n, first, pair);
-                    assert!(spikes > 100, "{simd:?} model {model}: {spikes} spikes");
-                    assert!(faults > 0, "{simd:?} model {model}: no faults");
+                    for slow in [true, false] {
+                        let (spikes, faults) = compare(simd, model, n, first, pair, slow);
+                        assert!(spikes > 100, "{simd:?} model {model}: {spikes} spikes");
+                        assert!(faults > 0, "{simd:?} model {model}: no faults");
+                    }
                 }
             }
         }

@@ -33,7 +33,7 @@ use std::time::Instant;
 
 use super::{
     BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, Engine, EngineError, EngineKind,
-    Network, SimParams, SimState, Stage, StageTimes,
+    Network, S_ADAPT, S_NMDA, SimParams, SimState, Stage, StageTimes,
 };
 
 /// Neuron parameters as a structure of arrays.
@@ -49,6 +49,9 @@ pub struct NeuronSoa {
     pub kind: Vec<u32>,
     /// Whether any cell has a bias current (else `integrate` skips adding the zeros).
     pub any_bias: bool,
+    /// Whether any cell has an adaptation step (else, with no NMDA gain either, `integrate`
+    /// skips the slow currents: see `IntegrateWork`).
+    pub any_adapt: bool,
 }
 
 impl NeuronSoa {
@@ -64,6 +67,7 @@ impl NeuronSoa {
             bias: p.iter().map(|x| x.bias).collect(),
             kind: p.iter().map(|x| x.kind).collect(),
             any_bias: p.iter().any(|x| x.bias != 0.0),
+            any_adapt: p.iter().any(|x| x.adapt_step != 0.0),
         }
     }
 }
@@ -247,6 +251,10 @@ impl Engine for CpuEngine {
         self.ring.copy_from_slice(&state.ring);
         self.step = state.step;
         self.work.forget_noise();
+        let n = self.net.neurons();
+        let at = |section: u32| section as usize * n..(section as usize + 1) * n;
+        self.work
+            .slow_state_restored(&self.state[at(S_ADAPT)], &self.state[at(S_NMDA)]);
         Ok(())
     }
 }

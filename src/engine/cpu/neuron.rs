@@ -25,7 +25,7 @@ pub(super) struct Lanes<'a> {
 
 /// [`update`] for the step's model and sodium block.
 #[inline(always)]
-pub(super) fn by_model<const STIM: bool, const BIAS: bool>(
+pub(super) fn by_model<const STIM: bool, const BIAS: bool, const SLOW: bool>(
     sim: &SimParams,
     stp: &StepParams,
     p: &NeuronSoa,
@@ -34,22 +34,30 @@ pub(super) fn by_model<const STIM: bool, const BIAS: bool>(
     l: Lanes,
 ) {
     if sim.model == MODEL_LIF {
-        update::<STIM, BIAS, false, true>(sim, stp, p, g, noise, l)
+        update::<STIM, BIAS, SLOW, false, true>(sim, stp, p, g, noise, l)
     } else if stp.g_na < 1.0 {
-        update::<STIM, BIAS, true, false>(sim, stp, p, g, noise, l)
+        update::<STIM, BIAS, SLOW, true, false>(sim, stp, p, g, noise, l)
     } else {
-        update::<STIM, BIAS, false, false>(sim, stp, p, g, noise, l)
+        update::<STIM, BIAS, SLOW, false, false>(sim, stp, p, g, noise, l)
     }
 }
 
 /// One block's neuron update in one branch-free pass (so it vectorises): the input (ring
 /// slots read and cleared; the direct input only on a stimulated step, `STIM`, and the bias
 /// only where a cell has one, `BIAS` — the shader adds their zeros, which leaves the same bits,
-/// as the input is never −0), the slow currents, one Izhikevich (`SODIUM`: with the sodium
-/// block) or LIF step, then the adaptation step on a spike and the slow currents cleared on a
-/// fault.
+/// as the input is never −0), the slow currents (only with `SLOW`: without it both are +0 and
+/// stay so — no cell has an adaptation step and the NMDA gain is 0 — so adding, decaying and
+/// storing them would leave every bit as it is, and they are not touched), one Izhikevich
+/// (`SODIUM`: with the sodium block) or LIF step, then the adaptation step on a spike and the
+/// slow currents cleared on a fault.
 #[inline(always)]
-fn update<const STIM: bool, const BIAS: bool, const SODIUM: bool, const LIF: bool>(
+fn update<
+    const STIM: bool,
+    const BIAS: bool,
+    const SLOW: bool,
+    const SODIUM: bool,
+    const LIF: bool,
+>(
     sim: &SimParams,
     stp: &StepParams,
     p: &NeuronSoa,
@@ -82,9 +90,13 @@ fn update<const STIM: bool, const BIAS: bool, const SODIUM: bool, const LIF: boo
         let inh = ring_i[k] as f32 * (1.0 / CURRENT_SCALE);
         ring_e[k] = 0;
         ring_i[k] = 0;
-        let nmda_k = nmda[k] * sim.nmda_decay + exc * stp.g_nmda;
-        let adapt_k = adapt[k] * sim.adapt_decay;
-        let mut cur = exc * stp.g_ampa + nmda_k;
+        let mut cur = exc * stp.g_ampa;
+        let (mut nmda_k, mut adapt_k) = (0.0, 0.0);
+        if SLOW {
+            nmda_k = nmda[k] * sim.nmda_decay + exc * stp.g_nmda;
+            adapt_k = adapt[k] * sim.adapt_decay;
+            cur += nmda_k;
+        }
         cur += inh * stp.g_gaba;
         if STIM {
             cur += direct[k] as f32 * (1.0 / CURRENT_SCALE);
@@ -93,7 +105,9 @@ fn update<const STIM: bool, const BIAS: bool, const SODIUM: bool, const LIF: boo
         if BIAS {
             cur += bias[k];
         }
-        cur -= adapt_k;
+        if SLOW {
+            cur -= adapt_k;
+        }
         cur += noise[k];
         let (nv, nu, o, fl) = if LIF {
             lif(sim, v[k], u[k], cur)
@@ -104,17 +118,19 @@ fn update<const STIM: bool, const BIAS: bool, const SODIUM: bool, const LIF: boo
         u[k] = nu;
         v_out[k] = o;
         flags[k] = fl as u8;
-        let fault = fl & 2 != 0;
-        let spiked = fl & 1 != 0;
-        let a_spiked = adapt_k + step[k];
-        adapt[k] = if fault {
-            0.0
-        } else if spiked {
-            a_spiked
-        } else {
-            adapt_k
-        };
-        nmda[k] = if fault { 0.0 } else { nmda_k };
+        if SLOW {
+            let fault = fl & 2 != 0;
+            let spiked = fl & 1 != 0;
+            let a_spiked = adapt_k + step[k];
+            adapt[k] = if fault {
+                0.0
+            } else if spiked {
+                a_spiked
+            } else {
+                adapt_k
+            };
+            nmda[k] = if fault { 0.0 } else { nmda_k };
+        }
     }
 }
 
