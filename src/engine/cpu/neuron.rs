@@ -91,10 +91,15 @@ fn update<
         ring_e[k] = 0;
         ring_i[k] = 0;
         let mut cur = exc * stp.g_ampa;
-        let (mut nmda_k, mut adapt_k) = (0.0, 0.0);
+        let (nmda_k, adapt_k) = if SLOW {
+            (
+                nmda[k] * sim.nmda_decay + exc * stp.g_nmda,
+                adapt[k] * sim.adapt_decay,
+            )
+        } else {
+            (0.0, 0.0)
+        };
         if SLOW {
-            nmda_k = nmda[k] * sim.nmda_decay + exc * stp.g_nmda;
-            adapt_k = adapt[k] * sim.adapt_decay;
             cur += nmda_k;
         }
         cur += inh * stp.g_gaba;

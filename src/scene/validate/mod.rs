@@ -66,6 +66,14 @@ impl Checker {
         }
     }
 
+    /// A duration in seconds: greater than 0 and at most [`MAX_DURATION_S`].
+    fn duration(&mut self, key: &str, v: f64) {
+        self.positive(key, v);
+        if v.is_finite() && v > MAX_DURATION_S {
+            self.fail(key, format!("must be at most {MAX_DURATION_S} s, got {v}"));
+        }
+    }
+
     fn probability(&mut self, key: &str, v: f64) {
         self.within(key, v, 0.0, 1.0);
     }
@@ -346,16 +354,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.finite("stimulus.artefact_gain", s.stimulus.artefact_gain);
     c.non_negative("activation.beta_per_s", s.activation.beta_per_s);
     c.positive("activation.delta", s.activation.delta);
-    c.positive("control.period_s", s.control.period_s);
-    if s.control.period_s.is_finite() && s.control.period_s > MAX_DURATION_S {
-        c.fail(
-            "control.period_s",
-            format!(
-                "must be at most {MAX_DURATION_S} s, got {}",
-                s.control.period_s
-            ),
-        );
-    }
+    c.duration("control.period_s", s.control.period_s);
     c.non_negative("control.deadband", s.control.deadband);
     if s.control.templates.is_empty() {
         c.fail(
@@ -517,16 +516,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.probability("perception.min_saturation", s.perception.min_saturation);
     c.probability("perception.min_value", s.perception.min_value);
     c.probability("perception.min_fraction", s.perception.min_fraction);
-    c.positive("loop.duration_s", s.closed_loop.duration_s);
-    if s.closed_loop.duration_s.is_finite() && s.closed_loop.duration_s > MAX_DURATION_S {
-        c.fail(
-            "loop.duration_s",
-            format!(
-                "must be at most {MAX_DURATION_S} s, got {}",
-                s.closed_loop.duration_s
-            ),
-        );
-    }
+    c.duration("loop.duration_s", s.closed_loop.duration_s);
     if !(1..=1000).contains(&s.closed_loop.batch_ms) {
         c.fail(
             "loop.batch_ms",
@@ -536,13 +526,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
 
     // Run.
     if let Some(d) = s.run.duration_s {
-        c.positive("run.duration_s", d);
-        if d.is_finite() && d > MAX_DURATION_S {
-            c.fail(
-                "run.duration_s",
-                format!("must be at most {MAX_DURATION_S} s, got {d}"),
-            );
-        }
+        c.duration("run.duration_s", d);
     }
     if !(1..=10_000).contains(&s.run.batch_steps) {
         c.fail(
