@@ -1,5 +1,5 @@
 // Shared by every stage (prepended after the generated prelude of constants).
-// Rust twins: engine::{SimParams, StepParams, NeuronParams, StimEntry, ReadoutEntry} in
+// Rust twins: engine::{SimParams, StepParams, NeuronParams, CultureParams, StimEntry, ReadoutEntry} in
 // src/engine/layout.rs (with the constants the generated prelude writes); the random generator and polynomial functions in src/engine/rng.rs.
 // Every float expression is written in the same order as its Rust twin.
 
@@ -30,7 +30,7 @@ struct StepParams {
     step: u32,
     batch_step: u32,
     stimulated: u32,
-    _pad0: u32,
+    list_counter: u32,
     g_ampa: f32,
     g_nmda: f32,
     g_gaba: f32,
@@ -46,6 +46,15 @@ struct NeuronParams {
     adapt_step: f32,
     bias: f32,
     kind: u32,
+}
+
+// One culture of a GPU batch. Rust twin: engine::CultureParams.
+struct Culture {
+    neuron_base: u32,
+    counter_base: u32,
+    raster_base: u32,
+    gains_base: u32,
+    params: SimParams,
 }
 
 struct StimEntry {

@@ -26,7 +26,7 @@ fn add(td: u32, w: i32, eff: f32) {
 
 @compute @workgroup_size(WORKGROUP)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let count = counters[COUNTER_STEPS + stp.batch_step];
+    let count = counters[stp.list_counter];
     let stride = nwg.x * nwg.y * WORKGROUP;
     let n = sim.n_neurons;
     for (var k = global_index(gid, nwg); k < count; k += stride) {

@@ -106,10 +106,14 @@ pub struct StepParams {
     /// Index of this step within its batch.
     pub batch_step: u32,
     /// 1 when a pad is stimulated this step (`inject` runs, `integrate` reads the direct
-    /// input), else 0.
+    /// input), else 0 (in a GPU batch: a pad of any culture).
     pub stimulated: u32,
-    pub _pad: u32,
-    /// This step's gains (the pharmacology at this step, see [`StepGains`]).
+    /// The counter that holds the length of this step's spike list (what `deliver` reads):
+    /// [`COUNTER_STEPS`]` + batch_step` for one culture on the CPU; in a GPU batch a counter of
+    /// its own after every culture's block (see [`CultureParams::counter_base`]).
+    pub list_counter: u32,
+    /// This step's gains (the pharmacology at this step, see [`StepGains`]). The GPU engine
+    /// reads every culture's own gains from its `gains` binding instead (these are culture 0's).
     pub g_ampa: f32,
     pub g_nmda: f32,
     pub g_gaba: f32,
@@ -137,7 +141,7 @@ impl StepParams {
             step,
             batch_step,
             stimulated: 0,
-            _pad: 0,
+            list_counter: COUNTER_STEPS as u32 + batch_step,
             g_ampa: g.ampa,
             g_nmda: g.nmda,
             g_gaba: g.gaba,
@@ -166,8 +170,32 @@ pub struct NeuronParams {
     pub adapt_step: f32,
     /// Constant input current (a tonic pacemaker's drive; 0 = none).
     pub bias: f32,
-    /// [`KIND_EXC`] or [`KIND_INH`].
+    /// Bit 0: [`KIND_EXC`] or [`KIND_INH`] (read as `kind & 1`); the bits above: the culture's
+    /// index within a GPU batch ([`KIND_CULTURE_SHIFT`]; 0 outside one).
     pub kind: u32,
+}
+
+/// Where [`NeuronParams::kind`] keeps the culture index of a GPU batch.
+pub const KIND_CULTURE_SHIFT: u32 = 1;
+
+/// One culture of a GPU batch (the GPU engine steps K cultures in one set of buffers; a single
+/// culture is a batch of one). WGSL twin: `Culture`, read by `integrate` at the culture index in
+/// the neuron's `kind`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct CultureParams {
+    /// Its first neuron in the batch (neuron `i` of the batch is neuron `i − neuron_base` of
+    /// the culture: the index its noise is drawn for and its raster names).
+    pub neuron_base: u32,
+    /// Its block of counters (raster, faults, spikes per step; [`COUNTER_RASTER`] … from here).
+    pub counter_base: u32,
+    /// Its first raster entry (each culture has `raster_capacity` of its own).
+    pub raster_base: u32,
+    /// Its gains of batch step 0 in the `gains` binding (one `vec4` per step: AMPA, NMDA,
+    /// GABA_A, sodium).
+    pub gains_base: u32,
+    /// Its own run-wide parameters (decay-table slots moved to its part of the batch's table).
+    pub params: SimParams,
 }
 
 /// A neuron reached by a pad's stimulation. WGSL twin: `StimEntry`.

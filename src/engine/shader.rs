@@ -26,8 +26,8 @@ use super::rng::{self, consts as rc};
 use super::stages::Stage;
 use super::{
     COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2, IZH_VMIN,
-    MODEL_LIF, READOUT_SCALE, S_ADAPT, S_EFF_E, S_EFF_I, S_NMDA, S_X_E, STATE_LIMIT, V_PEAK,
-    WORKGROUP,
+    KIND_CULTURE_SHIFT, MODEL_LIF, READOUT_SCALE, S_ADAPT, S_EFF_E, S_EFF_I, S_NMDA, S_X_E,
+    STATE_LIMIT, V_PEAK, WORKGROUP,
 };
 
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
@@ -69,6 +69,7 @@ pub fn prelude() -> String {
     u(&mut s, "COUNTER_FAULTS", COUNTER_FAULTS as u32);
     u(&mut s, "COUNTER_STEPS", COUNTER_STEPS as u32);
     u(&mut s, "MODEL_LIF", MODEL_LIF);
+    u(&mut s, "KIND_CULTURE_SHIFT", KIND_CULTURE_SHIFT);
     u(&mut s, "S_ADAPT", S_ADAPT);
     u(&mut s, "S_NMDA", S_NMDA);
     u(&mut s, "S_X_E", S_X_E);

@@ -54,8 +54,9 @@ pub const STAGES: [StageDef; 4] = [
         stage: Stage::Integrate,
         name: "integrate",
         source: include_str!("../../shaders/integrate.wgsl"),
-        // sim, stp, neurons, state, ring, counters, spikes, raster, last_spike, decay_table
-        bindings: &[UNI, DYN, RO, RW, RW, RW, RW, RW, RW, RO],
+        // sim, stp, neurons, state, ring, counters, spikes, raster, last_spike, decay_table,
+        // cultures, gains
+        bindings: &[UNI, DYN, RO, RW, RW, RW, RW, RW, RW, RO, RO, RO],
     },
     StageDef {
         stage: Stage::Deliver,

@@ -6,9 +6,11 @@
 //! `sessions` (whole summaries between engines), `backend`, `closed_loop`, `live`, `manus`
 //! (the chain after the dish states), `bursts` (burst analysis and evoked responses in every
 //! summary, the burst figures, `/bursts`), `outputs` (the spike file and the cell table),
-//! `dynamics` (stages, the slow mechanisms' keys, drugs), `sweeps` (local and Slurm).
+//! `dynamics` (stages, the slow mechanisms' keys, drugs), `sweeps` (local and Slurm),
+//! `batching` (GPU batches of cultures).
 
 mod backend;
+mod batching;
 mod bursts;
 mod cli;
 mod closed_loop;

@@ -7,7 +7,9 @@ use std::mem::{offset_of, size_of};
 
 use culturesim::engine::shader;
 use culturesim::engine::stages::{Binding, Stage};
-use culturesim::engine::{NeuronParams, ReadoutEntry, SimParams, StepParams, StimEntry};
+use culturesim::engine::{
+    CultureParams, NeuronParams, ReadoutEntry, SimParams, StepParams, StimEntry,
+};
 
 #[test]
 fn every_stage_parses_and_validates() {
@@ -78,6 +80,8 @@ fn shared_structs_match_the_rust_side() {
         &[
             ("step", offset_of!(StepParams, step)),
             ("batch_step", offset_of!(StepParams, batch_step)),
+            ("stimulated", offset_of!(StepParams, stimulated)),
+            ("list_counter", offset_of!(StepParams, list_counter)),
             ("g_ampa", offset_of!(StepParams, g_ampa)),
             ("g_nmda", offset_of!(StepParams, g_nmda)),
             ("g_gaba", offset_of!(StepParams, g_gaba)),
@@ -96,6 +100,17 @@ fn shared_structs_match_the_rust_side() {
             ("adapt_step", offset_of!(NeuronParams, adapt_step)),
             ("bias", offset_of!(NeuronParams, bias)),
             ("kind", offset_of!(NeuronParams, kind)),
+        ],
+    );
+    check(
+        "Culture",
+        size_of::<CultureParams>(),
+        &[
+            ("neuron_base", offset_of!(CultureParams, neuron_base)),
+            ("counter_base", offset_of!(CultureParams, counter_base)),
+            ("raster_base", offset_of!(CultureParams, raster_base)),
+            ("gains_base", offset_of!(CultureParams, gains_base)),
+            ("params", offset_of!(CultureParams, params)),
         ],
     );
     check(

@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicI32, Ordering};
 
 use rayon::prelude::*;
 
-use crate::engine::{COUNTER_STEPS, S_EFF_E, S_EFF_I, SimParams, StepParams};
+use crate::engine::{S_EFF_E, S_EFF_I, SimParams, StepParams};
 
 /// Synaptic events per step from which delivery is split across rayon's threads (below it, the
 /// fork-join costs more than the additions).
@@ -46,7 +46,7 @@ pub fn deliver(
     ring: &mut [i32],
 ) {
     let n = sim.n_neurons as usize;
-    let count = counters[COUNTER_STEPS + step.batch_step as usize] as usize;
+    let count = counters[step.list_counter as usize] as usize;
     let spikes = &spikes[..count];
     let events: usize = spikes
         .iter()

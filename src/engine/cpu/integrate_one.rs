@@ -138,8 +138,9 @@ pub fn integrate_one(
     if flags == 1 {
         let delta = stp.step.wrapping_sub(last_spike[iu]);
         last_spike[iu] = stp.step;
-        release(sim, state, decay_table, i, n, 2 * p.kind, 0, delta);
-        release(sim, state, decay_table, i, n, 2 * p.kind + 1, 1, delta);
+        let kind = p.kind & 1;
+        release(sim, state, decay_table, i, n, 2 * kind, 0, delta);
+        release(sim, state, decay_table, i, n, 2 * kind + 1, 1, delta);
         let s = COUNTER_STEPS + stp.batch_step as usize;
         let k = counters[s];
         counters[s] += 1;

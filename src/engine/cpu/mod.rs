@@ -65,7 +65,7 @@ impl NeuronSoa {
             noise_scale: p.iter().map(|x| x.noise_scale).collect(),
             adapt_step: p.iter().map(|x| x.adapt_step).collect(),
             bias: p.iter().map(|x| x.bias).collect(),
-            kind: p.iter().map(|x| x.kind).collect(),
+            kind: p.iter().map(|x| x.kind & 1).collect(),
             any_bias: p.iter().any(|x| x.bias != 0.0),
             any_adapt: p.iter().any(|x| x.adapt_step != 0.0),
         }

@@ -8,9 +8,8 @@ use std::borrow::Cow;
 
 use wgpu::util::DeviceExt;
 
-use crate::engine::{
-    COUNTER_STEPS, EngineError, Network, STATE_SECTIONS, STEP_PARAMS_STRIDE, SimParams,
-};
+use super::pack::{Packed, Placement};
+use crate::engine::{EngineError, STATE_SECTIONS, STEP_PARAMS_STRIDE};
 
 /// Timestamps per step when timing: before inject, integrate, deliver, readout, and after.
 pub(super) const STAMPS: u32 = 5;
@@ -36,15 +35,15 @@ pub(super) struct Sizes {
 }
 
 impl Sizes {
-    pub fn new(net: &Network, max_batch: usize, raster_capacity: u32, timing: bool) -> Sizes {
-        let n = net.neurons() as u64;
-        let batch = max_batch as u64;
+    pub fn new(place: &Placement, raster_capacity: u32, timing: bool) -> Sizes {
+        let n = place.neurons() as u64;
+        let batch = place.max_batch as u64;
         Sizes {
-            ring: net.ring_len() as u64 * 4,
+            ring: place.ring_len() as u64 * 4,
             state: STATE_SECTIONS as u64 * n * 4,
-            counters: (COUNTER_STEPS as u64 + batch) * 4,
-            pad_out: batch * net.pads() as u64 * 4,
-            raster: 2 * raster_capacity as u64 * 4,
+            counters: place.counters() as u64 * 4,
+            pad_out: batch * place.pads() as u64 * 4,
+            raster: 2 * raster_capacity as u64 * place.cultures() as u64 * 4,
             stamps: if timing { batch * STAMPS as u64 * 8 } else { 0 },
         }
     }
@@ -62,16 +61,21 @@ impl Sizes {
             + self.state / STATE_SECTIONS as u64
     }
 
-    /// Every buffer against the device's largest binding and buffer.
-    pub fn check(&self, net: &Network, limits: &wgpu::Limits) -> Result<(), EngineError> {
+    /// Every buffer against the device's largest binding and buffer (`synapses`: the batch's).
+    pub fn check(
+        &self,
+        place: &Placement,
+        synapses: u64,
+        limits: &wgpu::Limits,
+    ) -> Result<(), EngineError> {
         let limit = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
-        let n = net.neurons() as u64;
+        let n = place.neurons() as u64;
         for (what, bytes) in [
             ("delay ring", self.ring),
-            ("synapse list", net.syn.len() as u64 * 4),
-            ("weight list", net.weights.len() as u64 * 4),
+            ("synapse list", synapses * 4),
+            ("weight list", synapses * 4),
             ("neuron state", self.state),
             ("neuron parameters", n * 32),
             ("raster", self.raster),
@@ -101,8 +105,12 @@ pub(super) struct Buffers {
     pub ring: wgpu::Buffer,
     /// Step of each neuron's last spike.
     pub last_spike: wgpu::Buffer,
-    /// The shared decay table.
+    /// The shared decay table (every culture's, one after another).
     pub decay_table: wgpu::Buffer,
+    /// One `CultureParams` per culture.
+    pub cultures: wgpu::Buffer,
+    /// Each culture's gains per batch step (`vec4`: AMPA, NMDA, GABA_A, sodium).
+    pub gains: wgpu::Buffer,
     pub counters: wgpu::Buffer,
     pub spikes: wgpu::Buffer,
     pub raster: wgpu::Buffer,
@@ -121,14 +129,15 @@ pub(super) struct Buffers {
 }
 
 impl Buffers {
-    /// Create and fill every buffer for `net`.
+    /// Create and fill every buffer for the packed batch.
     pub fn create(
         device: &wgpu::Device,
-        net: &Network,
-        sim: &SimParams,
+        packed: &Packed,
+        place: &Placement,
         sizes: &Sizes,
-        max_batch: usize,
     ) -> Buffers {
+        let max_batch = place.max_batch;
+        let n = place.neurons() as u64;
         // Empty arrays still need a binding: pad them to one element.
         let init = |label: &str, bytes: &[u8], usage: wgpu::BufferUsages| {
             let data: Cow<[u8]> = if bytes.is_empty() {
@@ -166,42 +175,52 @@ impl Buffers {
             )
         });
         Buffers {
-            sim: init("sim", bytemuck::bytes_of(sim), uniform),
+            sim: init("sim", bytemuck::bytes_of(&packed.sim), uniform),
             step_params: zeroed(
                 "step params",
                 STEP_PARAMS_STRIDE * max_batch as u64,
                 uniform,
             ),
-            neurons: init("neurons", bytemuck::cast_slice(&net.neurons), STORAGE),
-            state: init("state", bytemuck::cast_slice(&net.initial_state()), STORAGE),
+            neurons: init("neurons", bytemuck::cast_slice(&packed.neurons), STORAGE),
+            state: init("state", bytemuck::cast_slice(&packed.state), STORAGE),
             ring: zeroed("ring", sizes.ring, STORAGE),
-            last_spike: zeroed("last_spike", net.neurons() as u64 * 4, STORAGE),
+            last_spike: zeroed("last_spike", n * 4, STORAGE),
             decay_table: init(
                 "decay_table",
-                bytemuck::cast_slice(net.dynamics.table.values()),
+                bytemuck::cast_slice(&packed.decay_table),
+                STORAGE,
+            ),
+            cultures: init("cultures", bytemuck::cast_slice(&packed.cultures), STORAGE),
+            gains: zeroed(
+                "gains",
+                place.cultures() as u64 * max_batch as u64 * 16,
                 STORAGE,
             ),
             counters: zeroed("counters", sizes.counters, STORAGE),
-            spikes: zeroed("spikes", net.neurons() as u64 * 4, STORAGE),
+            spikes: zeroed("spikes", n * 4, STORAGE),
             raster: zeroed("raster", sizes.raster, STORAGE),
-            row_ptr: init("row_ptr", bytemuck::cast_slice(&net.row_ptr), STORAGE),
-            row_split: init("row_split", bytemuck::cast_slice(&net.row_split), STORAGE),
-            syn: init("syn", bytemuck::cast_slice(&net.syn), STORAGE),
-            weights: init("weights", bytemuck::cast_slice(&net.weights), STORAGE),
+            row_ptr: init("row_ptr", bytemuck::cast_slice(&packed.row_ptr), STORAGE),
+            row_split: init(
+                "row_split",
+                bytemuck::cast_slice(&packed.row_split),
+                STORAGE,
+            ),
+            syn: init("syn", bytemuck::cast_slice(&packed.syn), STORAGE),
+            weights: init("weights", bytemuck::cast_slice(&packed.weights), STORAGE),
             stim_amp: zeroed("stim_amp", sizes.pad_out, STORAGE),
             stim_entries: init(
                 "stim_entries",
-                bytemuck::cast_slice(&net.stim_entries),
+                bytemuck::cast_slice(&packed.stim_entries),
                 STORAGE,
             ),
             readout_ptr: init(
                 "readout_ptr",
-                bytemuck::cast_slice(&net.readout_ptr),
+                bytemuck::cast_slice(&packed.readout_ptr),
                 STORAGE,
             ),
             readout_entries: init(
                 "readout_entries",
-                bytemuck::cast_slice(&net.readout_entries),
+                bytemuck::cast_slice(&packed.readout_entries),
                 STORAGE,
             ),
             pad_out: zeroed("pad_out", sizes.pad_out, STORAGE),

@@ -4,12 +4,21 @@
 //! per-step parameters by dynamic uniform offset), submitted once, and read back once (pad
 //! voltages, spike counts, raster) — never a round trip per step. Shaders: `shaders/*.wgsl`.
 //!
+//! **Batches of cultures.** [`GpuBatch`] steps K cultures side by side in one set of buffers,
+//! one dispatch per stage per step for all of them and one read-back per batch of steps; each
+//! culture's pad voltages, spikes and state are bit for bit those of its own single run (layout
+//! in `pack`). [`GpuEngine`] is a batch of one behind the [`Engine`] trait; [`lanes`] shares a
+//! batch among K sessions, one [`Engine`] each.
+//!
 //! Limits: the device is requested with the adapter's own limits; a culture whose buffers exceed
 //! `max_storage_buffer_binding_size` or `max_buffer_size` is a clear error naming the buffer.
 
 mod buffers;
 mod context;
+mod pack;
 mod pipelines;
+
+pub mod lanes;
 
 pub use context::{AdapterReport, hardware_adapter, list_adapters};
 
@@ -17,12 +26,13 @@ use bytemuck::Pod;
 
 use buffers::{Buffers, INLINE_RASTER, STAMPS, Sizes};
 use context::Context;
+use pack::Placement;
 use pipelines::Pipelines;
 
 use super::{
     BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, Engine, EngineError, EngineKind,
-    Network, STATE_SECTIONS, STEP_PARAMS_STRIDE, SimParams, SimState, Stage, StageTimes,
-    StepParams, WORKGROUP,
+    Network, STATE_SECTIONS, STEP_PARAMS_STRIDE, SimState, Stage, StageTimes, StepParams,
+    WORKGROUP,
 };
 use crate::scene::GpuFloat;
 
@@ -30,49 +40,59 @@ use crate::scene::GpuFloat;
 /// idle.
 const DELIVER_INVOCATIONS: u32 = WORKGROUP * 4096;
 
-/// The GPU engine.
-pub struct GpuEngine {
-    net: Network,
-    sim: SimParams,
+/// K cultures stepped together (module doc).
+pub struct GpuBatch {
+    nets: Vec<Network>,
+    place: Placement,
+    raster_capacity: u32,
     ctx: Context,
     adapter_name: String,
     float_mode: GpuFloat,
     pipelines: Pipelines,
     buffers: Buffers,
-    max_batch: usize,
     max_workgroups: u32,
     timestamp_period_ns: f64,
     stage_seconds: StageTimes,
     step: u64,
 }
 
-impl GpuEngine {
-    /// Upload `net` to the preferred adapter. `max_batch` is the most steps per batch;
-    /// `raster_capacity` bounds the spikes kept per batch.
+impl GpuBatch {
+    /// Upload `nets` (at least one) to the preferred adapter. `max_batch` is the most steps per
+    /// batch; `raster_capacity` bounds the spikes kept per batch, per culture. With `timing`, and
+    /// where the adapter has timestamps between dispatches, every step's stages are timed on the
+    /// GPU (for the whole batch of cultures).
     pub fn new(
-        net: Network,
-        float_mode: GpuFloat,
-        max_batch: usize,
-        raster_capacity: u32,
-    ) -> Result<GpuEngine, EngineError> {
-        Self::with_timing(net, float_mode, max_batch, raster_capacity, false)
-    }
-
-    /// As [`GpuEngine::new`]; with `timing`, and where the adapter has timestamps between
-    /// dispatches, every step's stages are timed on the GPU (`Engine::stage_seconds`).
-    pub fn with_timing(
-        net: Network,
+        nets: Vec<Network>,
         float_mode: GpuFloat,
         max_batch: usize,
         raster_capacity: u32,
         timing: bool,
-    ) -> Result<GpuEngine, EngineError> {
+    ) -> Result<GpuBatch, EngineError> {
+        let k = nets.len();
+        if k == 0 {
+            return Err(EngineError::Invalid("a GPU batch needs a culture".into()));
+        }
         let max_batch = max_batch.max(1);
+        let place = Placement::new(&nets, max_batch);
         let ctx = Context::open(float_mode, timing, max_batch)?;
-        let sizes = Sizes::new(&net, max_batch, raster_capacity, ctx.timing);
-        sizes.check(&net, &ctx.limits)?;
-        let sim = net.sim_params(raster_capacity);
-        let buffers = Buffers::create(&ctx.device, &net, &sim, &sizes, max_batch);
+        let sizes = Sizes::new(&place, raster_capacity, ctx.timing);
+        let synapses = nets.iter().map(|n| n.syn.len() as u64).sum();
+        sizes
+            .check(&place, synapses, &ctx.limits)
+            .map_err(|e| match e {
+                EngineError::TooLarge {
+                    what,
+                    needed,
+                    limit,
+                } if k > 1 => EngineError::Invalid(format!(
+                    "a GPU batch of {k} cultures needs a {what} of {needed} bytes, more than \
+                     this adapter's limit of {limit} bytes: use a smaller gpu_batch"
+                )),
+                e => e,
+            })?;
+        let packed = pack::pack(&nets, &place, raster_capacity)?;
+        let buffers = Buffers::create(&ctx.device, &packed, &place, &sizes);
+        drop(packed);
         let pipelines = Pipelines::create(&ctx.device, float_mode, &buffers)?;
         let info = &ctx.info;
         let adapter_name = format!(
@@ -85,17 +105,17 @@ impl GpuEngine {
                 GpuFloat::Relaxed => "relaxed",
             }
         );
-        Ok(GpuEngine {
+        Ok(GpuBatch {
             adapter_name,
             max_workgroups: ctx.limits.max_compute_workgroups_per_dimension,
             timestamp_period_ns: ctx.queue.get_timestamp_period() as f64,
-            net,
-            sim,
+            nets,
+            place,
+            raster_capacity,
             ctx,
             float_mode,
             pipelines,
             buffers,
-            max_batch,
             stage_seconds: StageTimes::default(),
             step: 0,
         })
@@ -103,6 +123,35 @@ impl GpuEngine {
 
     pub fn float_mode(&self) -> GpuFloat {
         self.float_mode
+    }
+
+    /// The adapter's name, backend, driver and float mode.
+    pub fn adapter(&self) -> &str {
+        &self.adapter_name
+    }
+
+    /// The cultures, in batch order.
+    pub fn networks(&self) -> &[Network] {
+        &self.nets
+    }
+
+    pub fn cultures(&self) -> usize {
+        self.nets.len()
+    }
+
+    /// Most steps per call of [`GpuBatch::step_cultures`].
+    pub fn max_batch(&self) -> usize {
+        self.place.max_batch
+    }
+
+    /// Global step of the next step (every culture's).
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// Accumulated GPU seconds per stage (all cultures together), when timing.
+    pub fn stage_seconds(&self) -> Option<StageTimes> {
+        self.buffers.queries.as_ref().map(|_| self.stage_seconds)
     }
 
     /// Workgroup grid covering `items` invocations (2-D past the per-dimension limit).
@@ -117,17 +166,16 @@ impl GpuEngine {
     }
 
     /// Invocations of a stage per step: one per stimulation entry, neuron, spike-list stride
-    /// slot, or pad.
+    /// slot, or pad (of the whole batch).
     fn invocations(&self, stage: Stage) -> u32 {
-        let n = self.net.neurons() as u32;
+        let n = self.place.neurons() as u32;
         match stage {
-            Stage::Inject => self.net.stim_entries.len() as u32,
+            Stage::Inject => self.nets.iter().map(|x| x.stim_entries.len() as u32).sum(),
             Stage::Integrate => n,
             Stage::Deliver => n.min(DELIVER_INVOCATIONS),
-            Stage::Readout => self.net.pads() as u32,
+            Stage::Readout => self.place.pads() as u32,
         }
     }
-
     /// Copy `(buffer, source offset, length)` ranges into the staging buffer, submit, map, and
     /// return the bytes.
     fn read_back(&self, copies: &[(&wgpu::Buffer, u64, u64)]) -> Result<Vec<Vec<u8>>, EngineError> {
@@ -217,6 +265,286 @@ impl GpuEngine {
             }
         }
     }
+
+    /// Run `steps` steps of every culture: `stims[c]` holds culture c's pad amplitudes
+    /// (`steps × its pads`); `outs[c]` gets culture c's batch.
+    pub fn step_cultures(
+        &mut self,
+        stims: &[&[f32]],
+        steps: usize,
+        outs: &mut [BatchOutput],
+    ) -> Result<(), EngineError> {
+        let k = self.cultures();
+        if stims.len() != k || outs.len() != k {
+            return Err(EngineError::Invalid(format!(
+                "a batch of {k} cultures needs {k} stimulus arrays and outputs, got {} and {}",
+                stims.len(),
+                outs.len()
+            )));
+        }
+        if steps > self.place.max_batch {
+            return Err(EngineError::Invalid(format!(
+                "a batch of {steps} steps is larger than the {} this engine was built for",
+                self.place.max_batch
+            )));
+        }
+        for (net, stim) in self.nets.iter().zip(stims) {
+            super::check_stim(stim, steps, net.pads())?;
+        }
+        let place = &self.place;
+        let pads = place.pads();
+        let mb = place.max_batch;
+        // The batch's stimulation, per-step blocks and every culture's gains.
+        let mut amps = vec![0f32; steps * pads];
+        let mut gains = vec![[0f32; 4]; k * mb];
+        let mut params = Vec::with_capacity(steps);
+        for s in 0..steps {
+            let step = self.step + s as u64;
+            let mut stimulated = false;
+            // The block's own gains are culture 0's (the shaders read every culture's).
+            let mut block = None;
+            for (c, (net, stim)) in self.nets.iter().zip(stims).enumerate() {
+                let r = place.pad_range(c);
+                let own = &stim[s * r.len()..(s + 1) * r.len()];
+                amps[s * pads + r.start..s * pads + r.end].copy_from_slice(own);
+                let p = net.step_params(step, s, own);
+                stimulated |= p.stimulated != 0;
+                gains[c * mb + s] = [p.g_ampa, p.g_nmda, p.g_gaba, p.g_na];
+                block.get_or_insert(p);
+            }
+            if let Some(mut p) = block {
+                p.stimulated = stimulated as u32;
+                p.list_counter = place.list_counter(s) as u32;
+                params.push(p);
+            }
+        }
+        let (b, queue) = (&self.buffers, &self.ctx.queue);
+        let mut blocks = vec![0u8; STEP_PARAMS_STRIDE as usize * steps];
+        for (s, p) in params.iter().enumerate() {
+            let at = s * STEP_PARAMS_STRIDE as usize;
+            blocks[at..at + std::mem::size_of::<StepParams>()]
+                .copy_from_slice(bytemuck::bytes_of(p));
+        }
+        if steps > 0 {
+            queue.write_buffer(&b.step_params, 0, &blocks);
+            queue.write_buffer(&b.stim_amp, 0, bytemuck::cast_slice(&amps));
+            queue.write_buffer(&b.gains, 0, bytemuck::cast_slice(&gains));
+        }
+        let mut enc = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("batch"),
+            });
+        enc.clear_buffer(&b.counters, 0, None);
+        self.record_steps(&mut enc, &params);
+        // One read-back per batch: counters, pad voltages, and the first entries of each
+        // culture's raster; a larger raster (a burst, or a very large culture) takes a second
+        // copy of exactly the entries recorded.
+        let counters_len = (place.counters() * 4) as u64;
+        let pads_len = (steps * pads * 4) as u64;
+        let cap = self.raster_capacity as u64;
+        let inline = cap.min((INLINE_RASTER as u64 / k as u64).max(1024));
+        let stamps_len = if let Some((qs, resolve)) = &b.queries {
+            let count = steps as u32 * STAMPS;
+            enc.resolve_query_set(qs, 0..count, resolve, 0);
+            count as u64 * 8
+        } else {
+            0
+        };
+        let mut copies: Vec<(&wgpu::Buffer, u64, u64)> =
+            vec![(&b.counters, 0, counters_len), (&b.pad_out, 0, pads_len)];
+        for c in 0..k {
+            copies.push((&b.raster, c as u64 * cap * 8, inline * 8));
+        }
+        let resolve = b.queries.as_ref().map(|q| &q.1).unwrap_or(&b.counters);
+        copies.push((resolve, 0, stamps_len));
+        let mut offset = 0u64;
+        let mut ranges = Vec::new();
+        for &(buf, src, len) in &copies {
+            if len > 0 {
+                enc.copy_buffer_to_buffer(buf, src, &b.staging, offset, len);
+            }
+            ranges.push((offset, len));
+            offset += len;
+        }
+        queue.submit([enc.finish()]);
+        let parts = self.map_staging(offset, &ranges)?;
+        self.ctx.take_errors()?;
+        let counters: Vec<u32> = cast_vec(&parts[0]);
+        let readout: Vec<i32> = cast_vec(&parts[1]);
+        // Rasters larger than what came back inline: one more read-back for all of them.
+        let recorded: Vec<usize> = (0..k)
+            .map(|c| counters[place.counter_base(c) + COUNTER_RASTER] as usize)
+            .collect();
+        let entries: Vec<u64> = recorded.iter().map(|&r| (r as u64).min(cap)).collect();
+        let more: Vec<(&wgpu::Buffer, u64, u64)> = (0..k)
+            .filter(|&c| entries[c] > inline)
+            .map(|c| {
+                (
+                    &self.buffers.raster,
+                    (c as u64 * cap + inline) * 8,
+                    (entries[c] - inline) * 8,
+                )
+            })
+            .collect();
+        let mut extra = if more.is_empty() {
+            Vec::new()
+        } else {
+            self.read_back(&more)?
+        }
+        .into_iter();
+        for (c, out) in outs.iter_mut().enumerate() {
+            let r = place.pad_range(c);
+            let base = place.counter_base(c);
+            out.first_step = self.step;
+            out.steps = steps;
+            out.pads = r.len();
+            out.readout.clear();
+            for s in 0..steps {
+                out.readout
+                    .extend_from_slice(&readout[s * pads + r.start..s * pads + r.end]);
+            }
+            let mut raster: Vec<u32> = cast_vec(&parts[2 + c]);
+            if entries[c] > inline
+                && let Some(rest) = extra.next()
+            {
+                raster.extend(cast_vec::<u32>(&rest));
+            }
+            let kept = entries[c] as usize;
+            out.spikes = super::sorted_spikes(&raster, kept);
+            out.raster_dropped = (recorded[c] - kept) as u64;
+            out.faults = counters[base + COUNTER_FAULTS] as u64;
+            out.spike_counts =
+                counters[base + COUNTER_STEPS..base + COUNTER_STEPS + steps].to_vec();
+        }
+        if stamps_len > 0 {
+            let t: Vec<u64> = cast_vec(&parts[2 + k]);
+            let ns = self.timestamp_period_ns * 1e-9;
+            for s in 0..steps {
+                let b = s * STAMPS as usize;
+                for (j, stage) in Stage::ALL.into_iter().enumerate() {
+                    *self.stage_seconds.get_mut(stage) +=
+                        t[b + j + 1].saturating_sub(t[b + j]) as f64 * ns;
+                }
+            }
+        }
+        self.step += steps as u64;
+        Ok(())
+    }
+
+    /// Culture c's state, as its own single run would save it.
+    pub fn save_state(&mut self, c: usize) -> Result<SimState, EngineError> {
+        let net = self.culture(c)?;
+        let slots = net.ring_slots;
+        let n = self.place.neurons() as u64;
+        let ring_len = self.place.ring_len() as u64 * 4;
+        let parts = self.read_back(&[
+            (&self.buffers.state, 0, STATE_SECTIONS as u64 * n * 4),
+            (&self.buffers.last_spike, 0, n * 4),
+            (&self.buffers.ring, 0, ring_len),
+        ])?;
+        let r = self.place.neuron_range(c);
+        let state = pack::state_of(&self.place, c, &cast_vec::<f32>(&parts[0]));
+        let last: Vec<u32> = cast_vec(&parts[1]);
+        let ring = pack::ring_to_culture(&self.place, c, slots, self.step, &cast_vec(&parts[2]));
+        Ok(SimState::from_packed(
+            self.step,
+            &state,
+            last[r].to_vec(),
+            ring,
+        ))
+    }
+
+    /// Put culture c in `state`. In a batch of several cultures the state must be at the
+    /// batch's step (they all step together); a batch of one takes the state's step.
+    pub fn restore_state(&mut self, c: usize, state: &SimState) -> Result<(), EngineError> {
+        let net = self.culture(c)?;
+        let packed = state.packed_for(net)?;
+        if self.cultures() > 1 && state.step != self.step {
+            return Err(EngineError::Invalid(format!(
+                "the saved state is at step {}, but this GPU batch of {} cultures is at step {}",
+                state.step,
+                self.cultures(),
+                self.step
+            )));
+        }
+        let slots = net.ring_slots;
+        let (place, queue) = (&self.place, &self.ctx.queue);
+        let n = place.neurons();
+        let r = place.neuron_range(c);
+        for s in 0..STATE_SECTIONS {
+            let m = r.len();
+            let at = ((s * n + r.start) * 4) as u64;
+            queue.write_buffer(
+                &self.buffers.state,
+                at,
+                bytemuck::cast_slice(&packed[s * m..(s + 1) * m]),
+            );
+        }
+        queue.write_buffer(
+            &self.buffers.last_spike,
+            (r.start * 4) as u64,
+            bytemuck::cast_slice(&state.last_spike),
+        );
+        let ring = if self.cultures() == 1 && slots == place.ring_slots {
+            state.ring.clone()
+        } else {
+            let mut batch: Vec<i32> = cast_vec(
+                &self.read_back(&[(&self.buffers.ring, 0, place.ring_len() as u64 * 4)])?[0],
+            );
+            pack::ring_from_culture(place, c, slots, state.step, &state.ring, &mut batch);
+            batch
+        };
+        queue.write_buffer(&self.buffers.ring, 0, bytemuck::cast_slice(&ring));
+        self.step = state.step;
+        Ok(())
+    }
+
+    fn culture(&self, c: usize) -> Result<&Network, EngineError> {
+        self.nets.get(c).ok_or_else(|| {
+            EngineError::Invalid(format!("culture {c} of a GPU batch of {}", self.nets.len()))
+        })
+    }
+}
+
+/// The GPU engine: one culture (a [`GpuBatch`] of one).
+pub struct GpuEngine {
+    batch: GpuBatch,
+    outs: Vec<BatchOutput>,
+}
+
+impl GpuEngine {
+    /// Upload `net` to the preferred adapter. `max_batch` is the most steps per batch;
+    /// `raster_capacity` bounds the spikes kept per batch.
+    pub fn new(
+        net: Network,
+        float_mode: GpuFloat,
+        max_batch: usize,
+        raster_capacity: u32,
+    ) -> Result<GpuEngine, EngineError> {
+        Self::with_timing(net, float_mode, max_batch, raster_capacity, false)
+    }
+
+    /// As [`GpuEngine::new`]; with `timing`, and where the adapter has timestamps between
+    /// dispatches, every step's stages are timed on the GPU (`Engine::stage_seconds`).
+    pub fn with_timing(
+        net: Network,
+        float_mode: GpuFloat,
+        max_batch: usize,
+        raster_capacity: u32,
+        timing: bool,
+    ) -> Result<GpuEngine, EngineError> {
+        let batch = GpuBatch::new(vec![net], float_mode, max_batch, raster_capacity, timing)?;
+        Ok(GpuEngine {
+            batch,
+            outs: vec![BatchOutput::default()],
+        })
+    }
+
+    pub fn float_mode(&self) -> GpuFloat {
+        self.batch.float_mode()
+    }
 }
 
 fn cast_vec<T: Pod>(bytes: &[u8]) -> Vec<T> {
@@ -229,15 +557,15 @@ impl Engine for GpuEngine {
     }
 
     fn adapter(&self) -> String {
-        self.adapter_name.clone()
+        self.batch.adapter().to_string()
     }
 
     fn network(&self) -> &Network {
-        &self.net
+        &self.batch.networks()[0]
     }
 
     fn step(&self) -> u64 {
-        self.step
+        self.batch.step()
     }
 
     fn step_batch(
@@ -246,135 +574,21 @@ impl Engine for GpuEngine {
         steps: usize,
         out: &mut BatchOutput,
     ) -> Result<(), EngineError> {
-        let pads = self.net.pads();
-        if steps > self.max_batch {
-            return Err(EngineError::Invalid(format!(
-                "a batch of {steps} steps is larger than the {} this engine was built for",
-                self.max_batch
-            )));
-        }
-        super::check_stim(stim, steps, pads)?;
-        let (b, queue) = (&self.buffers, &self.ctx.queue);
-        // Per-step parameters, one aligned block each.
-        let mut blocks = vec![0u8; STEP_PARAMS_STRIDE as usize * steps];
-        let params: Vec<StepParams> = (0..steps)
-            .map(|s| {
-                self.net
-                    .step_params(self.step + s as u64, s, &stim[s * pads..(s + 1) * pads])
-            })
-            .collect();
-        for (s, p) in params.iter().enumerate() {
-            let at = s * STEP_PARAMS_STRIDE as usize;
-            blocks[at..at + std::mem::size_of::<StepParams>()]
-                .copy_from_slice(bytemuck::bytes_of(p));
-        }
-        if steps > 0 {
-            queue.write_buffer(&b.step_params, 0, &blocks);
-            queue.write_buffer(&b.stim_amp, 0, bytemuck::cast_slice(&stim[..steps * pads]));
-        }
-        let mut enc = self
-            .ctx
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("batch"),
-            });
-        enc.clear_buffer(&b.counters, 0, None);
-        self.record_steps(&mut enc, &params);
-        // One read-back per batch: counters, pad voltages, raster.
-        let counters_len = ((COUNTER_STEPS + steps) * 4) as u64;
-        let pads_len = (steps * pads * 4) as u64;
-        // The first INLINE_RASTER entries come back with the batch; a larger raster (a burst, or
-        // a very large culture) takes a second copy of exactly the entries recorded.
-        let inline = self.sim.raster_capacity.min(INLINE_RASTER) as u64;
-        let raster_len = 2 * inline * 4;
-        let stamps_len = if let Some((qs, resolve)) = &b.queries {
-            let count = steps as u32 * STAMPS;
-            enc.resolve_query_set(qs, 0..count, resolve, 0);
-            count as u64 * 8
-        } else {
-            0
-        };
-        let mut offset = 0u64;
-        let mut ranges = Vec::new();
-        let resolve = b.queries.as_ref().map(|q| &q.1).unwrap_or(&b.counters);
-        for (buf, len) in [
-            (&b.counters, counters_len),
-            (&b.pad_out, pads_len),
-            (&b.raster, raster_len),
-            (resolve, stamps_len),
-        ] {
-            if len > 0 {
-                enc.copy_buffer_to_buffer(buf, 0, &b.staging, offset, len);
-            }
-            ranges.push((offset, len));
-            offset += len;
-        }
-        queue.submit([enc.finish()]);
-        let parts = self.map_staging(offset, &ranges)?;
-        self.ctx.take_errors()?;
-        let counters: Vec<u32> = cast_vec(&parts[0]);
-        out.first_step = self.step;
-        out.steps = steps;
-        out.pads = pads;
-        out.readout = cast_vec(&parts[1]);
-        let mut raster: Vec<u32> = cast_vec(&parts[2]);
-        let recorded = counters.get(COUNTER_RASTER).copied().unwrap_or(0) as usize;
-        let entries = recorded.min(self.sim.raster_capacity as usize);
-        if entries as u64 > inline {
-            let rest = (entries as u64 - inline) * 8;
-            let more = self.read_back(&[(&self.buffers.raster, inline * 8, rest)])?;
-            raster.extend(cast_vec::<u32>(&more[0]));
-        }
-        out.spikes = super::sorted_spikes(&raster, entries);
-        out.raster_dropped = (recorded - entries) as u64;
-        out.faults = counters.get(COUNTER_FAULTS).copied().unwrap_or(0) as u64;
-        out.spike_counts = counters[COUNTER_STEPS..COUNTER_STEPS + steps].to_vec();
-        if stamps_len > 0 {
-            let t: Vec<u64> = cast_vec(&parts[3]);
-            let ns = self.timestamp_period_ns * 1e-9;
-            for s in 0..steps {
-                let b = s * STAMPS as usize;
-                for (k, stage) in Stage::ALL.into_iter().enumerate() {
-                    *self.stage_seconds.get_mut(stage) +=
-                        t[b + k + 1].saturating_sub(t[b + k]) as f64 * ns;
-                }
-            }
-        }
-        self.step += steps as u64;
-        Ok(())
+        std::mem::swap(&mut self.outs[0], out);
+        let r = self.batch.step_cultures(&[stim], steps, &mut self.outs);
+        std::mem::swap(&mut self.outs[0], out);
+        r
     }
 
     fn stage_seconds(&self) -> Option<StageTimes> {
-        self.buffers.queries.as_ref().map(|_| self.stage_seconds)
+        self.batch.stage_seconds()
     }
 
     fn save_state(&mut self) -> Result<SimState, EngineError> {
-        let n = self.net.neurons() as u64;
-        let ring_len = self.net.ring_len() as u64 * 4;
-        let parts = self.read_back(&[
-            (&self.buffers.state, 0, STATE_SECTIONS as u64 * n * 4),
-            (&self.buffers.last_spike, 0, n * 4),
-            (&self.buffers.ring, 0, ring_len),
-        ])?;
-        Ok(SimState::from_packed(
-            self.step,
-            &cast_vec::<f32>(&parts[0]),
-            cast_vec(&parts[1]),
-            cast_vec(&parts[2]),
-        ))
+        self.batch.save_state(0)
     }
 
     fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError> {
-        let packed = state.packed_for(&self.net)?;
-        let queue = &self.ctx.queue;
-        queue.write_buffer(&self.buffers.state, 0, bytemuck::cast_slice(&packed));
-        queue.write_buffer(
-            &self.buffers.last_spike,
-            0,
-            bytemuck::cast_slice(&state.last_spike),
-        );
-        queue.write_buffer(&self.buffers.ring, 0, bytemuck::cast_slice(&state.ring));
-        self.step = state.step;
-        Ok(())
+        self.batch.restore_state(0, state)
     }
 }

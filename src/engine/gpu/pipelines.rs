@@ -56,6 +56,8 @@ fn stage_buffers(stage: Stage, b: &Buffers) -> Vec<&wgpu::Buffer> {
             &b.raster,
             &b.last_spike,
             &b.decay_table,
+            &b.cultures,
+            &b.gains,
         ],
         Stage::Deliver => vec![
             &b.counters,
