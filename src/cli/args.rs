@@ -196,6 +196,16 @@ pub struct BenchArgs {
     /// exists).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub engine: Vec<EngineKind>,
+    /// Instead of scaled cultures: K cultures of the scene's own size (seeds run.seed, +1, …),
+    /// comma-separated counts, stepped together by one GPU engine (and one after another by
+    /// the CPU engine, the baseline, where --engine names it).
+    #[arg(
+        long,
+        value_name = "K",
+        value_delimiter = ',',
+        conflicts_with = "neurons"
+    )]
+    pub cultures: Vec<usize>,
     /// Biological seconds simulated per measurement.
     #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
     pub duration: f64,
@@ -308,7 +318,8 @@ pub struct SweepArgs {
     /// Write the table from the points that are done; run nothing.
     #[arg(long, conflicts_with = "point")]
     pub collect: bool,
-    /// Run point K only, in this process (what each local child and each Slurm task runs).
-    #[arg(long, value_name = "K")]
-    pub point: Option<usize>,
+    /// Run point K only, in this process (what each local child and each Slurm task runs);
+    /// several, comma-separated, run as one GPU batch (what `gpu_batch` packs).
+    #[arg(long, value_name = "K[,K…]", value_delimiter = ',')]
+    pub point: Option<Vec<usize>>,
 }

@@ -95,6 +95,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         stop: Some(stop_on_signal()),
         plots: a.outputs.plots.clone(),
         record: a.outputs.record.clone(),
+        gpu_batch: None,
     };
     let s = run_scene(&loaded, &opts, &mut |line| note(line))?;
     let st = &s.stats;
@@ -185,6 +186,7 @@ pub fn closed_loop(a: LoopArgs) -> Result<ExitCode> {
         stop: Some(stop_on_signal()),
         plots: a.plots,
         spikes: a.spikes,
+        gpu_batch: None,
     };
     let s = run_loop(&loaded, opts, &mut |line| note(line))?;
     note(&format!(

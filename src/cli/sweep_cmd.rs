@@ -1,6 +1,7 @@
 //! `culturesim sweep`: load and validate the sweep file (a bad one is exit 2 before anything
 //! runs), then run its points locally (`--jobs`) or on Slurm (`--slurm`), or only one point
-//! (`--point K`, what the children and the Slurm tasks run), or only write the table
+//! (`--point K`, what the children and the Slurm tasks run; `--point K,L,…` one GPU batch of
+//! points), or only write the table
 //! (`--collect`). Exit 0 when every point is `ok`, 1 when any failed or is not done.
 
 use std::process::ExitCode;
@@ -20,10 +21,10 @@ const SLURM_POLL: Duration = Duration::from_secs(1);
 /// `culturesim sweep`.
 pub fn sweep(a: SweepArgs) -> Result<ExitCode> {
     let sweep = Sweep::load(&a.file)?;
-    if let Some(k) = a.point {
+    if let Some(unit) = &a.point {
         let stop = stop_on_signal();
         return Ok(
-            match crate::sweep::exec::run_point(&sweep, k, Some(stop), &mut |l| note(l)) {
+            match crate::sweep::exec::run_unit(&sweep, unit, Some(stop), &mut |l| note(l)) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     note(&format!("error: {e}"));

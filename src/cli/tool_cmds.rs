@@ -101,8 +101,12 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
     };
     let path = a
         .scene
+        .clone()
         .unwrap_or_else(|| PathBuf::from(crate::scene::DEFAULT_SCENE_PATH));
     let loaded = load(Some(&path), &a.scene_args)?;
+    if !a.cultures.is_empty() {
+        return bench_cultures(&loaded, &a, &kinds);
+    }
     let rows =
         crate::commands::bench::bench(&loaded, &a.neurons, &kinds, a.duration, &mut |l| note(l))?;
     if a.json {
@@ -122,6 +126,54 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
             r.steps_per_s,
             r.realtime_factor,
             r.synaptic_events_per_s,
+            r.mean_rate_hz
+        ));
+        if let Some(s) = &r.stage_seconds_per_bio_s {
+            t.push_str(&format!(
+                "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, \
+                 readout {:.4} s\n",
+                s.inject, s.integrate, s.deliver, s.readout
+            ));
+        }
+    }
+    stdout(&t)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Most cultures `bench --cultures` builds.
+const MAX_BENCH_CULTURES: usize = 4096;
+
+/// `culturesim bench --cultures K,…`.
+fn bench_cultures(
+    loaded: &crate::scene::LoadedScene,
+    a: &BenchArgs,
+    kinds: &[EngineKind],
+) -> Result<ExitCode> {
+    if let Some(&k) = a
+        .cultures
+        .iter()
+        .find(|&&k| !(1..=MAX_BENCH_CULTURES).contains(&k))
+    {
+        bail!("--cultures {k}: each count must be within [1, {MAX_BENCH_CULTURES}]");
+    }
+    let rows =
+        crate::commands::bench::bench_cultures(loaded, &a.cultures, kinds, a.duration, &mut |l| {
+            note(l)
+        })?;
+    if a.json {
+        stdout(&format!("{}\n", serde_json::to_string_pretty(&rows)?))?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut t =
+        String::from("engine  cultures    neurons  x real time each  neuron-steps/s  rate Hz\n");
+    for r in &rows {
+        t.push_str(&format!(
+            "{:<6} {:>9} {:>10} {:>17.2} {:>15.3e} {:>8.2}\n",
+            r.engine,
+            r.cultures,
+            r.neurons,
+            r.realtime_factor_per_culture,
+            r.neuron_steps_per_s,
             r.mean_rate_hz
         ));
         if let Some(s) = &r.stage_seconds_per_bio_s {

@@ -123,3 +123,178 @@ fn measure(
         stage_seconds_per_bio_s: stage,
     })
 }
+
+/// One (engine, number of cultures) measurement of `bench --cultures`: K cultures of the scene's
+/// own size (seeds `run.seed`, `run.seed + 1`, …) stepped together by one GPU engine (a
+/// [`GpuBatch`](crate::engine::gpu::GpuBatch)), or one after another by the CPU engine (the
+/// baseline). JSON key names are a contract (see the README).
+#[derive(Debug, Clone, Serialize)]
+pub struct CulturesRow {
+    pub engine: String,
+    pub adapter: String,
+    pub cultures: usize,
+    /// Neurons of all cultures together.
+    pub neurons: usize,
+    pub synapses: usize,
+    pub build_seconds: f64,
+    /// Simulated seconds of each culture.
+    pub bio_seconds: f64,
+    pub wall_seconds: f64,
+    /// Neuron-steps of all cultures per wall second.
+    pub neuron_steps_per_s: f64,
+    /// Simulated seconds per wall second of each culture (all cultures at once: the batch's
+    /// pace on the GPU; on the CPU, run one after another, each culture's share).
+    pub realtime_factor_per_culture: f64,
+    pub mean_rate_hz: f64,
+    /// Seconds per simulated second in each stage, for the whole batch (GPU timestamps, where
+    /// the adapter has them).
+    pub stage_seconds_per_bio_s: Option<StageTimes>,
+}
+
+/// Measure `engines` with every number of cultures in `counts`.
+pub fn bench_cultures(
+    base: &LoadedScene,
+    counts: &[usize],
+    engines: &[EngineKind],
+    duration_s: f64,
+    notice: &mut dyn FnMut(&str),
+) -> Result<Vec<CulturesRow>, SessionError> {
+    let mut rows = Vec::new();
+    let max = counts.iter().copied().max().unwrap_or(0);
+    let t = Instant::now();
+    let mut nets = Vec::with_capacity(max);
+    for c in 0..max {
+        let mut loaded = base.clone();
+        loaded.scene.run.seed = base.scene.run.seed.wrapping_add(c as u64);
+        let (culture, _) = session::open_culture(&loaded, None, None)?;
+        nets.push(session::open_network(&loaded, &culture)?);
+    }
+    let build_each = t.elapsed().as_secs_f64() / max.max(1) as f64;
+    let opts = EngineOptions::from_scene(&base.scene);
+    for &k in counts {
+        let nets = &nets[..k];
+        for &kind in engines {
+            let row = match kind {
+                EngineKind::Gpu => measure_batch(nets, &opts, duration_s),
+                EngineKind::Cpu => measure_one_by_one(nets, &opts, duration_s),
+            };
+            let mut row = match row {
+                Ok(r) => r,
+                Err(e) => {
+                    notice(&format!("bench: skipping {kind} with {k} cultures: {e}"));
+                    continue;
+                }
+            };
+            row.build_seconds = build_each * k as f64;
+            notice(&format!(
+                "bench: {} {:>5} cultures ({:>9} neurons): {:>8.1}x real time each, {:.3e} \
+                 neuron-steps/s",
+                row.engine, k, row.neurons, row.realtime_factor_per_culture, row.neuron_steps_per_s
+            ));
+            rows.push(row);
+        }
+    }
+    Ok(rows)
+}
+
+fn totals(nets: &[Network]) -> (usize, usize, usize) {
+    let neurons = nets.iter().map(Network::neurons).sum();
+    let synapses = nets.iter().map(Network::synapses).sum();
+    let exc = nets
+        .iter()
+        .map(|n| n.excitatory.iter().filter(|&&e| e).count())
+        .sum();
+    (neurons, synapses, exc)
+}
+
+/// K cultures in one GPU batch, unstimulated, after one untimed warm-up batch.
+fn measure_batch(
+    nets: &[Network],
+    opts: &EngineOptions,
+    duration_s: f64,
+) -> Result<CulturesRow, SessionError> {
+    use crate::engine::gpu::GpuBatch;
+    let k = nets.len();
+    let batch = opts.batch_steps.max(1);
+    let raster = nets.iter().map(|n| opts.raster_for(n)).max().unwrap_or(0);
+    let mut engine = GpuBatch::new(nets.to_vec(), opts.gpu_float, batch, raster, true)?;
+    let total = (duration_s * 1000.0).round().max(1.0) as u64;
+    let stims: Vec<Vec<f32>> = nets.iter().map(|n| vec![0f32; batch * n.pads()]).collect();
+    let mut outs = vec![BatchOutput::default(); k];
+    let step = |engine: &mut GpuBatch, steps: usize, outs: &mut [BatchOutput]| {
+        let refs: Vec<&[f32]> = stims
+            .iter()
+            .zip(nets)
+            .map(|(s, n)| &s[..steps * n.pads()])
+            .collect();
+        engine.step_cultures(&refs, steps, outs)
+    };
+    step(&mut engine, batch.min(total as usize), &mut outs)?;
+    let base_stage = engine.stage_seconds();
+    let (neurons, synapses, exc) = totals(nets);
+    let mut stats = RunStats::default();
+    let t = Instant::now();
+    let mut done = 0u64;
+    while done < total {
+        let steps = (total - done).min(batch as u64) as usize;
+        step(&mut engine, steps, &mut outs)?;
+        for (o, n) in outs.iter().zip(nets) {
+            stats.add_batch(o, &n.excitatory);
+        }
+        done += steps as u64;
+    }
+    let wall = t.elapsed().as_secs_f64();
+    let bio = total as f64 / 1000.0;
+    let spikes = stats.report(neurons, exc, wall).spikes_total;
+    let stage = engine
+        .stage_seconds()
+        .map(|s| s.since(&base_stage.unwrap_or_default(), bio));
+    Ok(CulturesRow {
+        engine: EngineKind::Gpu.to_string(),
+        adapter: engine.adapter().to_string(),
+        cultures: k,
+        neurons,
+        synapses,
+        build_seconds: 0.0,
+        bio_seconds: bio,
+        wall_seconds: wall,
+        neuron_steps_per_s: neurons as f64 * total as f64 / wall,
+        realtime_factor_per_culture: bio / wall,
+        mean_rate_hz: spikes as f64 / (neurons as f64 * bio),
+        stage_seconds_per_bio_s: stage,
+    })
+}
+
+/// The CPU baseline: the same K cultures one after another on the CPU engine.
+fn measure_one_by_one(
+    nets: &[Network],
+    opts: &EngineOptions,
+    duration_s: f64,
+) -> Result<CulturesRow, SessionError> {
+    let (neurons, synapses, _) = totals(nets);
+    let (mut wall, mut spikes, mut bio, mut adapter) = (0.0, 0u64, 0.0, String::new());
+    for net in nets {
+        let mut quiet = |_: &str| {};
+        let mut engine =
+            session::open_engine(net.clone(), &opts.clone().on(EngineKind::Cpu), &mut quiet)?;
+        let row = measure(engine.as_mut(), net, duration_s, opts.batch_steps, 0.0)?;
+        wall += row.wall_seconds;
+        bio = row.bio_seconds;
+        spikes += (row.mean_rate_hz * row.neurons as f64 * row.bio_seconds).round() as u64;
+        adapter = row.adapter;
+    }
+    Ok(CulturesRow {
+        engine: EngineKind::Cpu.to_string(),
+        adapter,
+        cultures: nets.len(),
+        neurons,
+        synapses,
+        build_seconds: 0.0,
+        bio_seconds: bio,
+        wall_seconds: wall,
+        neuron_steps_per_s: neurons as f64 * bio * 1000.0 / wall,
+        realtime_factor_per_culture: bio / wall,
+        mean_rate_hz: spikes as f64 / (neurons as f64 * bio),
+        stage_seconds_per_bio_s: None,
+    })
+}

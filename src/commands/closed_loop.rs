@@ -60,6 +60,8 @@ pub struct LoopOptions {
     pub plots: Option<PathBuf>,
     /// Write every neuron spike here (`t_ms,neuron`).
     pub spikes: Option<PathBuf>,
+    /// Run as one culture of a shared GPU batch (a sweep's `gpu_batch`).
+    pub gpu_batch: Option<crate::engine::gpu::lanes::Ticket>,
 }
 
 /// Most stimulation intervals kept for the plots' shading (bounded memory).
@@ -186,6 +188,7 @@ pub fn run_loop(
             sinks: opts.sinks,
             plots: opts.plots.is_some(),
             stop: opts.stop.clone(),
+            gpu_batch: opts.gpu_batch,
         },
         notice,
     )?;

@@ -16,6 +16,7 @@ use crate::analysis::{Analysis, BurstSummary, EvokedGroup};
 use crate::backend::BackendSummary;
 use crate::culture::Culture;
 use crate::engine::Network;
+use crate::engine::gpu::lanes;
 use crate::io::record::{Recorder, Sink};
 use crate::scene::{ArmDriver, LoadedScene, PadSet};
 use crate::session::{ArmRecord, Pacer, Rig, RigOptions, SessionError, Stats};
@@ -40,6 +41,8 @@ pub struct RunOptions {
     pub plots: Option<PathBuf>,
     /// Record every message to this MCAP file.
     pub record: Option<PathBuf>,
+    /// Run as one culture of a shared GPU batch (a sweep's `gpu_batch`).
+    pub gpu_batch: Option<lanes::Ticket>,
 }
 
 /// Activity during one epoch of the schedule.
@@ -143,6 +146,7 @@ pub fn run(
             sinks,
             plots: opts.plots.is_some(),
             stop: opts.stop.clone(),
+            gpu_batch: opts.gpu_batch.clone(),
             ..Default::default()
         },
         notice,

@@ -41,6 +41,7 @@ use crate::camera::CameraError;
 use crate::culture::file::{self, CultureFileError};
 use crate::culture::{self, BuildError, Culture, LayoutError};
 use crate::drivers::ArmOptions;
+use crate::engine::gpu::lanes;
 use crate::engine::{self, BatchOutput, Engine, EngineError, EngineOptions, Network, NetworkError};
 use crate::io::live::LiveError;
 use crate::io::lvm::{LvmError, LvmWriteOptions};
@@ -179,6 +180,9 @@ pub struct RigOptions {
     pub plots: bool,
     /// Raised by Ctrl-C or SIGTERM: building the culture stops there (nothing is written).
     pub stop: Option<Arc<AtomicBool>>,
+    /// Run the culture as one of a GPU batch shared with other sessions (a sweep's
+    /// `gpu_batch`) instead of on an engine of its own.
+    pub gpu_batch: Option<lanes::Ticket>,
 }
 
 /// A culture on an engine, with its dish states, backend, arm and outputs.
@@ -234,7 +238,17 @@ impl Rig {
             None => None,
         };
         let raster_capacity = engine_options.raster_for(&net);
-        let engine = open_engine(net, &engine_options, notice)?;
+        let engine: Box<dyn Engine> = match &opts.gpu_batch {
+            Some(ticket) => {
+                let lane = ticket.join(net, &engine_options)?;
+                notice(&format!(
+                    "engine: gpu on {}, as the sweep's gpu_batch asks",
+                    lane.adapter()
+                ));
+                Box::new(lane)
+            }
+            None => open_engine(net, &engine_options, notice)?,
+        };
         let net = engine.network().clone();
         let dish = DishStates::new(loaded, &culture);
         let backend = Backend::new(scene, &culture.layout)?;

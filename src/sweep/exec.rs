@@ -9,6 +9,7 @@
 //! when the point failed. A run stopped by Ctrl-C or SIGTERM writes no summary (it is not
 //! complete) and is run again by the next sweep.
 
+use std::io::Write;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -72,6 +73,98 @@ pub fn run_point(
     stop: Option<Arc<AtomicBool>>,
     notice: &mut dyn FnMut(&str),
 ) -> Result<(), SweepError> {
+    run_point_on(sweep, k, stop, None, notice)
+}
+
+/// Run the points of one unit here (see [`Sweep::units`]): one point as [`run_point`]; several
+/// as one GPU batch, each point on its own thread with its own culture of the batch and its
+/// notices in its own `log.txt`. Every point is run; the first failure is returned.
+pub fn run_unit(
+    sweep: &Sweep,
+    unit: &[usize],
+    stop: Option<Arc<AtomicBool>>,
+    notice: &mut dyn FnMut(&str),
+) -> Result<(), SweepError> {
+    match unit {
+        [] => Ok(()),
+        [k] => run_point(sweep, *k, stop, notice),
+        _ => {
+            let mode = unit
+                .iter()
+                .find_map(|&k| {
+                    let p = sweep.point(k).ok()?;
+                    let loaded =
+                        crate::scene::load_scene(Some(&sweep.scene), &sweep.point_sets(p), None)
+                            .ok()?;
+                    Some(loaded.scene.run.gpu_float)
+                })
+                .unwrap_or(crate::scene::GpuFloat::Strict);
+            let tickets = crate::engine::gpu::lanes::tickets(unit.len(), mode);
+            let results: Vec<Result<(), SweepError>> = std::thread::scope(|scope| {
+                let handles: Vec<_> = unit
+                    .iter()
+                    .zip(tickets)
+                    .map(|(&k, ticket)| {
+                        let stop = stop.clone();
+                        scope.spawn(move || {
+                            let mut log = PointLog::open(sweep, k);
+                            run_point_on(sweep, k, stop, Some(ticket), &mut |l| log.line(l))
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .zip(unit)
+                    .map(|(h, &k)| {
+                        h.join().unwrap_or_else(|_| {
+                            let message = "its thread panicked".to_string();
+                            record_failure(sweep, k, &message);
+                            Err(SweepError::Point { point: k, message })
+                        })
+                    })
+                    .collect()
+            });
+            for (r, &k) in results.iter().zip(unit) {
+                if let Err(e) = r {
+                    notice(&format!("point {k} failed: {e}"));
+                }
+            }
+            results.into_iter().find(Result::is_err).unwrap_or(Ok(()))
+        }
+    }
+}
+
+/// A point's `log.txt`, appended to (best effort: a log that cannot be written loses lines,
+/// not the point).
+struct PointLog(Option<std::fs::File>);
+
+impl PointLog {
+    fn open(sweep: &Sweep, k: usize) -> PointLog {
+        let dir = sweep.point_dir(k);
+        let _ = std::fs::create_dir_all(&dir);
+        PointLog(
+            std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(dir.join("log.txt"))
+                .ok(),
+        )
+    }
+
+    fn line(&mut self, l: &str) {
+        if let Some(f) = &mut self.0 {
+            let _ = writeln!(f, "{l}");
+        }
+    }
+}
+
+fn run_point_on(
+    sweep: &Sweep,
+    k: usize,
+    stop: Option<Arc<AtomicBool>>,
+    gpu_batch: Option<crate::engine::gpu::lanes::Ticket>,
+    notice: &mut dyn FnMut(&str),
+) -> Result<(), SweepError> {
     let point = sweep.point(k)?;
     let dir = sweep.point_dir(k);
     std::fs::create_dir_all(&dir).map_err(|error| SweepError::Io {
@@ -80,7 +173,7 @@ pub fn run_point(
         error,
     })?;
     let _ = std::fs::remove_file(dir.join("failed.json"));
-    let result = run_here(sweep, point, &dir, stop, notice);
+    let result = run_here(sweep, point, &dir, stop, gpu_batch, notice);
     if let Err(e) = &result {
         let message = match e {
             SweepError::Point { message, .. } => message.clone(),
@@ -96,6 +189,7 @@ fn run_here(
     point: &Point,
     dir: &Path,
     stop: Option<Arc<AtomicBool>>,
+    gpu_batch: Option<crate::engine::gpu::lanes::Ticket>,
     notice: &mut dyn FnMut(&str),
 ) -> Result<(), SweepError> {
     let k = point.index;
@@ -114,6 +208,7 @@ fn run_here(
                 stop,
                 plots,
                 record,
+                gpu_batch,
                 ..Default::default()
             };
             let s = run(&loaded, &opts, notice).map_err(|e| fail(e.to_string()))?;
@@ -135,6 +230,7 @@ fn run_here(
                 sinks,
                 stop,
                 plots,
+                gpu_batch,
                 ..Default::default()
             };
             let s = run_loop(&loaded, opts, notice).map_err(|e| fail(e.to_string()))?;

@@ -1,5 +1,7 @@
 //! The local runner: `--jobs N` points at once on this machine, each a child process
-//! `culturesim sweep FILE --point K` on one thread.
+//! `culturesim sweep FILE --point K` on one thread (with `gpu_batch = K`, a GPU batch of
+//! points is one child, `--point A,B,…`, its points on threads of their own sharing one GPU
+//! engine; see [`Sweep::units`]).
 //!
 //! **Why child processes:** a point that crashes, aborts or hangs fails alone (its process
 //! dies, the sweep goes on), a `timeout_s` can kill it, and it is exactly what a Slurm task
@@ -60,6 +62,7 @@ pub fn run_local(
     let done = sweep.done();
     let pending: Vec<usize> = (0..sweep.points.len()).filter(|&k| !done[k]).collect();
     let skipped = sweep.points.len() - pending.len();
+    let units = sweep.units(&pending);
     let started = Instant::now();
     let bar = progress_bar(opts.progress, sweep.points.len() as u64, skipped as u64);
     let next = AtomicUsize::new(0);
@@ -71,23 +74,23 @@ pub fn run_local(
             .is_some_and(|s| s.load(Ordering::Relaxed))
     };
     std::thread::scope(|scope| {
-        for _ in 0..opts.jobs.clamp(1, pending.len().max(1)) {
+        for _ in 0..opts.jobs.clamp(1, units.len().max(1)) {
             scope.spawn(|| {
                 loop {
                     if stopped() {
                         break;
                     }
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&k) = pending.get(i) else { break };
-                    ran.fetch_add(1, Ordering::Relaxed);
-                    if let Err(why) = run_child(sweep, k, opts) {
+                    let Some(unit) = units.get(i) else { break };
+                    ran.fetch_add(unit.len(), Ordering::Relaxed);
+                    for (k, why) in run_child(sweep, unit, opts) {
                         super::exec::record_failure(sweep, k, &why);
                         notice(&format!("point {k} failed: {why}"));
                         if let Ok(mut f) = failed.lock() {
                             f.push((k, why));
                         }
                     }
-                    bar.inc(1);
+                    bar.inc(unit.len() as u64);
                 }
             });
         }
@@ -105,62 +108,92 @@ pub fn run_local(
     })
 }
 
-/// Run point `k` as a child process; `Err(why)` when it did not end with a complete summary.
-fn run_child(sweep: &Sweep, k: usize, opts: &LocalOptions) -> Result<(), String> {
-    let dir = sweep.point_dir(k);
-    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    let log_path = dir.join("log.txt");
-    let log = std::fs::File::create(&log_path)
-        .map_err(|e| format!("cannot create {}: {e}", log_path.display()))?;
-    let mut child = Command::new(&opts.exe)
+/// Run one unit (a point, or a GPU batch of points) as a child process; `(point, why)` for
+/// each of its points that did not end with a complete summary.
+fn run_child(sweep: &Sweep, unit: &[usize], opts: &LocalOptions) -> Vec<(usize, String)> {
+    let all = |why: String| unit.iter().map(|&k| (k, why.clone())).collect();
+    let Some(&first) = unit.first() else {
+        return Vec::new();
+    };
+    for &k in unit {
+        let dir = sweep.point_dir(k);
+        if let Err(e) = std::fs::create_dir_all(&dir) {
+            return all(format!("cannot create {}: {e}", dir.display()));
+        }
+        // A fresh log per point (a batch's points append their own lines to theirs).
+        if k != first {
+            let _ = std::fs::File::create(dir.join("log.txt"));
+        }
+    }
+    let log_path = sweep.point_dir(first).join("log.txt");
+    let log = match std::fs::File::create(&log_path) {
+        Ok(f) => f,
+        Err(e) => return all(format!("cannot create {}: {e}", log_path.display())),
+    };
+    let list: Vec<String> = unit.iter().map(usize::to_string).collect();
+    let mut child = match Command::new(&opts.exe)
         .arg("sweep")
         .arg(&sweep.file)
         .arg("--point")
-        .arg(k.to_string())
+        .arg(list.join(","))
         .env("RAYON_NUM_THREADS", "1")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(log)
         .spawn()
-        .map_err(|e| format!("cannot start {}: {e}", opts.exe.display()))?;
+    {
+        Ok(c) => c,
+        Err(e) => return all(format!("cannot start {}: {e}", opts.exe.display())),
+    };
     let started = Instant::now();
     let status = loop {
         match child.try_wait() {
             Ok(Some(status)) => break status,
             Ok(None) => {}
-            Err(e) => return Err(format!("lost the child process: {e}")),
+            Err(e) => return all(format!("lost the child process: {e}")),
         }
         if let Some(limit) = sweep.timeout_s
             && started.elapsed().as_secs_f64() > limit
         {
             let _ = child.kill();
             let _ = child.wait();
-            return Err(format!("timed out after {limit} s (timeout_s), killed"));
+            return all(format!("timed out after {limit} s (timeout_s), killed"));
         }
         std::thread::sleep(POLL);
     };
-    let point = sweep.point(k).map_err(|e| e.to_string())?;
-    if status.success() && super::exec::is_done(sweep, point) {
-        return Ok(());
-    }
-    let recorded = super::exec::read_json(&dir.join("failed.json"))
-        .and_then(|f| f.get("error")?.as_str().map(str::to_string));
-    Err(recorded.unwrap_or_else(|| {
-        let last = std::fs::read_to_string(&log_path).ok().and_then(|t| {
-            t.lines()
-                .rev()
-                .find(|l| !l.trim().is_empty())
-                .map(str::to_string)
-        });
-        let how = match status.code() {
-            Some(c) => format!("exited with code {c}"),
-            None => exit_signal(&status),
+    let mut failures = Vec::new();
+    for &k in unit {
+        let Ok(point) = sweep.point(k) else {
+            failures.push((k, "no such point".to_string()));
+            continue;
         };
-        match last {
-            Some(line) => format!("{how}: {line}"),
-            None => how,
+        if super::exec::is_done(sweep, point) {
+            continue;
         }
-    }))
+        let dir = sweep.point_dir(k);
+        let recorded = super::exec::read_json(&dir.join("failed.json"))
+            .and_then(|f| f.get("error")?.as_str().map(str::to_string));
+        failures.push((
+            k,
+            recorded.unwrap_or_else(|| {
+                let last = std::fs::read_to_string(&log_path).ok().and_then(|t| {
+                    t.lines()
+                        .rev()
+                        .find(|l| !l.trim().is_empty())
+                        .map(str::to_string)
+                });
+                let how = match status.code() {
+                    Some(c) => format!("exited with code {c}"),
+                    None => exit_signal(&status),
+                };
+                match last {
+                    Some(line) => format!("{how}: {line}"),
+                    None => how,
+                }
+            }),
+        ));
+    }
+    failures
 }
 
 #[cfg(unix)]

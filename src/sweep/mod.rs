@@ -112,6 +112,7 @@ struct SweepFile {
     #[serde(default)]
     outputs: Vec<Output>,
     timeout_s: Option<f64>,
+    gpu_batch: Option<i64>,
     #[serde(default)]
     set: toml::Table,
     grid: Option<toml::Table>,
@@ -131,8 +132,10 @@ pub struct Sweep {
     /// Summary keys of the table, dotted.
     pub columns: Vec<String>,
     pub outputs: Vec<Output>,
-    /// Wall-clock limit of one point, s.
+    /// Wall-clock limit of one point (of one GPU batch of points), s.
     pub timeout_s: Option<f64>,
+    /// Points packed into one GPU engine where `run.engine` is `gpu` (1: each on its own).
+    pub gpu_batch: usize,
     /// The `[set]` overrides as `KEY=VALUE`, applied before each point's own.
     pub sets: Vec<String>,
     /// The swept keys, in the file's order (the table's columns after `point`).
@@ -197,6 +200,19 @@ impl Sweep {
                 format!("{t}: must be positive seconds"),
             ));
         }
+        let gpu_batch = match raw.gpu_batch {
+            None => 1,
+            Some(k) if (1..=MAX_GPU_BATCH as i64).contains(&k) => k as usize,
+            Some(k) => {
+                return Err(invalid(
+                    "gpu_batch",
+                    format!(
+                        "{k}: cultures per GPU engine, from 1 to {MAX_GPU_BATCH} (the adapter's \
+                         buffer limits may allow fewer)"
+                    ),
+                ));
+            }
+        };
         if raw.command == SweepCommand::Loop && raw.outputs.contains(&Output::Lvm) {
             return Err(invalid(
                 "outputs",
@@ -246,6 +262,7 @@ impl Sweep {
             columns: raw.columns,
             outputs: raw.outputs,
             timeout_s: raw.timeout_s,
+            gpu_batch,
             sets,
             keys,
             points,
@@ -276,4 +293,40 @@ impl Sweep {
     pub fn done(&self) -> Vec<bool> {
         self.points.iter().map(|p| exec::is_done(self, p)).collect()
     }
+
+    /// The `pending` points as units of work, each run by one process: with `gpu_batch = K`,
+    /// points whose scene runs on the GPU (`run.engine = "gpu"`) are packed K at a time (in
+    /// order, those with the same `run.gpu_float` together), every other point alone (one whose
+    /// scene does not load fails alone, with its own error).
+    pub fn units(&self, pending: &[usize]) -> Vec<Vec<usize>> {
+        use crate::scene::{EngineChoice, GpuFloat};
+        if self.gpu_batch <= 1 {
+            return pending.iter().map(|&k| vec![k]).collect();
+        }
+        let mut units = Vec::new();
+        let mut open: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+        for &k in pending {
+            let gpu = self.point(k).ok().and_then(|p| {
+                let loaded =
+                    crate::scene::load_scene(Some(&self.scene), &self.point_sets(p), None).ok()?;
+                let run = &loaded.scene.run;
+                (run.engine == EngineChoice::Gpu).then_some(run.gpu_float)
+            });
+            match gpu {
+                None => units.push(vec![k]),
+                Some(mode) => {
+                    let group = &mut open[(mode == GpuFloat::Relaxed) as usize];
+                    group.push(k);
+                    if group.len() == self.gpu_batch {
+                        units.push(std::mem::take(group));
+                    }
+                }
+            }
+        }
+        units.extend(open.into_iter().filter(|g| !g.is_empty()));
+        units
+    }
 }
+
+/// Most points one GPU engine may take (`gpu_batch`).
+pub const MAX_GPU_BATCH: usize = 4096;

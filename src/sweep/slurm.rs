@@ -5,7 +5,8 @@
 //! `--time` from `timeout_s`), the list of those points, and a loop that runs
 //! `culturesim sweep FILE --point K` for its task's point(s) — one point per task up to
 //! [`MAX_ARRAY`] tasks; beyond, task i runs points i, i + MAX_ARRAY, … (Slurm's default
-//! `MaxArraySize` is 1001). Each task runs on one thread unless `--cpus-per-task` says more
+//! `MaxArraySize` is 1001). With `gpu_batch`, an entry of the list is a GPU batch of points
+//! (`--point A,B,…`, one task; see [`Sweep::units`]). Each task runs on one thread unless `--cpus-per-task` says more
 //! (`RAYON_NUM_THREADS` follows `SLURM_CPUS_PER_TASK`). The binary, the sweep file and `OUT`
 //! are absolute paths: they must be on a filesystem the compute nodes share.
 //! [`submit`] runs `sbatch --parsable [ARGS] OUT/sweep.sbatch` (options on the command line win
@@ -52,7 +53,9 @@ pub fn script(sweep: &Sweep, pending: &[usize], exe: &Path) -> Result<String, Sw
     if pending.is_empty() {
         return Err(SweepError::Slurm("no point left to run".into()));
     }
-    let tasks = pending.len().min(MAX_ARRAY);
+    // One entry per unit: a point, or a GPU batch of points (`A,B,…`, run by one task).
+    let units = sweep.units(pending);
+    let tasks = units.len().min(MAX_ARRAY);
     let logs = sweep.out.join("slurm").join("%A_%a.out");
     let cwd = std::env::current_dir().unwrap_or_else(|_| sweep.out.clone());
     let mut s = String::from("#!/bin/bash\n");
@@ -62,12 +65,15 @@ pub fn script(sweep: &Sweep, pending: &[usize], exe: &Path) -> Result<String, Sw
     s.push_str(&format!("#SBATCH --output={}\n", quote_path(&logs)?));
     s.push_str("#SBATCH --cpus-per-task=1\n");
     if let Some(t) = sweep.timeout_s {
-        let per_task = pending.len().div_ceil(tasks) as f64;
+        let per_task = units.len().div_ceil(tasks) as f64;
         let minutes = (t * per_task / 60.0).ceil().max(1.0) as u64;
         s.push_str(&format!("#SBATCH --time={minutes}\n"));
     }
     s.push_str("set -u\n");
-    let list: Vec<String> = pending.iter().map(usize::to_string).collect();
+    let list: Vec<String> = units
+        .iter()
+        .map(|u| u.iter().map(usize::to_string).collect::<Vec<_>>().join(","))
+        .collect();
     s.push_str(&format!("POINTS=({})\n", list.join(" ")));
     s.push_str("export RAYON_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-1}\"\n");
     s.push_str(&format!("cd {} || exit 1\n", quote_path(&cwd)?));

@@ -204,6 +204,12 @@ fn a_bad_sweep_file_is_refused_naming_the_key_and_line() {
             Some(7),
         ),
         (
+            "gpu_batch = 0\n",
+            "[grid]\n\"run.seed\" = [1]\n",
+            "gpu_batch",
+            Some(1),
+        ),
+        (
             "colums = [\"x\"]\n",
             "[grid]\n\"run.seed\" = [1]\n",
             "unknown field `colums`",
@@ -264,4 +270,100 @@ fn a_sweep_killed_mid_way_resumes_to_the_same_table() {
         stderr(&out)
     );
     assert_eq!(table(dir.path()), table(reference.path()));
+}
+
+/// `gpu_batch = K` packs the points that run on the GPU K at a time, in order, the strict and
+/// relaxed ones apart; every other point runs alone.
+#[test]
+fn gpu_batch_packs_the_gpu_points_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let points = "[[points]]\n\"run.engine\" = \"gpu\"\n                  [[points]]\n\"run.engine\" = \"gpu\"\n                  [[points]]\n\"run.engine\" = \"cpu\"\n                  [[points]]\n\"run.engine\" = \"gpu\"\n\"run.gpu_float\" = \"relaxed\"\n                  [[points]]\n\"run.engine\" = \"gpu\"\n                  [[points]]\n\"run.engine\" = \"gpu\"\n                  [[points]]\n\"run.seed\" = -1\n\"run.engine\" = \"gpu\"\n";
+    let file = sweep_file(dir.path(), 2.0, points);
+    let text = format!("gpu_batch = 2\n{}", std::fs::read_to_string(&file).unwrap());
+    let sweep = culturesim::sweep::Sweep::parse(&text, &file).expect("valid sweep");
+    assert_eq!(sweep.gpu_batch, 2);
+    let all: Vec<usize> = (0..7).collect();
+    // Point 6's scene does not load (a negative seed): it runs alone and fails with its error.
+    assert_eq!(
+        sweep.units(&all),
+        vec![vec![0, 1], vec![2], vec![4, 5], vec![6], vec![3]]
+    );
+    // A Slurm task per unit: the batch's points run by one `--point A,B`.
+    let script =
+        culturesim::sweep::slurm::script(&sweep, &all, Path::new("/opt/culturesim")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-4\n"), "{script}");
+    assert!(script.contains("POINTS=(0,1 2 4,5 6 3)\n"), "{script}");
+    // Done points are not pending: what is left is packed.
+    assert_eq!(sweep.units(&[1, 4, 5]), vec![vec![1, 4], vec![5]]);
+    let alone =
+        culturesim::sweep::Sweep::parse(&std::fs::read_to_string(&file).unwrap(), &file).unwrap();
+    assert_eq!(alone.gpu_batch, 1);
+    assert_eq!(alone.units(&[0, 1]), vec![vec![0], vec![1]]);
+}
+
+/// Points packed into one GPU engine give, each, the summary of their own run on a GPU engine
+/// of their own (the machine's keys aside), and say which culture of the batch they were.
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
+fn points_in_one_gpu_batch_each_give_their_own_summary() {
+    let grid = "[grid]\n\"run.seed\" = [1, 2, 3, 4]\n";
+    let run = |batch: Option<usize>| {
+        let dir = tempfile::tempdir().unwrap();
+        let file = sweep_file(dir.path(), 3.0, grid);
+        let text = std::fs::read_to_string(&file)
+            .unwrap()
+            .replace("\"run.engine\" = \"cpu\"", "\"run.engine\" = \"gpu\"");
+        let head = batch.map_or(String::new(), |k| format!("gpu_batch = {k}\n"));
+        std::fs::write(&file, format!("{head}{text}")).unwrap();
+        let out = sweep(&file, &["--jobs", "1"]);
+        assert_eq!(code(&out), 0, "{}", stderr(&out));
+        let summaries: Vec<serde_json::Value> = (0..4)
+            .map(|k| {
+                let p = dir.path().join(format!("out/points/{k}/summary.json"));
+                serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+            })
+            .collect();
+        (summaries, table(dir.path()))
+    };
+    let (alone, alone_table) = run(None);
+    let (packed, packed_table) = run(Some(3));
+    for k in 0..4 {
+        let adapter = packed[k]["adapter"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string();
+        if k < 3 {
+            assert!(
+                adapter.ends_with(&format!("culture {} of a batch of 3", k + 1)),
+                "point {k}: {adapter}"
+            );
+        } else {
+            assert!(!adapter.contains("batch"), "point 3 ran alone: {adapter}");
+        }
+        let strip = |v: &serde_json::Value| {
+            let mut v = v.clone();
+            for key in [
+                "adapter",
+                "build_seconds",
+                "wall_seconds",
+                "realtime_factor",
+            ] {
+                v.as_object_mut().unwrap().remove(key);
+            }
+            v
+        };
+        assert!(
+            strip(&packed[k]) == strip(&alone[k]),
+            "point {k}: the batched summary differs from its own run"
+        );
+        let spikes = packed[k]["spikes_total"].as_u64().unwrap_or(0);
+        assert!(
+            spikes > 100,
+            "point {k}: too quiet to test: {spikes} spikes"
+        );
+    }
+    assert_eq!(packed_table, alone_table);
 }
