@@ -3,7 +3,9 @@
 # binary built elsewhere (target/release/culturesim) and, where the machine has no Vulkan
 # loader, the loader packages unpacked under .gl/ (see the device notes). Writes everything to
 # ${OUT:-out}/ : the adapters, a GPU run beside a CPU run of the same scene and seed (their LVM
-# files compared), and `culturesim bench` over neuron counts on both engines.
+# files and summaries compared), `culturesim bench` over neuron counts on both engines, and
+# `bench --cultures` (GPU batches of 1, 16, 64, 256 paper-size cultures, beside the CPU
+# running 16 one after another).
 set -uo pipefail
 out=${OUT:-out}
 mkdir -p "$out"
@@ -31,6 +33,21 @@ else
   echo "GPU and CPU pad voltages DIFFER" > "$out/parity.txt"
 fi
 rm -f "$out"/run_*.lvm
+# The summaries' simulated numbers (not the machine's keys) must agree too.
+strip='del(.engine, .adapter, .build_seconds, .wall_seconds, .realtime_factor)'
+if command -v jq > /dev/null; then
+  if cmp -s <(jq -S "$strip" "$out/run_gpu.json") <(jq -S "$strip" "$out/run_cpu.json"); then
+    echo "GPU and CPU summaries identical" >> "$out/parity.txt"
+  else
+    echo "GPU and CPU summaries DIFFER" >> "$out/parity.txt"
+  fi
+fi
+
+# Many cultures per device: aggregate neuron-steps/s and the real-time factor per culture.
+timeout 200 "$bin" bench --engine gpu --cultures "${CULTURES:-1,16,64,256}" --duration 2 --json \
+  > "$out/bench_cultures_gpu.json" 2> "$out/bench_cultures_gpu.log"
+timeout 60 "$bin" bench --engine cpu --cultures 16 --duration 2 --json \
+  > "$out/bench_cultures_cpu.json" 2> "$out/bench_cultures_cpu.log"
 
 # Benchmarks: GPU up to 10 M neurons, CPU up to 1 M.
 timeout 400 "$bin" bench --engine gpu --neurons "${GPU_NEURONS:-10000,100000,1000000,10000000}" --duration 2 --json \

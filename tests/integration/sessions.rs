@@ -216,6 +216,49 @@ fn bench_refuses_cultures_too_small_to_plate_naming_the_flag() {
     assert_bad_input(&o, "[100,");
 }
 
+/// `bench --cultures`: K paper cultures (the CPU baseline here; the GPU batch where an adapter
+/// is), the keys of its JSON rows, and a count out of range refused naming the flag.
+#[test]
+fn bench_cultures_reports_the_batch_and_refuses_a_bad_count() {
+    let o = culturesim(&[
+        "bench",
+        "--cultures",
+        "1,2",
+        "--engine",
+        "cpu",
+        "--duration",
+        "0.2",
+        "--json",
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let rows = json_of(&o);
+    let rows = rows.as_array().expect("a list of rows");
+    assert_eq!(rows.len(), 2);
+    for key in [
+        "engine",
+        "adapter",
+        "cultures",
+        "neurons",
+        "synapses",
+        "bio_seconds",
+        "wall_seconds",
+        "neuron_steps_per_s",
+        "realtime_factor_per_culture",
+        "mean_rate_hz",
+    ] {
+        assert!(rows[1].get(key).is_some(), "no `{key}` in {}", rows[1]);
+    }
+    assert_eq!(rows[1]["cultures"], 2);
+    // Two cultures of different seeds, of about the paper's size each.
+    let (one, two) = (
+        rows[0]["neurons"].as_u64().unwrap(),
+        rows[1]["neurons"].as_u64().unwrap(),
+    );
+    assert!(two > one && two < 3 * one, "{one} then {two} neurons");
+    let o = culturesim(&["bench", "--cultures", "0", "--engine", "cpu"]);
+    assert_bad_input(&o, "--cultures 0");
+}
+
 #[test]
 fn a_run_shorter_than_one_step_is_refused_and_writes_no_lvm() {
     let dir = tempfile::tempdir().unwrap();
