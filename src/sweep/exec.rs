@@ -108,7 +108,12 @@ pub fn run_unit(
                         let stop = stop.clone();
                         scope.spawn(move || {
                             let mut log = PointLog::open(sweep, k);
-                            run_point_on(sweep, k, stop, Some(ticket), &mut |l| log.line(l))
+                            let r =
+                                run_point_on(sweep, k, stop, Some(ticket), &mut |l| log.line(l));
+                            if let Err(e) = &r {
+                                log.line(&format!("error: {e}"));
+                            }
+                            r
                         })
                     })
                     .collect();

@@ -367,3 +367,30 @@ fn points_in_one_gpu_batch_each_give_their_own_summary() {
     }
     assert_eq!(packed_table, alone_table);
 }
+
+/// A batch larger than the adapter's buffers allow fails its points, each with an error naming
+/// `gpu_batch` (here three rasters of 48 MB against llvmpipe's 128 MiB binding; one alone fits).
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
+fn a_gpu_batch_too_large_for_the_adapter_fails_naming_gpu_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = "\"run.raster_capacity\" = 6000000\n[grid]\n\"run.seed\" = [1, 2, 3]\n";
+    let file = sweep_file(dir.path(), 0.5, grid);
+    let text = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("\"run.engine\" = \"cpu\"", "\"run.engine\" = \"gpu\"");
+    std::fs::write(&file, format!("gpu_batch = 3\n{text}")).unwrap();
+    let out = sweep(&file, &["--jobs", "1"]);
+    assert_eq!(code(&out), 1, "{}", stderr(&out));
+    let t = table(dir.path());
+    for k in 0..3 {
+        let row = t.lines().nth(1 + k).unwrap_or_default();
+        assert!(
+            row.contains("failed") && row.contains("gpu_batch") && row.contains("raster"),
+            "point {k}: {row}"
+        );
+    }
+}
