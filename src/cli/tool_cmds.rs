@@ -129,15 +129,20 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
             r.mean_rate_hz
         ));
         if let Some(s) = &r.stage_seconds_per_bio_s {
-            t.push_str(&format!(
-                "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, \
-                 readout {:.4} s\n",
-                s.inject, s.integrate, s.deliver, s.readout
-            ));
+            t.push_str(&stage_line(s));
         }
     }
     stdout(&t)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// The table's line of seconds per simulated second in each stage.
+fn stage_line(s: &crate::engine::StageTimes) -> String {
+    format!(
+        "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, readout \
+         {:.4} s\n",
+        s.inject, s.integrate, s.deliver, s.readout
+    )
 }
 
 /// Most cultures `bench --cultures` builds.
@@ -177,11 +182,7 @@ fn bench_cultures(
             r.mean_rate_hz
         ));
         if let Some(s) = &r.stage_seconds_per_bio_s {
-            t.push_str(&format!(
-                "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, \
-                 readout {:.4} s\n",
-                s.inject, s.integrate, s.deliver, s.readout
-            ));
+            t.push_str(&stage_line(s));
         }
     }
     stdout(&t)?;
