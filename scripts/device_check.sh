@@ -6,6 +6,7 @@
 # files and summaries compared), `culturesim bench` over neuron counts on both engines, and
 # `bench --cultures` (GPU batches of 1, 16, 64, 256 paper-size cultures, beside the CPU
 # running 16 one after another).
+# The timeouts add up to under 9 minutes (one device call may run 10).
 set -uo pipefail
 out=${OUT:-out}
 mkdir -p "$out"
@@ -23,7 +24,7 @@ fi
 
 # Same scene and seed on both engines: summaries and pad voltages.
 for e in gpu cpu; do
-  "$bin" run scenes/paper_left_right.toml --engine "$e" --duration "${RUN_S:-10}" --seed 1 \
+  timeout 30 "$bin" run scenes/paper_left_right.toml --engine "$e" --duration "${RUN_S:-10}" --seed 1 \
     --lvm "$out/run_$e.lvm" --summary "$out/run_$e.json" 2> "$out/run_$e.log"
 done
 # Headers carry the wall-clock time; compare from the column line on.
@@ -44,14 +45,14 @@ if command -v jq > /dev/null; then
 fi
 
 # Many cultures per device: aggregate neuron-steps/s and the real-time factor per culture.
-timeout 200 "$bin" bench --engine gpu --cultures "${CULTURES:-1,16,64,256}" --duration 2 --json \
+timeout 120 "$bin" bench --engine gpu --cultures "${CULTURES:-1,16,64,256}" --duration 2 --json \
   > "$out/bench_cultures_gpu.json" 2> "$out/bench_cultures_gpu.log"
-timeout 60 "$bin" bench --engine cpu --cultures 16 --duration 2 --json \
+timeout 40 "$bin" bench --engine cpu --cultures 16 --duration 2 --json \
   > "$out/bench_cultures_cpu.json" 2> "$out/bench_cultures_cpu.log"
 
 # Benchmarks: GPU up to 10 M neurons, CPU up to 1 M.
-timeout 400 "$bin" bench --engine gpu --neurons "${GPU_NEURONS:-10000,100000,1000000,10000000}" --duration 2 --json \
+timeout 240 "$bin" bench --engine gpu --neurons "${GPU_NEURONS:-10000,100000,1000000,10000000}" --duration 2 --json \
   > "$out/bench_gpu.json" 2> "$out/bench_gpu.log"
-timeout 150 "$bin" bench --engine cpu --neurons "${CPU_NEURONS:-10000,100000,1000000}" --duration 2 --json \
+timeout 70 "$bin" bench --engine cpu --neurons "${CPU_NEURONS:-10000,100000,1000000}" --duration 2 --json \
   > "$out/bench_cpu.json" 2> "$out/bench_cpu.log"
 cat "$out"/*.txt "$out"/bench_*.log

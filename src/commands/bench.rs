@@ -27,6 +27,17 @@ pub struct BenchRow {
     /// Seconds per simulated second in each stage: CPU clock around each stage function; GPU
     /// timestamps between dispatches, where the adapter has them (absent otherwise).
     pub stage_seconds_per_bio_s: Option<StageTimes>,
+    /// GPU: `integrate`'s memory traffic per second of its own time, GB/s
+    /// ([`INTEGRATE_BYTES_PER_NEURON_STEP`](crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP)
+    /// per neuron-step; against the card's bandwidth, the stage's share of its roofline).
+    pub integrate_gbytes_per_s: Option<f64>,
+}
+
+/// `integrate`'s GB/s on the GPU, from its seconds per simulated second.
+fn integrate_gbytes_per_s(kind: EngineKind, neurons: usize, s: Option<&StageTimes>) -> Option<f64> {
+    let s = s.filter(|s| kind == EngineKind::Gpu && s.integrate > 0.0)?;
+    let bytes = crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP as f64;
+    Some(bytes * neurons as f64 * 1000.0 / s.integrate / 1e9)
 }
 
 pub use crate::engine::StageTimes;
@@ -120,6 +131,11 @@ fn measure(
         realtime_factor: st.realtime_factor,
         synaptic_events_per_s: events as f64 / wall,
         mean_rate_hz: st.mean_rate_hz,
+        integrate_gbytes_per_s: integrate_gbytes_per_s(
+            engine.kind(),
+            net.neurons(),
+            stage.as_ref(),
+        ),
         stage_seconds_per_bio_s: stage,
     })
 }
@@ -149,6 +165,8 @@ pub struct CulturesRow {
     /// Seconds per simulated second in each stage, for the whole batch (GPU timestamps, where
     /// the adapter has them).
     pub stage_seconds_per_bio_s: Option<StageTimes>,
+    /// As in [`BenchRow`], for the whole batch.
+    pub integrate_gbytes_per_s: Option<f64>,
 }
 
 /// Measure `engines` with every number of cultures in `counts`.
@@ -261,6 +279,7 @@ fn measure_batch(
         neuron_steps_per_s: neurons as f64 * total as f64 / wall,
         realtime_factor_per_culture: bio / wall,
         mean_rate_hz: spikes as f64 / (neurons as f64 * bio),
+        integrate_gbytes_per_s: integrate_gbytes_per_s(EngineKind::Gpu, neurons, stage.as_ref()),
         stage_seconds_per_bio_s: stage,
     })
 }
@@ -296,5 +315,6 @@ fn measure_one_by_one(
         realtime_factor_per_culture: bio / wall,
         mean_rate_hz: spikes as f64 / (neurons as f64 * bio),
         stage_seconds_per_bio_s: None,
+        integrate_gbytes_per_s: None,
     })
 }

@@ -36,6 +36,14 @@ use super::{
 };
 use crate::scene::GpuFloat;
 
+/// Bytes `integrate` moves per neuron on an unstimulated step where the neuron does not spike,
+/// counted from `shaders/integrate.wgsl`: its two ring slots read and cleared (16), its
+/// `NeuronParams` (32), v, u, the adaptation and NMDA-like currents read (16), and v, u, the
+/// recorded v and the two currents written (20); the culture's parameters and gains are shared
+/// by every neuron of the culture and stay in cache. `bench` turns it into the stage's memory
+/// bandwidth (`integrate_gbytes_per_s`), the number to hold against the card's roofline.
+pub const INTEGRATE_BYTES_PER_NEURON_STEP: u64 = 84;
+
 /// Most invocations of `deliver` per step: they stride over the spike list, so more would only
 /// idle.
 const DELIVER_INVOCATIONS: u32 = WORKGROUP * 4096;
