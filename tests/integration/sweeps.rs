@@ -394,3 +394,48 @@ fn a_gpu_batch_too_large_for_the_adapter_fails_naming_gpu_batch() {
         );
     }
 }
+
+/// `loop --fast` points in one GPU batch likewise give their own runs' summaries.
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
+fn loop_points_in_one_gpu_batch_each_give_their_own_summary() {
+    let scene = crate::common::root().join("scenes/closed_loop_tracking.toml");
+    let run = |batch: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        let text = format!(
+            "{batch}scene = {scene:?}\ncommand = \"loop\"\nout = \"out\"\n\
+             columns = [\"final_total_motion\", \"spikes_total\"]\n\
+             [set]\n\"loop.duration_s\" = 2.0\n\"run.engine\" = \"gpu\"\n\
+             [grid]\n\"run.seed\" = [1, 2]\n",
+            scene = path_str(&scene),
+        );
+        let file = dir.path().join("sweep.toml");
+        std::fs::write(&file, text).unwrap();
+        let out = sweep(&file, &["--jobs", "1"]);
+        assert_eq!(code(&out), 0, "{}", stderr(&out));
+        (0..2)
+            .map(|k| {
+                let p = dir.path().join(format!("out/points/{k}/summary.json"));
+                let mut v: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+                for key in [
+                    "adapter",
+                    "build_seconds",
+                    "wall_seconds",
+                    "realtime_factor",
+                ] {
+                    v.as_object_mut().unwrap().remove(key);
+                }
+                v
+            })
+            .collect::<Vec<_>>()
+    };
+    let (alone, packed) = (run(""), run("gpu_batch = 2\n"));
+    for k in 0..2 {
+        assert!(packed[k] == alone[k], "loop point {k} differs in a batch");
+        assert!(packed[k]["spikes_total"].as_u64().unwrap_or(0) > 100);
+    }
+}
