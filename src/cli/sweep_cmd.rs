@@ -22,6 +22,17 @@ const SLURM_POLL: Duration = Duration::from_secs(1);
 pub fn sweep(a: SweepArgs) -> Result<ExitCode> {
     let sweep = Sweep::load(&a.file)?;
     if let Some(unit) = &a.point {
+        for (i, &k) in unit.iter().enumerate() {
+            if k >= sweep.points.len() {
+                anyhow::bail!(
+                    "--point {k}: no such point: the sweep has {}",
+                    sweep.points.len()
+                );
+            }
+            if unit[..i].contains(&k) {
+                anyhow::bail!("--point {k}: given twice (each point of a batch runs once)");
+            }
+        }
         let stop = stop_on_signal();
         return Ok(
             match crate::sweep::exec::run_unit(&sweep, unit, Some(stop), &mut |l| note(l)) {

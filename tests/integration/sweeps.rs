@@ -439,3 +439,19 @@ fn loop_points_in_one_gpu_batch_each_give_their_own_summary() {
         assert!(packed[k]["spikes_total"].as_u64().unwrap_or(0) > 100);
     }
 }
+
+/// `--point` names points of the sweep, each once: anything else is refused before anything
+/// runs (exit 2).
+#[test]
+fn a_bad_point_list_is_refused_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = sweep_file(dir.path(), 1.0, "[grid]\n\"run.seed\" = [1, 2]\n");
+    let out = sweep(&file, &["--point", "0,0"]);
+    crate::common::assert_bad_input(&out, "--point 0: given twice");
+    let out = sweep(&file, &["--point", "1,5"]);
+    crate::common::assert_bad_input(&out, "--point 5: no such point: the sweep has 2");
+    assert!(
+        !dir.path().join("out").exists(),
+        "ran despite a bad --point"
+    );
+}
