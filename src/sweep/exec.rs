@@ -104,13 +104,7 @@ pub fn run_unit(
         _ => {
             let mode = unit
                 .iter()
-                .find_map(|&k| {
-                    let p = sweep.point(k).ok()?;
-                    let loaded =
-                        crate::scene::load_scene(Some(&sweep.scene), &sweep.point_sets(p), None)
-                            .ok()?;
-                    Some(loaded.scene.run.gpu_float)
-                })
+                .find_map(|&k| sweep.gpu_float_of(k))
                 .unwrap_or(crate::scene::GpuFloat::Strict);
             let tickets = crate::engine::gpu::lanes::tickets(unit.len(), mode);
             let results: Vec<Result<(), SweepError>> = std::thread::scope(|scope| {

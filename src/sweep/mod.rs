@@ -294,25 +294,28 @@ impl Sweep {
         self.points.iter().map(|p| exec::is_done(self, p)).collect()
     }
 
+    /// The float mode of point `k` where its scene loads and runs on the GPU
+    /// (`run.engine = "gpu"`), else `None`.
+    pub fn gpu_float_of(&self, k: usize) -> Option<crate::scene::GpuFloat> {
+        let p = self.point(k).ok()?;
+        let loaded = crate::scene::load_scene(Some(&self.scene), &self.point_sets(p), None).ok()?;
+        let run = &loaded.scene.run;
+        (run.engine == crate::scene::EngineChoice::Gpu).then_some(run.gpu_float)
+    }
+
     /// The `pending` points as units of work, each run by one process: with `gpu_batch = K`,
     /// points whose scene runs on the GPU (`run.engine = "gpu"`) are packed K at a time (in
     /// order, those with the same `run.gpu_float` together), every other point alone (one whose
     /// scene does not load fails alone, with its own error).
     pub fn units(&self, pending: &[usize]) -> Vec<Vec<usize>> {
-        use crate::scene::{EngineChoice, GpuFloat};
+        use crate::scene::GpuFloat;
         if self.gpu_batch <= 1 {
             return pending.iter().map(|&k| vec![k]).collect();
         }
         let mut units = Vec::new();
         let mut open: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
         for &k in pending {
-            let gpu = self.point(k).ok().and_then(|p| {
-                let loaded =
-                    crate::scene::load_scene(Some(&self.scene), &self.point_sets(p), None).ok()?;
-                let run = &loaded.scene.run;
-                (run.engine == EngineChoice::Gpu).then_some(run.gpu_float)
-            });
-            match gpu {
+            match self.gpu_float_of(k) {
                 None => units.push(vec![k]),
                 Some(mode) => {
                     let group = &mut open[(mode == GpuFloat::Relaxed) as usize];

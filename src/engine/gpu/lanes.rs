@@ -276,17 +276,15 @@ fn run_rounds(r: &mut Running) {
             .min()
             .unwrap_or(0)
             .min(r.batch.max_batch());
-        let nets = r.batch.networks();
-        let stims: Vec<Vec<f32>> = (0..r.lanes.len())
-            .map(|c| {
-                let pads = nets[c].pads();
-                match &r.lanes[c].request {
-                    Some(q) => q.stim[q.done * pads..(q.done + steps) * pads].to_vec(),
-                    None => vec![0.0; steps * pads],
-                }
+        // Each lane's own slice of its request; a culture without a request gets zeros.
+        let pads: Vec<usize> = r.batch.networks().iter().map(Network::pads).collect();
+        let zeros = vec![0.0; steps * pads.iter().copied().max().unwrap_or(0)];
+        let refs: Vec<&[f32]> = (0..r.lanes.len())
+            .map(|c| match &r.lanes[c].request {
+                Some(q) => &q.stim[q.done * pads[c]..(q.done + steps) * pads[c]],
+                None => &zeros[..steps * pads[c]],
             })
             .collect();
-        let refs: Vec<&[f32]> = stims.iter().map(Vec::as_slice).collect();
         let mut outs = vec![BatchOutput::default(); r.lanes.len()];
         let result = r.batch.step_cultures(&refs, steps, &mut outs);
         for (c, out) in outs.into_iter().enumerate() {

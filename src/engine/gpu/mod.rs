@@ -7,20 +7,22 @@
 //! **Batches of cultures.** [`GpuBatch`] steps K cultures side by side in one set of buffers,
 //! one dispatch per stage per step for all of them and one read-back per batch of steps; each
 //! culture's pad voltages, spikes and state are bit for bit those of its own single run (layout
-//! in `pack`). [`GpuEngine`] is a batch of one behind the [`Engine`] trait; [`lanes`] shares a
-//! batch among K sessions, one [`Engine`] each.
+//! in `pack`). [`GpuEngine`] is a batch of one behind the [`Engine`](crate::engine::Engine)
+//! trait; [`lanes`] shares a batch among K sessions, one `Engine` each.
 //!
 //! Limits: the device is requested with the adapter's own limits; a culture whose buffers exceed
 //! `max_storage_buffer_binding_size` or `max_buffer_size` is a clear error naming the buffer.
 
 mod buffers;
 mod context;
+mod one;
 mod pack;
 mod pipelines;
 
 pub mod lanes;
 
 pub use context::{AdapterReport, hardware_adapter, list_adapters};
+pub use one::GpuEngine;
 
 use bytemuck::Pod;
 
@@ -30,9 +32,8 @@ use pack::Placement;
 use pipelines::Pipelines;
 
 use super::{
-    BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, Engine, EngineError, EngineKind,
-    Network, STATE_SECTIONS, STEP_PARAMS_STRIDE, SimState, Stage, StageTimes, StepParams,
-    WORKGROUP,
+    BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, EngineError, Network,
+    STATE_SECTIONS, STEP_PARAMS_STRIDE, SimState, Stage, StageTimes, StepParams, WORKGROUP,
 };
 use crate::scene::GpuFloat;
 
@@ -516,87 +517,6 @@ impl GpuBatch {
     }
 }
 
-/// The GPU engine: one culture (a [`GpuBatch`] of one).
-pub struct GpuEngine {
-    batch: GpuBatch,
-    outs: Vec<BatchOutput>,
-}
-
-impl GpuEngine {
-    /// Upload `net` to the preferred adapter. `max_batch` is the most steps per batch;
-    /// `raster_capacity` bounds the spikes kept per batch.
-    pub fn new(
-        net: Network,
-        float_mode: GpuFloat,
-        max_batch: usize,
-        raster_capacity: u32,
-    ) -> Result<GpuEngine, EngineError> {
-        Self::with_timing(net, float_mode, max_batch, raster_capacity, false)
-    }
-
-    /// As [`GpuEngine::new`]; with `timing`, and where the adapter has timestamps between
-    /// dispatches, every step's stages are timed on the GPU (`Engine::stage_seconds`).
-    pub fn with_timing(
-        net: Network,
-        float_mode: GpuFloat,
-        max_batch: usize,
-        raster_capacity: u32,
-        timing: bool,
-    ) -> Result<GpuEngine, EngineError> {
-        let batch = GpuBatch::new(vec![net], float_mode, max_batch, raster_capacity, timing)?;
-        Ok(GpuEngine {
-            batch,
-            outs: vec![BatchOutput::default()],
-        })
-    }
-
-    pub fn float_mode(&self) -> GpuFloat {
-        self.batch.float_mode()
-    }
-}
-
 fn cast_vec<T: Pod>(bytes: &[u8]) -> Vec<T> {
     bytemuck::pod_collect_to_vec(bytes)
-}
-
-impl Engine for GpuEngine {
-    fn kind(&self) -> EngineKind {
-        EngineKind::Gpu
-    }
-
-    fn adapter(&self) -> String {
-        self.batch.adapter().to_string()
-    }
-
-    fn network(&self) -> &Network {
-        &self.batch.networks()[0]
-    }
-
-    fn step(&self) -> u64 {
-        self.batch.step()
-    }
-
-    fn step_batch(
-        &mut self,
-        stim: &[f32],
-        steps: usize,
-        out: &mut BatchOutput,
-    ) -> Result<(), EngineError> {
-        std::mem::swap(&mut self.outs[0], out);
-        let r = self.batch.step_cultures(&[stim], steps, &mut self.outs);
-        std::mem::swap(&mut self.outs[0], out);
-        r
-    }
-
-    fn stage_seconds(&self) -> Option<StageTimes> {
-        self.batch.stage_seconds()
-    }
-
-    fn save_state(&mut self) -> Result<SimState, EngineError> {
-        self.batch.save_state(0)
-    }
-
-    fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError> {
-        self.batch.restore_state(0, state)
-    }
 }
