@@ -4,16 +4,21 @@ under each drug) over several seeds, from `culturesim run` summaries (burst keys
 analysis"). Usage: scripts/culture_stats.py [--seeds 1,2,3,4,5] [--seconds 300] [--bin PATH]
 
 Each row is one condition: the unstimulated control scene (`control_no_stimulation.toml`) with
-the stage or the drug set on it; the statistics are the mean and the range over the seeds."""
+the stage or the drug set on it, or the clustered culture (`clustered_culture.toml`, its first
+300 s: the spontaneous epoch); the statistics are the mean and the range over the seeds.
+`--only clustered` runs the clustered rows alone."""
 import argparse, json, statistics, subprocess, sys
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--seeds", default="1,2,3,4,5")
 ap.add_argument("--seconds", default="300")
 ap.add_argument("--bin", default="target/release/culturesim")
+ap.add_argument("--only", default="", help="run only the conditions whose name contains this")
 a = ap.parse_args()
 seeds = [int(s) for s in a.seeds.split(",")]
 
+QUIET = "scenes/control_no_stimulation.toml"
+CLUSTERED = "scenes/clustered_culture.toml"
 CONDITIONS = [
     ("mature (default)", []),
     ("young", ["culture.stage=young"]),
@@ -23,10 +28,15 @@ CONDITIONS = [
     ("mature + CNQX 10 µM", ["pharmacology.cnqx_um=10"]),
     ("mature + CNQX 10 µM + APV 50 µM", ["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"]),
     ("mature + TTX 1 µM", ["pharmacology.ttx_nm=1000"]),
+    ("clustered", [], CLUSTERED),
+    ("clustered + bicuculline 10 µM", ["pharmacology.bicuculline_um=10"], CLUSTERED),
+    ("clustered + APV 50 µM", ["pharmacology.apv_um=50"], CLUSTERED),
+    ("clustered + CNQX 10 µM + APV 50 µM",
+     ["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"], CLUSTERED),
 ]
 
-def run(sets, seed):
-    cmd = [a.bin, "run", "scenes/control_no_stimulation.toml", "--engine", "cpu",
+def run(sets, seed, scene):
+    cmd = [a.bin, "run", scene, "--engine", "cpu",
            "--duration", a.seconds, "--seed", str(seed)]
     for s in sets:
         cmd += ["--set", s]
@@ -47,7 +57,7 @@ cols = [
     ("median burst ms", lambda s: s["bursts"]["neurons"]["median_duration_ms"]),
     ("BI", lambda s: s["bursts"]["neurons"]["burstiness_index"]),
     ("spikes in bursts", lambda s: s["bursts"]["neurons"]["fraction_in_bursts"]),
-    ("recruited (p10/p50)", None),
+    ("recruited (min p10 / mean p50 / max p90)", None),
     ("IBI s", lambda s: s["bursts"]["neurons"]["ibi_mean_s"]),
     ("IBI CV", lambda s: s["bursts"]["neurons"]["ibi_cv"]),
     ("Fano 100 ms", lambda s: s["bursts"]["neurons"]["fano_factor_100ms"]),
@@ -56,15 +66,18 @@ cols = [
 ]
 print("| condition | " + " | ".join(c for c, _ in cols) + " |")
 print("|---" * (len(cols) + 1) + "|")
-for name, sets in CONDITIONS:
-    rows = [run(sets, s) for s in seeds]
+for name, sets, *scene in CONDITIONS:
+    if a.only not in name:
+        continue
+    rows = [run(sets, s, scene[0] if scene else QUIET) for s in seeds]
     cells = []
     for c, f in cols:
         if f is None:
             r = [x["bursts"]["neurons"]["recruitment"] for x in rows]
-            p10 = [q["p10"] for q in r if q and q.get("p10") is not None]
-            p50 = [q["p50"] for q in r if q and q.get("p50") is not None]
-            cells.append(f"{min(p10):.2f} / {statistics.mean(p50):.2f}" if p10 else "—")
+            q = lambda k: [v[k] for v in r if v and v.get(k) is not None]
+            p10, p50, p90 = q("p10"), q("p50"), q("p90")
+            cells.append(f"{min(p10):.2f} / {statistics.mean(p50):.2f} / {max(p90):.2f}"
+                         if p10 else "—")
         else:
             cells.append(stat(rows, f))
     print(f"| {name} | " + " | ".join(cells) + " |", flush=True)

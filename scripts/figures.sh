@@ -1,6 +1,7 @@
 #!/bin/sh
 # Regenerate the README's figures (docs/figures/: Figure 3 panels, the closed-loop tracking,
-# the probe scene's evoked responses) from the shipped scenes.
+# the probe scene's evoked responses, the clustered culture's map and raster) from the shipped
+# scenes.
 # Usage: scripts/figures.sh [path/to/culturesim]   (default: target/release/culturesim)
 set -eu
 bin=${1:-target/release/culturesim}
@@ -31,3 +32,9 @@ echo "tracking_loop: final tracking error $(sed -n 's/.*"tracking_error_deg": *\
 cp "$tmp/probe/psth.png" "$out/psth_probe.png"
 cp "$tmp/probe/asdr.png" "$out/asdr_probe.png"
 echo "psth_probe, asdr_probe: $(grep -c '"name"' "$tmp/probe.json") electrode responses"
+"$bin" build scenes/clustered_culture.toml --output "$tmp/clustered.culture" \
+    --map "$out/map_clustered.png" >/dev/null
+"$bin" run scenes/clustered_culture.toml --engine cpu --seed 2 --duration 120 \
+    --plots "$tmp/clustered" --summary "$tmp/clustered.json" >/dev/null
+cp "$tmp/clustered/raster_bursts.png" "$out/raster_bursts_clustered.png"
+echo "map_clustered, raster_bursts_clustered: the clustered culture (seed 1 map, seed 2 raster)"

@@ -38,6 +38,8 @@ pub fn estimate(scene: &Scene) -> Estimate {
         }
         // The image resampled to the sites (f32), plus the decoded image at about that size.
         AdhesionSource::Image => n * n * 8.0,
+        // The map (f32) and the centres, at most one per site.
+        AdhesionSource::Clusters => n * n * 4.0 + n * n * 16.0,
     };
     let plated = scene.plating.density_per_mm2 * scene.dish.area_mm2();
     let alive = plated * scene.plating.survival;

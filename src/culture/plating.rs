@@ -11,7 +11,7 @@ use glam::DVec2;
 use rand::{Rng, RngExt};
 
 use super::{CellKind, Cells, streams};
-use crate::scene::{AdhesionSource, Dish, Plating};
+use crate::scene::{AdhesionSource, Clusters, Dish, Plating};
 
 /// Adhesion probability per site, each in [0, 1].
 #[derive(Debug, Clone, PartialEq)]
@@ -172,6 +172,62 @@ pub fn image_map(path: &Path, n: usize) -> Result<AdhesionMap, PlatingError> {
     Ok(AdhesionMap { n, p })
 }
 
+/// The centres of `adhesion = "clusters"`, µm: a square grid of `round(size / spacing)` (at
+/// least 1) points per side centred on the dish, each moved by a uniform offset in
+/// [−jitter, jitter] along each axis. Row-major, y outer.
+pub fn cluster_centres(dish: &Dish, clusters: &Clusters, rng: &mut impl Rng) -> Vec<DVec2> {
+    let m = ((dish.size_um / clusters.spacing_um).round() as usize).max(1);
+    let first = (dish.size_um - (m - 1) as f64 * clusters.spacing_um) / 2.0;
+    let mut centres = Vec::with_capacity(m * m);
+    for row in 0..m {
+        for col in 0..m {
+            let grid = DVec2::new(col as f64, row as f64) * clusters.spacing_um + first;
+            let (u, v): (f64, f64) = (rng.random(), rng.random());
+            let jitter = (DVec2::new(u, v) * 2.0 - 1.0) * clusters.jitter_um;
+            centres.push(grid + jitter);
+        }
+    }
+    centres
+}
+
+/// `adhesion = "clusters"`: 1 at the sites whose centre lies within `radius_um` of a cluster
+/// centre, 0 elsewhere. Each disc visits only the sites of its bounding box.
+pub fn clusters_map(dish: &Dish, clusters: &Clusters, rng: &mut impl Rng) -> AdhesionMap {
+    let n = dish.sites_per_side();
+    let mut p = vec![0.0f32; n * n];
+    let site = dish.site_um;
+    let offset = (dish.size_um - n as f64 * site) / 2.0;
+    let r = clusters.radius_um;
+    // Sites whose centre (offset + (k + ½)·site) is within [lo, hi] along one axis.
+    let span = |lo: f64, hi: f64| {
+        let first = ((lo - offset) / site - 0.5).ceil().max(0.0) as usize;
+        let last = ((hi - offset) / site - 0.5).floor().min(n as f64 - 1.0);
+        (
+            first,
+            if last < 0.0 {
+                None
+            } else {
+                Some(last as usize)
+            },
+        )
+    };
+    for c in cluster_centres(dish, clusters, rng) {
+        let ((c0, c1), (r0, r1)) = (span(c.x - r, c.x + r), span(c.y - r, c.y + r));
+        let (Some(c1), Some(r1)) = (c1, r1) else {
+            continue;
+        };
+        for row in r0..=r1 {
+            for col in c0..=c1 {
+                let at = DVec2::new(col as f64 + 0.5, row as f64 + 0.5) * site + offset;
+                if c.distance_squared(at) <= r * r {
+                    p[row * n + col] = 1.0;
+                }
+            }
+        }
+    }
+    AdhesionMap { n, p }
+}
+
 /// The adhesion map a scene asks for. `image_path` is `plating.image` resolved against the
 /// scene's folder.
 pub fn adhesion_map(
@@ -188,6 +244,11 @@ pub fn adhesion_map(
             n,
             plating.roughness,
             &mut streams::rng(seed, streams::PLASMA, 0),
+        )),
+        (AdhesionSource::Clusters, _) => Ok(clusters_map(
+            dish,
+            &plating.clusters.unwrap_or_default(),
+            &mut streams::rng(seed, streams::CLUSTERS, 0),
         )),
     }
 }
@@ -309,6 +370,43 @@ mod tests {
             s
         };
         assert!(step_var(0.9) > 2.0 * step_var(0.3));
+    }
+
+    #[test]
+    fn clusters_are_discs_around_jittered_grid_points() {
+        let dish = Dish::default();
+        let c = Clusters {
+            radius_um: 300.0,
+            spacing_um: 950.0,
+            jitter_um: 80.0,
+        };
+        let centres = cluster_centres(&dish, &c, &mut streams::rng(4, streams::CLUSTERS, 0));
+        // round(2500 / 950) = 3 per side, the grid centred: 300, 1250, 2200 µm.
+        assert_eq!(centres.len(), 9);
+        for (k, centre) in centres.iter().enumerate() {
+            let grid = DVec2::new((k % 3) as f64, (k / 3) as f64) * 950.0 + 300.0;
+            let d = *centre - grid;
+            assert!(d.x.abs() <= 80.0 && d.y.abs() <= 80.0, "{k}: {d}");
+        }
+        let map = clusters_map(&dish, &c, &mut streams::rng(4, streams::CLUSTERS, 0));
+        let n = map.n;
+        let site = dish.site_um;
+        let offset = (dish.size_um - n as f64 * site) / 2.0;
+        let mut inside = 0;
+        for (i, &v) in map.p.iter().enumerate() {
+            let at = DVec2::new((i % n) as f64 + 0.5, (i / n) as f64 + 0.5) * site + offset;
+            let near = centres
+                .iter()
+                .map(|c| c.distance(at))
+                .fold(f64::MAX, f64::min);
+            assert_eq!(v, if near <= 300.0 { 1.0 } else { 0.0 }, "site {i}");
+            inside += (v > 0.0) as usize;
+        }
+        // Nine discs of 300 µm (none overlaps: the jitter leaves gaps of at least 190 µm) on
+        // 30 µm sites: 9·π·300²/30² ≈ 2827 sites, up to the discretisation of their rims.
+        assert!((inside as f64 - 2827.0).abs() < 60.0, "{inside}");
+        let other = clusters_map(&dish, &c, &mut streams::rng(5, streams::CLUSTERS, 0));
+        assert_ne!(map, other);
     }
 
     #[test]

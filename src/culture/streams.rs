@@ -11,6 +11,7 @@ pub const PLASMA: u64 = 1;
 pub const PLATING: u64 = 2;
 pub const GROWTH: u64 = 3;
 pub const WEIGHTS: u64 = 4;
+pub const CLUSTERS: u64 = 5;
 
 /// The generator for `(seed, purpose, index)`.
 pub fn rng(seed: u64, purpose: u64, index: u64) -> ChaCha8Rng {

@@ -55,6 +55,34 @@ pub enum AdhesionSource {
     Plasma,
     /// The red channel of `plating.image`, resampled to the grid (0 = never, 255 = always).
     Image,
+    /// Discs of adhesive surface (`[plating.clusters]`) on an otherwise non-adhesive dish:
+    /// cells in aggregates joined only by the connections that reach across the gaps, as mature
+    /// cultures self-organise (Segev et al. 2003) and modular cultures are patterned.
+    Clusters,
+}
+
+/// Where the cells of `adhesion = "clusters"` gather: discs of `radius_um` on a square grid of
+/// `spacing_um`, centred on the dish, each centre moved by a uniform offset of up to `jitter_um`
+/// along each axis (seeded by the run seed), so the gaps between neighbours vary.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Clusters {
+    /// Disc radius, µm.
+    pub radius_um: f64,
+    /// Grid spacing of the disc centres, µm.
+    pub spacing_um: f64,
+    /// Largest offset of a centre from its grid point along each axis, µm.
+    pub jitter_um: f64,
+}
+
+impl Default for Clusters {
+    fn default() -> Self {
+        Self {
+            radius_um: 300.0,
+            spacing_um: 950.0,
+            jitter_um: 80.0,
+        }
+    }
 }
 
 /// Plating: which sites hold a cell, which cells survive, which are excitatory.
@@ -68,6 +96,8 @@ pub struct Plating {
     pub roughness: f64,
     /// Image file for `adhesion = "image"`, relative to the scene file.
     pub image: Option<String>,
+    /// The discs of `adhesion = "clusters"` (defaults when absent).
+    pub clusters: Option<Clusters>,
     /// Plating density, cells per mm² of dish (paper: typically 300–2000). The expected number of
     /// plated cells is density × dish area; each site holds at most one cell.
     pub density_per_mm2: f64,
@@ -81,6 +111,7 @@ impl Default for Plating {
             adhesion: AdhesionSource::Plasma,
             roughness: 0.5,
             image: None,
+            clusters: None,
             density_per_mm2: 1000.0,
             survival: 0.475,
         }

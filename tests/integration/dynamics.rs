@@ -303,3 +303,45 @@ fn the_stages_differ_as_the_literature_describes() {
     );
     assert!(f(&old["bursts"]["neurons"]["recruitment"]["p10"]) > 0.9);
 }
+
+#[test]
+fn a_clustered_culture_bursts_with_varying_extent_and_answers_a_pulse_far_away() {
+    // Nine aggregates (scenes/clustered_culture.toml): 300 s spontaneous, then 120 s of single
+    // pulses on pad 44, which lies on the central aggregate.
+    let scene = "scenes/clustered_culture.toml";
+    for seed in ["1", "2"] {
+        let s = run_scene(scene, "420", seed, &[]);
+        let b = &s["epochs"][0]["bursts"]["neurons"];
+        let r = &b["recruitment"];
+        // Some bursts stay in one or a few aggregates, others take most of the dish.
+        assert!(f(&r["p10"]) < 0.5, "seed {seed}, local bursts: {b}");
+        assert!(f(&r["p90"]) > 0.7, "seed {seed}, dish-wide bursts: {b}");
+        assert!((1.0..=30.0).contains(&f(&b["rate_per_min"])), "{b}");
+        assert!(f(&b["burstiness_index"]) >= 0.4, "{b}");
+        assert!(f(&b["fraction_in_bursts"]) >= 0.3, "{b}");
+        assert!((0.3..=1.5).contains(&f(&b["ibi_cv"])), "{b}");
+        assert!((0.1..=5.0).contains(&f(&s["epochs"][0]["rate_hz"])), "{s}");
+        // A pulse still starts a network response far from the pad: the late phase ...
+        let far = &s["evoked"][0]["neurons"]["far"];
+        let (late, pre) = (f(&far["late_hz"]), f(&far["pre_hz"]));
+        assert!(late > 3.0 * pre && late > 1.0, "seed {seed}, far: {far}");
+    }
+    // ... which CNQX + APV remove, leaving the direct response at the pad.
+    let blocked = run_scene(
+        scene,
+        "420",
+        "1",
+        &["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"],
+    );
+    let e = &blocked["evoked"][0]["neurons"];
+    assert!(f(&e["far"]["late_hz"]) < 0.5, "{e}");
+    assert!(
+        f(&e["near"]["early_hz"]) > 10.0 * f(&e["near"]["pre_hz"]).max(0.1),
+        "{e}"
+    );
+    assert_eq!(
+        blocked["bursts"]["neurons"]["count"], 0,
+        "{}",
+        blocked["bursts"]
+    );
+}

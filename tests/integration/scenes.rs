@@ -152,6 +152,29 @@ fn impossible_values_are_rejected() {
         ("plating.adhesion=image", "plating.image"),
         // An image with the plasma map would be silently ignored.
         ("plating.image=\"map.png\"", "plating.image"),
+        // So would clusters with another map; and discs need a size and room.
+        ("plating.clusters.radius_um=200", "plating.clusters"),
+        (
+            "plating.clusters.spacing_um=10",
+            "plating.clusters.spacing_um",
+        ),
+        (
+            "plating.clusters.spacing_um=5000",
+            "plating.clusters.spacing_um",
+        ),
+        ("plating.clusters.radius_um=0", "plating.clusters.radius_um"),
+        (
+            "plating.clusters.radius_um=1000",
+            "plating.clusters.radius_um",
+        ),
+        (
+            "plating.clusters.jitter_um=-1",
+            "plating.clusters.jitter_um",
+        ),
+        (
+            "plating.clusters.jitter_um=475",
+            "plating.clusters.jitter_um",
+        ),
         (
             "neurons.excitatory_fraction=-0.2",
             "neurons.excitatory_fraction",

@@ -5,8 +5,9 @@
 mod dynamics;
 mod pads;
 mod pharmacology;
+mod plating;
 
-use super::{AdhesionSource, LayoutKind, PadSet, Scene, StimulusSource};
+use super::{LayoutKind, PadSet, Scene, StimulusSource};
 
 /// Longest run, loop, epoch or decoder period, s (115 days of 1 ms steps: `--duration`'s cap).
 pub const MAX_DURATION_S: f64 = 1e7;
@@ -126,30 +127,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
             );
         }
     }
-    c.probability("plating.survival", s.plating.survival);
-    if c.finite("plating.roughness", s.plating.roughness)
-        && !(s.plating.roughness > 0.0 && s.plating.roughness <= 1.0)
-    {
-        c.fail(
-            "plating.roughness",
-            format!("must be within (0, 1], got {}", s.plating.roughness),
-        );
-    }
-    if s.plating.adhesion == AdhesionSource::Image && s.plating.image.is_none() {
-        c.fail(
-            "plating.image",
-            "adhesion = \"image\" needs plating.image = \"FILE.png\"".into(),
-        );
-    }
-    // An image the map never reads would be silently ignored: say which key is missing.
-    if s.plating.adhesion != AdhesionSource::Image && s.plating.image.is_some() {
-        c.fail(
-            "plating.image",
-            "is set but plating.adhesion is not \"image\": set plating.adhesion = \"image\" to \
-             plate on it, or remove plating.image"
-                .into(),
-        );
-    }
+    plating::check_plating(&mut c, s);
 
     // Memory: sizes within every cap can still need more than the machine has.
     if c.errors.is_empty()
