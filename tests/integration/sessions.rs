@@ -87,6 +87,37 @@ fn a_gpu_run_summary_is_the_cpu_run_summary() {
     not(gpu_tests),
     ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
 )]
+fn the_clustered_culture_runs_the_same_on_both_engines() {
+    // 5 s spontaneous, then 10 s of pulses on pad 44: bursts and evoked keys on both.
+    let run = |engine: &str| {
+        let o = culturesim(&[
+            "run",
+            "scenes/clustered_culture.toml",
+            "--engine",
+            engine,
+            "--duration",
+            "15",
+            "--set",
+            "stimulus.epochs.0.duration_s=5",
+        ]);
+        assert!(o.status.success(), "{engine}: {}", stderr(&o));
+        json_of(&o)
+    };
+    let (cpu, gpu) = (run("cpu"), run("gpu"));
+    assert_eq!(gpu["engine"], "gpu", "{gpu}");
+    assert!(cpu["spikes_total"].as_u64().unwrap() > 0, "{cpu}");
+    assert!(!cpu["evoked"][0]["neurons"]["near"].is_null(), "{cpu}");
+    let (cpu, gpu) = (simulated(cpu), simulated(gpu));
+    if let Some(d) = first_difference(&cpu, &gpu) {
+        panic!("run summaries differ: {d}");
+    }
+}
+
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn a_gpu_loop_summary_is_the_cpu_loop_summary() {
     let run = |engine: &str| {
         json_of(&culturesim(&[
