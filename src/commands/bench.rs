@@ -88,7 +88,14 @@ pub fn bench(
     Ok(rows)
 }
 
-/// Run `engine` unstimulated for `duration_s` after one untimed warm-up batch.
+/// Wall time of the untimed warm-up before each measurement. Short measurements of a freshly
+/// built culture on the CPU run up to twice as slowly for their first 0.1–0.3 s (measured at
+/// 8 000 neurons: 18–31× real time over 3 s against 43–45× over 30 s; cause not found), so the
+/// warm-up runs whole batches until this much wall time has passed.
+pub const WARMUP_S: f64 = 0.5;
+
+/// Run `engine` unstimulated for `duration_s` after an untimed warm-up (whole batches, at
+/// least one, for [`WARMUP_S`] of wall time).
 fn measure(
     engine: &mut dyn Engine,
     net: &Network,
@@ -100,8 +107,14 @@ fn measure(
     let total = (duration_s * 1000.0).round().max(1.0) as u64;
     let stim = vec![0f32; batch * pads];
     let mut out = BatchOutput::default();
-    // Warm-up batch (pipelines, caches), not timed.
-    engine.step_batch(&stim, batch.min(total as usize), &mut out)?;
+    // Warm-up (pipelines, caches, the start-up transient), not timed.
+    let warm = Instant::now();
+    loop {
+        engine.step_batch(&stim, batch.min(total as usize), &mut out)?;
+        if warm.elapsed().as_secs_f64() >= WARMUP_S {
+            break;
+        }
+    }
     let base_stage = engine.stage_seconds();
     let degree = |i: u32| (net.row_ptr[i as usize + 1] - net.row_ptr[i as usize]) as u64;
     let mut stats = RunStats::default();
@@ -225,7 +238,7 @@ fn totals(nets: &[Network]) -> (usize, usize, usize) {
     (neurons, synapses, exc)
 }
 
-/// K cultures in one GPU batch, unstimulated, after one untimed warm-up batch.
+/// K cultures in one GPU batch, unstimulated, after an untimed warm-up as [`measure`]'s.
 fn measure_batch(
     nets: &[Network],
     opts: &EngineOptions,
@@ -247,7 +260,13 @@ fn measure_batch(
             .collect();
         engine.step_cultures(&refs, steps, outs)
     };
-    step(&mut engine, batch.min(total as usize), &mut outs)?;
+    let warm = Instant::now();
+    loop {
+        step(&mut engine, batch.min(total as usize), &mut outs)?;
+        if warm.elapsed().as_secs_f64() >= WARMUP_S {
+            break;
+        }
+    }
     let base_stage = engine.stage_seconds();
     let (neurons, synapses, exc) = totals(nets);
     let mut stats = RunStats::default();
