@@ -76,8 +76,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let cu = cultures[c];
     let g = gains[cu.gains_base + stp.batch_step];
     let exc = f32(e_in) * INV_CURRENT_SCALE;
+    // Subnormal slow currents are flushed to 0 (SLOW_FLOOR; the CPU twin's flush_slow).
     var nmda = state[S_NMDA * n + i] * cu.params.nmda_decay + exc * g.y;
+    nmda = select(nmda, 0.0, abs(nmda) < SLOW_FLOOR);
     var adapt = state[S_ADAPT * n + i] * cu.params.adapt_decay;
+    adapt = select(adapt, 0.0, abs(adapt) < SLOW_FLOOR);
     var current = exc * g.x + nmda;
     current = current + (f32(i_in) * INV_CURRENT_SCALE) * g.z;
     current = current + f32(d_in) * INV_CURRENT_SCALE;

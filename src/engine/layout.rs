@@ -34,6 +34,18 @@ pub const IZH_K1: f32 = 5.0;
 pub const IZH_K0: f32 = 140.0;
 /// A state beyond this magnitude (or NaN) is a fault: the neuron is reset (WGSL: `STATE_LIMIT`).
 pub const STATE_LIMIT: f32 = 1e30;
+/// The slow currents (NMDA-like, adaptation) decay geometrically between inputs; below the
+/// smallest normal f32 they are set to 0 (WGSL: `SLOW_FLOOR`). Subnormal values cost a
+/// microcode assist per operation on x86 (the CPU engine ran 10–35 % slower once silent cells'
+/// currents reached them, after about 9 s without input at τ = 100 ms) and GPUs may flush them
+/// anyway, so both engines flush them explicitly and stay identical on either kind of hardware.
+pub const SLOW_FLOOR: f32 = f32::MIN_POSITIVE;
+
+/// `x`, or 0 where |x| is below [`SLOW_FLOOR`] (a subnormal).
+#[inline(always)]
+pub fn flush_slow(x: f32) -> f32 {
+    if x.abs() < SLOW_FLOOR { 0.0 } else { x }
+}
 /// Vertex of the Izhikevich parabola, −K1/(2·K2) mV: above it the quadratic term is the
 /// regenerative (sodium) drive that TTX removes (WGSL: `IZH_VMIN`).
 pub const IZH_VMIN: f32 = -62.5;

@@ -27,7 +27,7 @@ use super::stages::Stage;
 use super::{
     COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2, IZH_VMIN,
     KIND_CULTURE_SHIFT, MODEL_LIF, READOUT_SCALE, S_ADAPT, S_EFF_E, S_EFF_I, S_NMDA, S_X_E,
-    STATE_LIMIT, V_PEAK, WORKGROUP,
+    SLOW_FLOOR, STATE_LIMIT, V_PEAK, WORKGROUP,
 };
 
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
@@ -89,6 +89,7 @@ pub fn prelude() -> String {
     f(&mut s, "IZH_K0", IZH_K0);
     f(&mut s, "IZH_VMIN", IZH_VMIN);
     f(&mut s, "STATE_LIMIT", STATE_LIMIT);
+    f(&mut s, "SLOW_FLOOR", SLOW_FLOOR);
     f(&mut s, "INV_2_24", rc::INV_2_24);
     f(&mut s, "LN2_HI", rc::LN2_HI);
     f(&mut s, "LN2_LO", rc::LN2_LO);

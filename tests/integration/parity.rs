@@ -202,6 +202,44 @@ start_s = 0.4
     not(gpu_tests),
     ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
 )]
+fn strict_gpu_flushes_subnormal_slow_currents_as_the_cpu_does() {
+    // Every neuron's slow currents at the edge of the normal range (one decay step takes them
+    // below it) or already subnormal: both engines flush them to 0 and stay identical.
+    let net = paper_network();
+    let n = net.neurons();
+    let mut cpu = CpuEngine::new(net.clone(), 1 << 20);
+    let mut state = cpu.save_state().unwrap();
+    for i in 0..n {
+        let (adapt, nmda) = match i % 3 {
+            0 => (1.175_6e-38, 1.18e-38),
+            1 => (1e-41, 1e-41),
+            _ => (1e-30, 1e-30),
+        };
+        state.slow[i] = adapt;
+        state.slow[n + i] = nmda;
+    }
+    cpu.restore_state(&state).unwrap();
+    let mut gpu = gpu_engine(net, GpuFloat::Strict, 10);
+    gpu.restore_state(&state).unwrap();
+    let quiet = |_: u64, _: usize| 0.0;
+    let a = run(&mut cpu, 20, 10, &quiet);
+    let b = run(&mut gpu, 20, 10, &quiet);
+    if let Some(d) = first_difference(&a, &b) {
+        panic!("strict GPU ({}) differs from CPU: {d}", gpu.adapter());
+    }
+    let (sc, sg) = (cpu.save_state().unwrap(), gpu.save_state().unwrap());
+    assert_eq!(sc, sg);
+    let sub = sc.slow[..2 * n].iter().filter(|x| x.is_subnormal()).count();
+    assert_eq!(sub, 0, "subnormal slow currents left");
+    // The 1e-30 ones decayed but stayed (normal numbers are not touched).
+    assert!(sc.slow[2] > 0.0 && sc.slow[n + 2] >= 0.0, "{}", sc.slow[2]);
+}
+
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
 fn relaxed_gpu_is_reported() {
     let net = paper_network();
     let stim = left_pulses(&net);

@@ -546,7 +546,8 @@ mod tests {
     use crate::engine::cpu::integrate_one;
     use crate::engine::decay::DecayTable;
     use crate::engine::{
-        CURRENT_SCALE, KIND_EXC, KIND_INH, MODEL_IZHIKEVICH, MODEL_LIF, NeuronParams, StepGains,
+        CURRENT_SCALE, KIND_EXC, KIND_INH, MODEL_IZHIKEVICH, MODEL_LIF, NeuronParams, S_ADAPT,
+        S_NMDA, StepGains,
     };
 
     /// A mix of RS, FS and CH cells, a third without noise.
@@ -667,6 +668,22 @@ mod tests {
         }
     }
 
+    /// Slow currents at the edge of the normal range, on a few neurons without excitatory input
+    /// this step (`exc`: the step's excitatory ring slot): one decay step takes them below it
+    /// (flushed to 0 by both sides), and one is already subnormal.
+    fn tiny(state: &mut [f32], exc: &mut [i32], n: usize, t: u32) {
+        if t % 7 == 2 {
+            let j = (t as usize * 37) % n;
+            for k in 0..4 {
+                exc[(j + k) % n] = 0;
+            }
+            state[S_NMDA as usize * n + j] = 1.18e-38;
+            state[S_ADAPT as usize * n + (j + 1) % n] = 1.175_6e-38;
+            state[S_NMDA as usize * n + (j + 2) % n] = 1e-41;
+            state[S_ADAPT as usize * n + (j + 3) % n] = 1e-41;
+        }
+    }
+
     /// `steps` steps from `first` in batches of 10: `integrate_with(simd, …)` against
     /// `integrate_one` over every neuron in order, compared after every step, bit for bit.
     /// With `slow` off: no cell has an adaptation step and the NMDA gain is 0 on every step
@@ -739,6 +756,10 @@ mod tests {
                 }
                 disturb(&mut state, n, t);
                 disturb(&mut state_r, n, t);
+                if slow {
+                    tiny(&mut state, &mut ring[slot * n..(slot + 1) * n], n, t);
+                    tiny(&mut state_r, &mut ring_r[slot * n..(slot + 1) * n], n, t);
+                }
                 integrate_with(
                     simd,
                     &sim,
@@ -799,6 +820,15 @@ mod tests {
                 counters[COUNTER_RASTER] > sim.raster_capacity || n < 1000,
                 "the raster never overflowed"
             );
+        }
+        // No slow current is left subnormal.
+        for plane in [S_NMDA, S_ADAPT] {
+            let at = plane as usize * n;
+            let sub = state[at..at + n]
+                .iter()
+                .filter(|x| x.is_subnormal())
+                .count();
+            assert_eq!(sub, 0, "plane {plane}: subnormal slow currents");
         }
         (total_spikes, total_faults)
     }

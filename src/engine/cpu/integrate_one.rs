@@ -6,7 +6,8 @@
 use super::release::{release, sodium};
 use crate::engine::{
     COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2,
-    MODEL_LIF, NeuronParams, S_ADAPT, S_NMDA, STATE_LIMIT, SimParams, StepParams, V_PEAK, rng,
+    MODEL_LIF, NeuronParams, S_ADAPT, S_NMDA, STATE_LIMIT, SimParams, StepParams, V_PEAK,
+    flush_slow, rng,
 };
 
 /// One neuron's step, as the shader's `main` does it for invocation `i`, statement for
@@ -52,8 +53,8 @@ pub fn integrate_one(
     }
     let p = neurons[iu];
     let exc = e_in as f32 * (1.0 / CURRENT_SCALE); // INV_CURRENT_SCALE
-    let mut nmda = state[S_NMDA as usize * nu + iu] * sim.nmda_decay + exc * stp.g_nmda;
-    let mut adapt = state[S_ADAPT as usize * nu + iu] * sim.adapt_decay;
+    let mut nmda = flush_slow(state[S_NMDA as usize * nu + iu] * sim.nmda_decay + exc * stp.g_nmda);
+    let mut adapt = flush_slow(state[S_ADAPT as usize * nu + iu] * sim.adapt_decay);
     let mut current = exc * stp.g_ampa + nmda;
     current = current + (i_in as f32 * (1.0 / CURRENT_SCALE)) * stp.g_gaba;
     current = current + d_in as f32 * (1.0 / CURRENT_SCALE);

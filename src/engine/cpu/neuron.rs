@@ -8,6 +8,7 @@ use super::NeuronSoa;
 use super::release::sodium;
 use crate::engine::{
     CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2, MODEL_LIF, STATE_LIMIT, SimParams, StepParams, V_PEAK,
+    flush_slow,
 };
 
 /// One block's slices of state, this step's ring slots and direct input, and flags.
@@ -93,8 +94,8 @@ fn update<
         let mut cur = exc * stp.g_ampa;
         let (nmda_k, adapt_k) = if SLOW {
             (
-                nmda[k] * sim.nmda_decay + exc * stp.g_nmda,
-                adapt[k] * sim.adapt_decay,
+                flush_slow(nmda[k] * sim.nmda_decay + exc * stp.g_nmda),
+                flush_slow(adapt[k] * sim.adapt_decay),
             )
         } else {
             (0.0, 0.0)
