@@ -22,16 +22,12 @@ const SLURM_POLL: Duration = Duration::from_secs(1);
 pub fn sweep(a: SweepArgs) -> Result<ExitCode> {
     let sweep = Sweep::load(&a.file)?;
     if let Some(unit) = &a.point {
-        for (i, &k) in unit.iter().enumerate() {
-            if k >= sweep.points.len() {
-                anyhow::bail!(
-                    "--point {k}: no such point: the sweep has {}",
-                    sweep.points.len()
-                );
+        match sweep.check_unit(unit) {
+            Ok(()) => {}
+            Err(crate::sweep::SweepError::Point { point, message }) => {
+                anyhow::bail!("--point {point}: {message}")
             }
-            if unit[..i].contains(&k) {
-                anyhow::bail!("--point {k}: given twice (each point of a batch runs once)");
-            }
+            Err(e) => return Err(e.into()),
         }
         let stop = stop_on_signal();
         return Ok(

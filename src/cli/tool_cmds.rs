@@ -145,21 +145,16 @@ fn stage_line(s: &crate::engine::StageTimes) -> String {
     )
 }
 
-/// Most cultures `bench --cultures` builds.
-const MAX_BENCH_CULTURES: usize = 4096;
-
-/// `culturesim bench --cultures K,…`.
+/// `culturesim bench --cultures K,…` (each count at most what one GPU engine takes in a sweep,
+/// [`MAX_GPU_BATCH`](crate::sweep::MAX_GPU_BATCH)).
 fn bench_cultures(
     loaded: &crate::scene::LoadedScene,
     a: &BenchArgs,
     kinds: &[EngineKind],
 ) -> Result<ExitCode> {
-    if let Some(&k) = a
-        .cultures
-        .iter()
-        .find(|&&k| !(1..=MAX_BENCH_CULTURES).contains(&k))
-    {
-        bail!("--cultures {k}: each count must be within [1, {MAX_BENCH_CULTURES}]");
+    let max = crate::sweep::MAX_GPU_BATCH;
+    if let Some(&k) = a.cultures.iter().find(|&&k| !(1..=max).contains(&k)) {
+        bail!("--cultures {k}: each count must be within [1, {max}]");
     }
     let rows =
         crate::commands::bench::bench_cultures(loaded, &a.cultures, kinds, a.duration, &mut |l| {

@@ -94,6 +94,18 @@ pub fn bench(
 /// warm-up runs whole batches until this much wall time has passed.
 pub const WARMUP_S: f64 = 0.5;
 
+/// The untimed warm-up: `step` (one whole batch) until [`WARMUP_S`] of wall time has passed,
+/// at least once.
+fn warm_up<E>(mut step: impl FnMut() -> Result<(), E>) -> Result<(), E> {
+    let warm = Instant::now();
+    loop {
+        step()?;
+        if warm.elapsed().as_secs_f64() >= WARMUP_S {
+            return Ok(());
+        }
+    }
+}
+
 /// Run `engine` unstimulated for `duration_s` after an untimed warm-up (whole batches, at
 /// least one, for [`WARMUP_S`] of wall time).
 fn measure(
@@ -108,13 +120,7 @@ fn measure(
     let stim = vec![0f32; batch * pads];
     let mut out = BatchOutput::default();
     // Warm-up (pipelines, caches, the start-up transient), not timed.
-    let warm = Instant::now();
-    loop {
-        engine.step_batch(&stim, batch.min(total as usize), &mut out)?;
-        if warm.elapsed().as_secs_f64() >= WARMUP_S {
-            break;
-        }
-    }
+    warm_up(|| engine.step_batch(&stim, batch.min(total as usize), &mut out))?;
     let base_stage = engine.stage_seconds();
     let degree = |i: u32| (net.row_ptr[i as usize + 1] - net.row_ptr[i as usize]) as u64;
     let mut stats = RunStats::default();
@@ -260,13 +266,7 @@ fn measure_batch(
             .collect();
         engine.step_cultures(&refs, steps, outs)
     };
-    let warm = Instant::now();
-    loop {
-        step(&mut engine, batch.min(total as usize), &mut outs)?;
-        if warm.elapsed().as_secs_f64() >= WARMUP_S {
-            break;
-        }
-    }
+    warm_up(|| step(&mut engine, batch.min(total as usize), &mut outs))?;
     let base_stage = engine.stage_seconds();
     let (neurons, synapses, exc) = totals(nets);
     let mut stats = RunStats::default();

@@ -85,19 +85,7 @@ pub fn run_unit(
     stop: Option<Arc<AtomicBool>>,
     notice: &mut dyn FnMut(&str),
 ) -> Result<(), SweepError> {
-    if let Some(&k) = unit
-        .iter()
-        .enumerate()
-        .find_map(|(i, k)| unit[..i].contains(k).then_some(k))
-    {
-        return Err(SweepError::Point {
-            point: k,
-            message: "given twice in --point (each point of a batch runs once)".into(),
-        });
-    }
-    for &k in unit {
-        sweep.point(k)?;
-    }
+    sweep.check_unit(unit)?;
     match unit {
         [] => Ok(()),
         [k] => run_point(sweep, *k, stop, notice),

@@ -289,6 +289,21 @@ impl Sweep {
         })
     }
 
+    /// The points of one unit named on the command line (`--point A,B,…`): each exists and
+    /// none is given twice.
+    pub fn check_unit(&self, unit: &[usize]) -> Result<(), SweepError> {
+        for (i, &k) in unit.iter().enumerate() {
+            self.point(k)?;
+            if unit[..i].contains(&k) {
+                return Err(SweepError::Point {
+                    point: k,
+                    message: "given twice (each point of a batch runs once)".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The points whose `summary.json` is complete (for this point's values).
     pub fn done(&self) -> Vec<bool> {
         self.points.iter().map(|p| exec::is_done(self, p)).collect()

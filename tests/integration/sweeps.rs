@@ -343,20 +343,8 @@ fn points_in_one_gpu_batch_each_give_their_own_summary() {
         } else {
             assert!(!adapter.contains("batch"), "point 3 ran alone: {adapter}");
         }
-        let strip = |v: &serde_json::Value| {
-            let mut v = v.clone();
-            for key in [
-                "adapter",
-                "build_seconds",
-                "wall_seconds",
-                "realtime_factor",
-            ] {
-                v.as_object_mut().unwrap().remove(key);
-            }
-            v
-        };
         assert!(
-            strip(&packed[k]) == strip(&alone[k]),
+            without_timing(&packed[k]) == without_timing(&alone[k]),
             "point {k}: the batched summary differs from its own run"
         );
         let spikes = packed[k]["spikes_total"].as_u64().unwrap_or(0);
@@ -366,6 +354,21 @@ fn points_in_one_gpu_batch_each_give_their_own_summary() {
         );
     }
     assert_eq!(packed_table, alone_table);
+}
+
+/// A summary without the keys that differ between a batched and a lone run of the same point
+/// (the adapter's name and the wall-clock timings).
+fn without_timing(v: &serde_json::Value) -> serde_json::Value {
+    let mut v = v.clone();
+    for key in [
+        "adapter",
+        "build_seconds",
+        "wall_seconds",
+        "realtime_factor",
+    ] {
+        v.as_object_mut().unwrap().remove(key);
+    }
+    v
 }
 
 /// A batch larger than the adapter's buffers allow fails its points, each with an error naming
@@ -419,17 +422,9 @@ fn loop_points_in_one_gpu_batch_each_give_their_own_summary() {
         (0..2)
             .map(|k| {
                 let p = dir.path().join(format!("out/points/{k}/summary.json"));
-                let mut v: serde_json::Value =
+                let v: serde_json::Value =
                     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-                for key in [
-                    "adapter",
-                    "build_seconds",
-                    "wall_seconds",
-                    "realtime_factor",
-                ] {
-                    v.as_object_mut().unwrap().remove(key);
-                }
-                v
+                without_timing(&v)
             })
             .collect::<Vec<_>>()
     };

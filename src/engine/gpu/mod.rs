@@ -185,6 +185,27 @@ impl GpuBatch {
             Stage::Readout => self.place.pads() as u32,
         }
     }
+    /// Record copies of `(buffer, source offset, length)` ranges into the staging buffer, one
+    /// after another (each rounded up to 4 bytes); returns the bytes used and each range's
+    /// `(offset, length)` there, for [`GpuBatch::map_staging`].
+    fn copy_to_staging(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        copies: &[(&wgpu::Buffer, u64, u64)],
+    ) -> (u64, Vec<(u64, u64)>) {
+        let mut offset = 0u64;
+        let mut ranges = Vec::with_capacity(copies.len());
+        for &(buf, src, len) in copies {
+            let len4 = len.next_multiple_of(4);
+            if len4 > 0 {
+                enc.copy_buffer_to_buffer(buf, src, &self.buffers.staging, offset, len4);
+            }
+            ranges.push((offset, len));
+            offset += len4;
+        }
+        (offset, ranges)
+    }
+
     /// Copy `(buffer, source offset, length)` ranges into the staging buffer, submit, map, and
     /// return the bytes.
     fn read_back(&self, copies: &[(&wgpu::Buffer, u64, u64)]) -> Result<Vec<Vec<u8>>, EngineError> {
@@ -194,18 +215,9 @@ impl GpuBatch {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("read"),
             });
-        let mut offset = 0u64;
-        let mut ranges = Vec::new();
-        for &(buf, src, len) in copies {
-            let len4 = len.next_multiple_of(4);
-            if len4 > 0 {
-                enc.copy_buffer_to_buffer(buf, src, &self.buffers.staging, offset, len4);
-            }
-            ranges.push((offset, len));
-            offset += len4;
-        }
+        let (total, ranges) = self.copy_to_staging(&mut enc, copies);
         self.ctx.queue.submit([enc.finish()]);
-        self.map_staging(offset, &ranges)
+        self.map_staging(total, &ranges)
     }
 
     fn map_staging(&self, total: u64, ranges: &[(u64, u64)]) -> Result<Vec<Vec<u8>>, EngineError> {
@@ -368,17 +380,9 @@ impl GpuBatch {
         }
         let resolve = b.queries.as_ref().map(|q| &q.1).unwrap_or(&b.counters);
         copies.push((resolve, 0, stamps_len));
-        let mut offset = 0u64;
-        let mut ranges = Vec::new();
-        for &(buf, src, len) in &copies {
-            if len > 0 {
-                enc.copy_buffer_to_buffer(buf, src, &b.staging, offset, len);
-            }
-            ranges.push((offset, len));
-            offset += len;
-        }
+        let (total, ranges) = self.copy_to_staging(&mut enc, &copies);
         queue.submit([enc.finish()]);
-        let parts = self.map_staging(offset, &ranges)?;
+        let parts = self.map_staging(total, &ranges)?;
         self.ctx.take_errors()?;
         let counters: Vec<u32> = cast_vec(&parts[0]);
         let readout: Vec<i32> = cast_vec(&parts[1]);
