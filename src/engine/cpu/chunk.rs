@@ -80,7 +80,6 @@ pub(super) struct Chunk<'a> {
     pub(super) first: usize,
     pub(super) v: &'a mut [f32],
     pub(super) u: &'a mut [f32],
-    pub(super) v_out: &'a mut [f32],
     pub(super) adapt: &'a mut [f32],
     pub(super) nmda: &'a mut [f32],
     pub(super) ring_e: &'a mut [i32],
@@ -95,7 +94,6 @@ impl<'a> Chunk<'a> {
     pub(super) fn split_at(self, mid: usize) -> (Chunk<'a>, Chunk<'a>) {
         let (v0, v1) = self.v.split_at_mut(mid);
         let (u0, u1) = self.u.split_at_mut(mid);
-        let (o0, o1) = self.v_out.split_at_mut(mid);
         let (a0, a1) = self.adapt.split_at_mut(mid);
         let (m0, m1) = self.nmda.split_at_mut(mid);
         let (e0, e1) = self.ring_e.split_at_mut(mid);
@@ -108,7 +106,6 @@ impl<'a> Chunk<'a> {
                 first: self.first,
                 v: v0,
                 u: u0,
-                v_out: o0,
                 adapt: a0,
                 nmda: m0,
                 ring_e: e0,
@@ -121,7 +118,6 @@ impl<'a> Chunk<'a> {
                 first: self.first + mid,
                 v: v1,
                 u: u1,
-                v_out: o1,
                 adapt: a1,
                 nmda: m1,
                 ring_e: e1,
@@ -178,7 +174,6 @@ fn chunk_generic(ctx: &StepCtx, c: Chunk) {
         first,
         v,
         u,
-        v_out,
         adapt,
         nmda,
         ring_e,
@@ -213,15 +208,9 @@ fn chunk_generic(ctx: &StepCtx, c: Chunk) {
             }
             NoiseMode::Given(_) => {}
         }
-        let (v, u, vo) = (
-            &mut v[start..start + m],
-            &mut u[start..start + m],
-            &mut v_out[start..start + m],
-        );
         let lanes = Lanes {
-            v,
-            u,
-            v_out: vo,
+            v: &mut v[start..start + m],
+            u: &mut u[start..start + m],
             adapt: &mut adapt[start..start + m],
             nmda: &mut nmda[start..start + m],
             ring_e: &mut ring_e[start..start + m],

@@ -18,10 +18,11 @@ use rayon::prelude::*;
 
 use super::NeuronSoa;
 use super::chunk::{Chunk, NoiseMode, Simd, StepCtx, integrate_chunk};
+use super::neuron::Cell;
 use super::readout::ReadoutHalves;
-use super::spikes::{Found, Spiking, record, scan};
+use super::spikes::{Found, Reset, Spiking, record, scan};
 use super::spin::SpinPair;
-use crate::engine::{SimParams, StepParams};
+use crate::engine::{MODEL_LIF, SimParams, StepParams, V_PEAK};
 
 /// Neurons per parallel chunk of `integrate`.
 const CHUNK: usize = 16384;
@@ -78,6 +79,10 @@ pub struct IntegrateWork {
     /// decay, their addition to the input and their stores): with both at +0 and no step or
     /// gain to move them, the skipped operations leave every bit as it is.
     slow_live: bool,
+    /// Whether the state's recorded-voltage section (`v_out`) holds only the recorded cells'
+    /// values of the last step (see [`Extras::recorded`]); [`IntegrateWork::complete_v_out`]
+    /// fills in the rest.
+    v_out_partial: bool,
 }
 
 impl IntegrateWork {
@@ -89,6 +94,7 @@ impl IntegrateWork {
             noise: NoiseCache::default(),
             pair: None,
             slow_live: false,
+            v_out_partial: false,
         }
     }
 
@@ -131,6 +137,22 @@ impl IntegrateWork {
     /// Forget the kept odd halves of the noise pairs (after a restore: the state is another).
     pub fn forget_noise(&mut self) {
         self.noise.pair = None;
+    }
+
+    /// Fill in the recorded voltage of every cell where the last step wrote only the recorded
+    /// cells' (`state` as that step left it): V_PEAK after a spike, v otherwise — what the
+    /// shader stores for every cell.
+    pub fn complete_v_out(&mut self, state: &mut [f32]) {
+        if std::mem::take(&mut self.v_out_partial) {
+            let n = self.flags.len();
+            let (v, rest) = state.split_at_mut(n);
+            record_v_out(&self.flags, v, &mut rest[n..2 * n], 0, None);
+        }
+    }
+
+    /// The state was restored whole: its recorded voltages are every cell's.
+    pub fn v_out_restored(&mut self) {
+        self.v_out_partial = false;
     }
 
     /// The state now holds `adapt` and `nmda` sections from elsewhere (a restore): from the
@@ -196,6 +218,39 @@ pub(crate) struct Extras<'a> {
     /// Stage 4's partial pad sums of each half of the cells, into `parts` (see
     /// [`ReadoutHalves`]): where the step is split, each on the thread that integrated the half.
     pub(crate) readout: Option<(&'a ReadoutHalves, &'a mut [Vec<i32>; 2])>,
+    /// The cells whose recorded voltage (`v_out`) anything reads during the batch — the
+    /// readout's, ascending: only theirs is stored, and
+    /// [`IntegrateWork::complete_v_out`] fills in the rest when the state is read. `None`
+    /// stores every cell's, as the shader does.
+    pub(crate) recorded: Option<&'a [u32]>,
+}
+
+/// Store the recorded voltage of neurons `first..first + v.len()` (all, or the `recorded`
+/// ones among them) from their flags and v after the reset: V_PEAK after a spike (flag 1),
+/// otherwise v — after a fault v is c, which is what the shader records then.
+fn record_v_out(
+    flags: &[u8],
+    v: &[f32],
+    v_out: &mut [f32],
+    first: usize,
+    recorded: Option<&[u32]>,
+) {
+    let rec = |k: usize| if flags[k] == 1 { V_PEAK } else { v[k] };
+    match recorded {
+        None => {
+            for (k, o) in v_out.iter_mut().enumerate() {
+                *o = rec(k);
+            }
+        }
+        Some(r) => {
+            let lo = r.partition_point(|&i| (i as usize) < first);
+            let hi = r.partition_point(|&i| (i as usize) < first + v.len());
+            for &i in &r[lo..hi] {
+                let k = i as usize - first;
+                v_out[k] = rec(k);
+            }
+        }
+    }
 }
 
 /// [`integrate`] with the CPU engine's [`Extras`]: the same bits.
@@ -261,11 +316,15 @@ fn integrate_with(
         noise,
         pair,
         slow_live,
+        v_out_partial,
     } = work;
     let Extras {
         noise: given,
         mut readout,
+        recorded,
     } = extras;
+    *v_out_partial = recorded.is_some();
+    let lif = sim.model == MODEL_LIF;
     *slow_live |= neurons.any_adapt || stp.g_nmda != 0.0;
     let slow = *slow_live;
     flags.resize(n, 0);
@@ -289,13 +348,13 @@ fn integrate_with(
         let (v_out, rest) = rest.split_at_mut(n);
         let (adapt, rest) = rest.split_at_mut(n);
         let nmda = &mut rest[..n];
+        let _ = v_out;
         let (exc_plane, rest) = ring.split_at_mut(plane);
         let (inh_plane, direct) = rest.split_at_mut(plane);
         let chunk = Chunk {
             first: 0,
             v,
             u,
-            v_out,
             adapt,
             nmda,
             ring_e: &mut exc_plane[slot * n..(slot + 1) * n],
@@ -323,6 +382,7 @@ fn integrate_with(
                 if n >= SPLIT_MIN && (n <= PAIR_MAX || rayon::current_num_threads() <= 2) =>
             {
                 let (c0, c1) = chunk.split_at(n / 2);
+                let (o0, o1) = v_out.split_at_mut(n / 2);
                 let ctx = &ctx;
                 let (f0, f1) = found.split_at_mut(1);
                 let (r0, r1) = match readout.take() {
@@ -333,9 +393,23 @@ fn integrate_with(
                     }
                     None => (None, None),
                 };
+                let h0 = Half {
+                    found: &mut f0[0],
+                    readout: r0,
+                    h: 0,
+                    v_out: o0,
+                    recorded,
+                };
+                let h1 = Half {
+                    found: &mut f1[0],
+                    readout: r1,
+                    h: 1,
+                    v_out: o1,
+                    recorded,
+                };
                 pair.join(
-                    || integrate_half(ctx, c0, &mut f0[0], r0, 0),
-                    || integrate_half(ctx, c1, &mut f1[0], r1, 1),
+                    || integrate_half(ctx, c0, h0),
+                    || integrate_half(ctx, c1, h1),
                 );
                 split = true;
             }
@@ -361,11 +435,26 @@ fn integrate_with(
         None
     };
     if !split {
-        scan(&flags[..n], 0, &mut found[0]);
+        let (v, rest) = state.split_at_mut(n);
+        let (u, rest) = rest.split_at_mut(n);
+        let (v_out, rest) = rest.split_at_mut(n);
+        let (adapt, rest) = rest.split_at_mut(n);
+        let mut fix = Reset {
+            p: neurons,
+            lif,
+            slow,
+            cell: Cell {
+                v: &mut *v,
+                u,
+                adapt,
+                nmda: &mut rest[..n],
+            },
+        };
+        scan(&flags[..n], 0, &mut found[0], &mut fix);
         found[1].spikes.clear();
         found[1].faults = 0;
+        record_v_out(&flags[..n], v, v_out, 0, recorded);
         if let Some((halves, parts)) = readout {
-            let v_out = &state[2 * n..3 * n];
             halves.part(0, &v_out[..halves.mid], 0, &mut parts[0]);
             halves.part(1, &v_out[halves.mid..], halves.mid, &mut parts[1]);
         }
@@ -379,29 +468,52 @@ fn integrate_with(
     record(sim, stp, &found[..], spiking, counters, spikes, raster);
 }
 
-/// One half of a split step on this thread: integrate it, find its spikes and faults, and,
-/// with `readout`, sum its cells' share of every pad (half `h` of the readout's halves).
-fn integrate_half(
-    ctx: &StepCtx,
-    mut c: Chunk,
-    found: &mut Found,
-    readout: Option<(&ReadoutHalves, &mut Vec<i32>)>,
+/// What one half of a split step returns beside its cells: its spikes and faults, its part of
+/// the pads (half `h` of the readout's halves), and its recorded voltages.
+struct Half<'a> {
+    found: &'a mut Found,
+    readout: Option<(&'a ReadoutHalves, &'a mut Vec<i32>)>,
     h: usize,
-) {
+    v_out: &'a mut [f32],
+    recorded: Option<&'a [u32]>,
+}
+
+/// One half of a split step on this thread: integrate it, find and reset its spiking and
+/// faulted cells, store its recorded voltages and, with a readout, sum its cells' share of
+/// every pad.
+fn integrate_half(ctx: &StepCtx, mut c: Chunk, out: Half) {
     let first = c.first;
-    let v_out = std::mem::take(&mut c.v_out);
     let flags = std::mem::take(&mut c.flags);
+    let v = std::mem::take(&mut c.v);
+    let u = std::mem::take(&mut c.u);
+    let adapt = std::mem::take(&mut c.adapt);
+    let nmda = std::mem::take(&mut c.nmda);
     integrate_chunk(
         ctx,
         Chunk {
-            v_out: &mut *v_out,
+            v: &mut *v,
+            u: &mut *u,
+            adapt: &mut *adapt,
+            nmda: &mut *nmda,
             flags: &mut *flags,
             ..c
         },
     );
-    scan(flags, first, found);
-    if let Some((halves, part)) = readout {
-        halves.part(h, v_out, first, part);
+    let mut fix = Reset {
+        p: ctx.p,
+        lif: ctx.sim.model == MODEL_LIF,
+        slow: ctx.slow,
+        cell: Cell {
+            v: &mut *v,
+            u,
+            adapt,
+            nmda,
+        },
+    };
+    scan(flags, first, out.found, &mut fix);
+    record_v_out(flags, v, out.v_out, first, out.recorded);
+    if let Some((halves, part)) = out.readout {
+        halves.part(out.h, out.v_out, first, part);
     }
 }
 

@@ -94,6 +94,9 @@ pub struct CpuEngine {
     /// first such batch) and each half's partial sums of the step.
     halves: Option<ReadoutHalves>,
     parts: [Vec<i32>; 2],
+    /// The cells the readout reads, ascending: the only ones whose recorded voltage each step
+    /// stores (`save_state` fills in the rest).
+    recorded: Vec<u32>,
     step: u64,
     /// Accumulated seconds per stage, kept when `timing` is on.
     stage_seconds: StageTimes,
@@ -123,6 +126,12 @@ impl CpuEngine {
             ahead: ahead::NoiseAhead::default(),
             halves: None,
             parts: Default::default(),
+            recorded: {
+                let mut r: Vec<u32> = net.readout_entries.iter().map(|e| e.neuron).collect();
+                r.sort_unstable();
+                r.dedup();
+                r
+            },
             step: 0,
             stage_seconds: StageTimes::default(),
             timing,
@@ -201,8 +210,10 @@ impl Engine for CpuEngine {
             ahead,
             halves,
             parts,
+            recorded,
             ..
         } = self;
+        let recorded = &recorded[..];
         // Every step of the batch; with `given`, its noise comes from the helper thread, and
         // with `halves` each thread of a split step sums its own cells' share of the pads.
         let mut run = |mut given: Option<ahead::Consumer>,
@@ -219,6 +230,7 @@ impl Engine for CpuEngine {
                 let extras = integrate::Extras {
                     noise: given.as_mut().map(|c| c.noise(sp.step)),
                     readout: halves.map(|h| (h, &mut *parts)),
+                    recorded: Some(recorded),
                 };
                 integrate::integrate_extras(
                     sim,
@@ -307,6 +319,7 @@ impl Engine for CpuEngine {
     }
 
     fn save_state(&mut self) -> Result<SimState, EngineError> {
+        self.work.complete_v_out(&mut self.state);
         Ok(SimState::from_packed(
             self.step,
             &self.state,
@@ -322,6 +335,7 @@ impl Engine for CpuEngine {
         self.ring.copy_from_slice(&state.ring);
         self.step = state.step;
         self.work.forget_noise();
+        self.work.v_out_restored();
         self.ahead.forget();
         let n = self.net.neurons();
         let at = |section: u32| section as usize * n..(section as usize + 1) * n;

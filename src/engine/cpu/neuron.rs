@@ -15,7 +15,6 @@ use crate::engine::{
 pub(super) struct Lanes<'a> {
     pub(super) v: &'a mut [f32],
     pub(super) u: &'a mut [f32],
-    pub(super) v_out: &'a mut [f32],
     pub(super) adapt: &'a mut [f32],
     pub(super) nmda: &'a mut [f32],
     pub(super) ring_e: &'a mut [i32],
@@ -49,8 +48,11 @@ pub(super) fn by_model<const STIM: bool, const BIAS: bool, const SLOW: bool>(
 /// as the input is never −0), the slow currents (only with `SLOW`: without it both are +0 and
 /// stay so — no cell has an adaptation step and the NMDA gain is 0 — so adding, decaying and
 /// storing them would leave every bit as it is, and they are not touched), one Izhikevich
-/// (`SODIUM`: with the sodium block) or LIF step, then the adaptation step on a spike and the
-/// slow currents cleared on a fault.
+/// (`SODIUM`: with the sodium block) or LIF step, and the flags. What a spike or a fault
+/// changes in the cell itself (the Izhikevich reset, the adaptation step, the slow currents
+/// cleared) is left to [`reset`], which `scan` runs on the few flagged cells: so this pass
+/// never reads c, d or the adaptation step, and the recorded voltage (`v_out`, which is
+/// V_PEAK after a spike and v otherwise) is not stored here either (see `integrate`).
 #[inline(always)]
 fn update<
     const STIM: bool,
@@ -67,18 +69,12 @@ fn update<
     l: Lanes,
 ) {
     let m = l.v.len();
-    let (a, b, c, d) = (
-        &p.a[g..g + m],
-        &p.b[g..g + m],
-        &p.c[g..g + m],
-        &p.d[g..g + m],
-    );
-    let (bias, step) = (&p.bias[g..g + m], &p.adapt_step[g..g + m]);
+    let (a, b) = (&p.a[g..g + m], &p.b[g..g + m]);
+    let bias = &p.bias[g..g + m];
     let block = 1.0 - stp.g_na;
     let Lanes {
         v,
         u,
-        v_out,
         adapt,
         nmda,
         ring_e,
@@ -115,50 +111,35 @@ fn update<
             cur -= adapt_k;
         }
         cur += noise[k];
-        let (nv, nu, o, fl) = if LIF {
+        let (nv, nu, fl) = if LIF {
             lif(sim, v[k], u[k], cur)
         } else {
-            izhikevich::<SODIUM>(v[k], u[k], a[k], b[k], c[k], d[k], cur, block)
+            izhikevich::<SODIUM>(v[k], u[k], a[k], b[k], cur, block)
         };
         v[k] = nv;
         u[k] = nu;
-        v_out[k] = o;
         flags[k] = fl as u8;
         if SLOW {
-            let fault = fl & 2 != 0;
-            let spiked = fl & 1 != 0;
-            let a_spiked = adapt_k + step[k];
-            adapt[k] = if fault {
-                0.0
-            } else if spiked {
-                a_spiked
-            } else {
-                adapt_k
-            };
-            nmda[k] = if fault { 0.0 } else { nmda_k };
+            adapt[k] = adapt_k;
+            nmda[k] = nmda_k;
         }
     }
 }
 
-/// One Izhikevich 2003 step of one neuron: returns (v, u, v_out, flags) with flags bit 0 =
-/// spiked, bit 1 = fault (state left the finite range; the neuron is reset to v = c, u = b·c).
-/// The shader's Izhikevich branch with selects for branches, so loops over it vectorise; with
+/// One Izhikevich 2003 step of one neuron before its reset: returns (v, u, flags) with flags
+/// bit 0 = spiked (v ≥ V_PEAK), bit 1 = fault (state left the finite range). The caller resets
+/// a flagged cell ([`reset`]: after a spike v = c, u += d; after a fault v = c, u = b·c). The
+/// shader's Izhikevich branch with selects for branches, so loops over it vectorise; with
 /// `SODIUM_BLOCK`, the regenerative part of the quadratic is scaled by 1 − `block`.
 #[inline(always)]
-#[allow(
-    clippy::too_many_arguments,
-    reason = "the model's parameters and state, one value each, so loops over it vectorise"
-)]
 fn izhikevich<const SODIUM_BLOCK: bool>(
     v: f32,
     u: f32,
     a: f32,
     b: f32,
-    c: f32,
-    d: f32,
     current: f32,
     block: f32,
-) -> (f32, f32, f32, u32) {
+) -> (f32, f32, u32) {
     let mut v = v;
     let mut u = u;
     if SODIUM_BLOCK {
@@ -174,31 +155,56 @@ fn izhikevich<const SODIUM_BLOCK: bool>(
     let finite = v.abs() < STATE_LIMIT && u.abs() < STATE_LIMIT;
     let fault = !finite;
     let spiked = v >= V_PEAK && !fault;
-    let reset = fault | spiked;
-    let v_out = if fault {
-        c
-    } else if spiked {
-        V_PEAK
-    } else {
-        v
-    };
-    let u_spiked = u + d;
-    let u_fault = b * c;
-    let nu = if fault {
-        u_fault
-    } else if spiked {
-        u_spiked
-    } else {
-        u
-    };
-    let nv = if reset { c } else { v };
-    (nv, nu, v_out, spiked as u32 | ((fault as u32) << 1))
+    (v, u, spiked as u32 | ((fault as u32) << 1))
 }
 
-/// One LIF step; `u` holds the refractory steps left. Returns (v, u, v_out, flags); the
+/// What a spike or a fault changes in the cell itself, for one flagged cell (`flag` from
+/// [`update`]): the Izhikevich reset (after a spike v = c, u = u + d; after a fault v = c,
+/// u = b·c; an LIF cell's step already reset it), and, with `slow`, the adaptation step on a
+/// spike and both slow currents cleared on a fault. `i` indexes the parameters, `k` the
+/// state slices. The same IEEE operations on the same values as the shader's selects.
+#[inline]
+pub(super) fn reset(
+    p: &NeuronSoa,
+    lif_model: bool,
+    slow: bool,
+    cell: &mut Cell,
+    i: usize,
+    k: usize,
+    flag: u8,
+) {
+    let fault = flag & 2 != 0;
+    if !lif_model {
+        cell.v[k] = p.c[i];
+        cell.u[k] = if fault {
+            p.b[i] * p.c[i]
+        } else {
+            cell.u[k] + p.d[i]
+        };
+    }
+    if slow {
+        if fault {
+            cell.adapt[k] = 0.0;
+            cell.nmda[k] = 0.0;
+        } else {
+            cell.adapt[k] += p.adapt_step[i];
+        }
+    }
+}
+
+/// The state slices [`reset`] changes: a range of cells' v, u, adaptation and NMDA-like
+/// current.
+pub(super) struct Cell<'a> {
+    pub(super) v: &'a mut [f32],
+    pub(super) u: &'a mut [f32],
+    pub(super) adapt: &'a mut [f32],
+    pub(super) nmda: &'a mut [f32],
+}
+
+/// One LIF step; `u` holds the refractory steps left. Returns (v, u, flags), the reset done; the
 /// shader's LIF branch with selects, so loops over it vectorise.
 #[inline(always)]
-fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, f32, u32) {
+fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, u32) {
     let refractory = u > 0.0;
     let nv = sim.lif_v_rest + (v - sim.lif_v_rest) * sim.lif_decay + current * sim.lif_gain;
     let finite = nv.abs() < STATE_LIMIT;
@@ -213,6 +219,5 @@ fn lif(sim: &SimParams, v: f32, u: f32, current: f32) -> (f32, f32, f32, u32) {
     } else {
         0.0
     };
-    let v_out = if spiked { V_PEAK } else { out_v };
-    (out_v, out_u, v_out, spiked as u32 | ((fault as u32) << 1))
+    (out_v, out_u, spiked as u32 | ((fault as u32) << 1))
 }

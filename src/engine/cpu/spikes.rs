@@ -1,10 +1,12 @@
 //! The spike branch of `integrate`, in two passes: [`scan`] finds a range's spikes and faults
-//! in its flags (on the thread that integrated the range, so its flags never cross to another
-//! core), and [`record`] does what a spike changes beyond the neuron — its Tsodyks–Markram
+//! in its flags and resets those cells (`neuron::reset`; on the thread that integrated the
+//! range, so its flags and cells never cross to another core), and [`record`] does what a spike changes beyond the neuron — its Tsodyks–Markram
 //! release, the time of its last spike, the step's spike list for `deliver`, the batch raster,
 //! the counters — for every spike of the step in neuron order (the shader's spike and fault
 //! branches, serialised).
 
+use super::NeuronSoa;
+use super::neuron::{Cell, reset};
 use super::release::release;
 use crate::engine::{COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, SimParams, StepParams};
 
@@ -16,9 +18,18 @@ pub(super) struct Found {
     pub(super) faults: u32,
 }
 
+/// How [`scan`] resets the cells it finds: the parameters, the model, whether the slow
+/// currents are live, and the range's state (its first cell is neuron `first`).
+pub(super) struct Reset<'a> {
+    pub(super) p: &'a NeuronSoa,
+    pub(super) lif: bool,
+    pub(super) slow: bool,
+    pub(super) cell: Cell<'a>,
+}
+
 /// The spikes and faults of neurons `first..first + flags.len()` from their flags (bit 0
-/// spiked, bit 1 fault: a fault is not a spike).
-pub(super) fn scan(flags: &[u8], first: usize, found: &mut Found) {
+/// spiked, bit 1 fault: a fault is not a spike), each cell reset as it is found.
+pub(super) fn scan(flags: &[u8], first: usize, found: &mut Found, fix: &mut Reset) {
     found.spikes.clear();
     found.faults = 0;
     for (line, fl) in flags.chunks(QUIET).enumerate() {
@@ -32,12 +43,15 @@ pub(super) fn scan(flags: &[u8], first: usize, found: &mut Found) {
                 continue;
             }
             for (k, &f) in fw.iter().enumerate() {
+                if f == 0 {
+                    continue;
+                }
+                let at = line * QUIET + word * 8 + k;
+                reset(fix.p, fix.lif, fix.slow, &mut fix.cell, first + at, at, f);
                 if f & 2 != 0 {
                     found.faults += 1;
-                } else if f & 1 != 0 {
-                    found
-                        .spikes
-                        .push((first + line * QUIET + word * 8 + k) as u32);
+                } else {
+                    found.spikes.push((first + at) as u32);
                 }
             }
         }
@@ -105,12 +119,65 @@ mod tests {
         for &i in &[9usize, 65, 998] {
             flags[i] = if i % 2 == 0 { 2 } else { 3 };
         }
+        // Cells 40..1041 of 1041, Izhikevich with the slow currents: each found cell is reset
+        // (v = c, u += d or u = b·c, adaptation step or slow currents cleared), the others
+        // are left as they are.
+        let n = 1041;
+        let p = NeuronSoa {
+            a: vec![0.02; n],
+            b: vec![0.25; n],
+            c: (0..n).map(|i| -60.0 - (i % 5) as f32).collect(),
+            d: vec![4.0; n],
+            noise_scale: vec![0.0; n],
+            adapt_step: vec![0.5; n],
+            bias: vec![0.0; n],
+            kind: vec![0; n],
+            any_bias: false,
+            any_adapt: true,
+        };
+        let m = flags.len();
+        let (mut v, mut u) = (vec![31.0f32; m], vec![-10.0f32; m]);
+        let (mut adapt, mut nmda) = (vec![1.0f32; m], vec![2.0f32; m]);
+        let mut fix = Reset {
+            p: &p,
+            lif: false,
+            slow: true,
+            cell: Cell {
+                v: &mut v,
+                u: &mut u,
+                adapt: &mut adapt,
+                nmda: &mut nmda,
+            },
+        };
         let mut found = Found::default();
-        scan(&flags, 40, &mut found);
+        scan(&flags, 40, &mut found, &mut fix);
         let want: Vec<u32> = spikes.iter().map(|&i| (i + 40) as u32).collect();
         assert_eq!(found.spikes, want);
         assert_eq!(found.faults, 3);
-        scan(&[0u8; 200], 0, &mut found);
+        for k in 0..m {
+            let c = p.c[k + 40];
+            let got = (v[k], u[k], adapt[k], nmda[k]);
+            let want = match flags[k] {
+                0 => (31.0, -10.0, 1.0, 2.0),
+                1 => (c, -6.0, 1.5, 2.0),
+                _ => (c, 0.25 * c, 0.0, 0.0),
+            };
+            assert_eq!(got, want, "cell {k}, flag {}", flags[k]);
+        }
+        let (mut v, mut u) = (vec![0.0f32; 200], vec![0.0f32; 200]);
+        let (mut adapt, mut nmda) = (vec![0.0f32; 200], vec![0.0f32; 200]);
+        let mut fix = Reset {
+            p: &p,
+            lif: true,
+            slow: false,
+            cell: Cell {
+                v: &mut v,
+                u: &mut u,
+                adapt: &mut adapt,
+                nmda: &mut nmda,
+            },
+        };
+        scan(&[0u8; 200], 0, &mut found, &mut fix);
         assert!(found.spikes.is_empty() && found.faults == 0);
     }
 }
