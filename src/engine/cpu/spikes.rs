@@ -32,28 +32,39 @@ pub(super) struct Reset<'a> {
 pub(super) fn scan(flags: &[u8], first: usize, found: &mut Found, fix: &mut Reset) {
     found.spikes.clear();
     found.faults = 0;
-    for (line, fl) in flags.chunks(QUIET).enumerate() {
-        // Skip a cache line of quiet neurons at a time (an OR the compiler vectorises), then
-        // eight at a time.
-        if fl.iter().fold(0u8, |a, &f| a | f) == 0 {
-            continue;
+    let mut at = 0;
+    let mut found_one = |at: usize, f: u8| {
+        reset(fix.p, fix.lif, fix.slow, &mut fix.cell, first + at, at, f);
+        if f & 2 != 0 {
+            found.faults += 1;
+        } else {
+            found.spikes.push((first + at) as u32);
         }
-        for (word, fw) in fl.chunks(8).enumerate() {
-            if fw.iter().fold(0u8, |a, &f| a | f) == 0 {
-                continue;
-            }
-            for (k, &f) in fw.iter().enumerate() {
-                if f == 0 {
-                    continue;
+    };
+    let mut lines = flags.chunks_exact(QUIET);
+    for line in &mut lines {
+        // A cache line of flags as eight words: skip it if all are 0, else find each non-zero
+        // byte of each non-zero word, lowest first (little-endian: the lowest byte is the
+        // lowest neuron).
+        let mut w = [0u64; QUIET / 8];
+        for (k, b) in line.chunks_exact(8).enumerate() {
+            w[k] = u64::from_le_bytes(b.try_into().expect("eight bytes"));
+        }
+        if w.iter().fold(0, |a, &x| a | x) != 0 {
+            for (k, &x) in w.iter().enumerate() {
+                let mut x = x;
+                while x != 0 {
+                    let byte = (x.trailing_zeros() / 8) as usize;
+                    found_one(at + 8 * k + byte, line[8 * k + byte]);
+                    x &= !(0xff << (8 * byte));
                 }
-                let at = line * QUIET + word * 8 + k;
-                reset(fix.p, fix.lif, fix.slow, &mut fix.cell, first + at, at, f);
-                if f & 2 != 0 {
-                    found.faults += 1;
-                } else {
-                    found.spikes.push((first + at) as u32);
-                }
             }
+        }
+        at += QUIET;
+    }
+    for (k, &f) in lines.remainder().iter().enumerate() {
+        if f != 0 {
+            found_one(at + k, f);
         }
     }
 }
