@@ -34,6 +34,38 @@ fn target_row(sim: &SimParams, t: u32, td: u32, w: i32, eff: f32) -> (usize, usi
     (row, (td & 0x00ff_ffff) as usize, (w as f32 * eff) as i32)
 }
 
+/// Each synapse of one range (`syn`, `weights`: a spike's excitatory or inhibitory targets,
+/// efficacy `eff`) as `add(ring row, target, scaled weight)`. The weight is scaled as the
+/// shader scales it, `i32(f32(w) · eff)`; with an efficacy of exactly 1 (static synapses) that
+/// is w itself wherever f32(w) is exact (|w| ≤ 2²⁴), so those weights are added as they are —
+/// the same integers, without the conversions.
+#[inline(always)]
+fn each_target(
+    sim: &SimParams,
+    t: u32,
+    syn: &[u32],
+    weights: &[i32],
+    eff: f32,
+    mut add: impl FnMut(usize, usize, i32),
+) {
+    if eff == 1.0 {
+        for (&td, &w) in syn.iter().zip(weights) {
+            if w.unsigned_abs() <= 1 << 24 {
+                let (row, neuron, _) = target_row(sim, t, td, w, 1.0);
+                add(row, neuron, w);
+            } else {
+                let (row, neuron, w) = target_row(sim, t, td, w, eff);
+                add(row, neuron, w);
+            }
+        }
+    } else {
+        for (&td, &w) in syn.iter().zip(weights) {
+            let (row, neuron, w) = target_row(sim, t, td, w, eff);
+            add(row, neuron, w);
+        }
+    }
+}
+
 /// One synapse's ring cell and scaled weight.
 #[inline(always)]
 fn target(sim: &SimParams, t: u32, td: u32, w: i32, eff: f32) -> (usize, i32) {
@@ -113,13 +145,19 @@ pub(crate) fn deliver_on(
         let side = |ring_rows: &mut [&mut [i32]], lo: usize, hi: usize| {
             for &j in spikes {
                 for (range, eff) in rows(j) {
-                    for k in range {
-                        let (row, neuron, w) = target_row(sim, t, syn[k], weights[k], eff);
-                        if (lo..hi).contains(&neuron) {
-                            let cell = &mut ring_rows[row][neuron - lo];
-                            *cell = cell.wrapping_add(w);
-                        }
-                    }
+                    each_target(
+                        sim,
+                        t,
+                        &syn[range.clone()],
+                        &weights[range],
+                        eff,
+                        |row, neuron, w| {
+                            if (lo..hi).contains(&neuron) {
+                                let cell = &mut ring_rows[row][neuron - lo];
+                                *cell = cell.wrapping_add(w);
+                            }
+                        },
+                    );
                 }
             }
         };
@@ -133,10 +171,17 @@ pub(crate) fn deliver_on(
     if events < PARALLEL_EVENTS {
         for &j in spikes {
             for (range, eff) in rows(j) {
-                for k in range {
-                    let (cell, w) = target(sim, t, syn[k], weights[k], eff);
-                    ring[cell] = ring[cell].wrapping_add(w);
-                }
+                each_target(
+                    sim,
+                    t,
+                    &syn[range.clone()],
+                    &weights[range],
+                    eff,
+                    |row, neuron, w| {
+                        let cell = row * n + neuron;
+                        ring[cell] = ring[cell].wrapping_add(w);
+                    },
+                );
             }
         }
     } else {
@@ -183,7 +228,12 @@ mod tests {
                     row_split.push(syn.len() as u32);
                 }
                 syn.push((next() % n as u32) | ((1 + next() % 7) << 24));
-                let w = (next() % 50_000) as i32;
+                // A few weights beyond 2^24, which f32 does not hold exactly.
+                let w = if k % 13 == 3 {
+                    (1 << 24) + 1 + (next() % 50_000) as i32
+                } else {
+                    (next() % 50_000) as i32
+                };
                 weights.push(if k < 20 { w } else { -w });
             }
             row_ptr.push(syn.len() as u32);
@@ -193,7 +243,12 @@ mod tests {
             .iter_mut()
             .enumerate()
         {
-            *x = 0.25 + (i % 7) as f32 * 0.1;
+            // Every fifth neuron's spikes at efficacy 1, as static synapses have.
+            *x = if i % 5 == 0 {
+                1.0
+            } else {
+                0.25 + (i % 7) as f32 * 0.1
+            };
         }
         let spikes: Vec<u32> = (0..n as u32).filter(|i| i % 3 == 1).collect();
         let mut counters = vec![0u32; COUNTER_STEPS + 1];
