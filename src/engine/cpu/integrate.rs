@@ -9,8 +9,9 @@
 //! the engine's form: a noise pass and a branch-free neuron pass per block, written so the
 //! compiler vectorises them and compiled in copies for the vector units found at run time (the
 //! block loop is in `chunk.rs`), here split across threads or fed noise drawn ahead, with the
-//! spike branch in `spikes.rs`; a unit test holds every copy and path to [`integrate_one`] bit
-//! for bit. Both perform the same IEEE operations in the same order
+//! spike branch in `spikes.rs` (which also resets the flagged cells: the vector pass leaves the
+//! reset to it, see `neuron::update`); a unit test holds every copy and path to
+//! [`integrate_one`] bit for bit. Both perform the same IEEE operations in the same order
 //! (Rust never fuses a multiply-add or reassociates by itself), so all forms, and the `strict` GPU
 //! engine, give the same bits.
 
