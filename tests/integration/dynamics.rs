@@ -305,6 +305,65 @@ fn the_stages_differ_as_the_literature_describes() {
 }
 
 #[test]
+fn an_aggregated_culture_bursts_with_varying_extent_answers_late_and_moves_the_arm() {
+    // Small aggregates under the array (scenes/aggregated_culture.toml: 300 s spontaneous, then
+    // 120 s of single pulses on pad 44; scenes/paper_aggregated.toml: the paper's experiment on
+    // the same culture).
+    for seed in ["1", "2"] {
+        let s = run_scene("scenes/aggregated_culture.toml", "420", seed, &[]);
+        let b = &s["epochs"][0]["bursts"]["neurons"];
+        let r = &b["recruitment"];
+        // Some bursts stay in a few aggregates, others take most of the dish.
+        assert!(f(&r["p10"]) < 0.5, "seed {seed}, local bursts: {b}");
+        assert!(f(&r["p90"]) > 0.7, "seed {seed}, dish-wide bursts: {b}");
+        assert!((1.0..=30.0).contains(&f(&b["rate_per_min"])), "{b}");
+        assert!(f(&b["burstiness_index"]) >= 0.4, "{b}");
+        assert!(f(&b["fraction_in_bursts"]) >= 0.3, "{b}");
+        assert!((0.3..=1.5).contains(&f(&b["ibi_cv"])), "{b}");
+        assert!((0.1..=5.0).contains(&f(&s["epochs"][0]["rate_hz"])), "{s}");
+        // A pulse starts a late network response far from the pad.
+        let far = &s["evoked"][0]["neurons"]["far"];
+        let (late, pre) = (f(&far["late_hz"]), f(&far["pre_hz"]));
+        assert!(late > 3.0 * pre && late > 1.0, "seed {seed}, far: {far}");
+        // The paper's experiment: left stimulation turns the arm left, right stimulation right.
+        let paper = run_scene("scenes/paper_aggregated.toml", "60", seed, &[]);
+        let at = |t: f64| {
+            paper["total_motion"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|p| (f(&p[0]), f(&p[1])))
+                .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+                .unwrap()
+                .1
+        };
+        let (left, right) = (at(25.0) - at(5.0), at(55.0) - at(35.0));
+        assert!(
+            left < -50.0 && right > 50.0,
+            "seed {seed}: left {left}, right {right}"
+        );
+    }
+    // CNQX + APV remove the late phase and leave the direct response at the pad.
+    let blocked = run_scene(
+        "scenes/aggregated_culture.toml",
+        "420",
+        "1",
+        &["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"],
+    );
+    let e = &blocked["evoked"][0]["neurons"];
+    assert!(f(&e["far"]["late_hz"]) < 0.5, "{e}");
+    assert!(
+        f(&e["near"]["early_hz"]) > 10.0 * f(&e["near"]["pre_hz"]).max(0.1),
+        "{e}"
+    );
+    assert_eq!(
+        blocked["bursts"]["neurons"]["count"], 0,
+        "{}",
+        blocked["bursts"]
+    );
+}
+
+#[test]
 fn a_clustered_culture_bursts_with_varying_extent_and_answers_a_pulse_far_away() {
     // Nine aggregates (scenes/clustered_culture.toml): 300 s spontaneous, then 120 s of single
     // pulses on pad 44, which lies on the central aggregate.
