@@ -305,7 +305,7 @@ fn the_stages_differ_as_the_literature_describes() {
 }
 
 #[test]
-fn an_aggregated_culture_bursts_with_varying_extent_answers_late_and_moves_the_arm() {
+fn an_aggregated_culture_bursts_with_varying_extent_answers_drugs_and_a_pulse_and_moves_the_arm() {
     // Small aggregates under the array (scenes/aggregated_culture.toml: 300 s spontaneous, then
     // 120 s of single pulses on pad 44; scenes/paper_aggregated.toml: the paper's experiment on
     // the same culture).
@@ -341,6 +341,20 @@ fn an_aggregated_culture_bursts_with_varying_extent_answers_late_and_moves_the_a
         assert!(
             left < -50.0 && right > 50.0,
             "seed {seed}: left {left}, right {right}"
+        ); // APV shortens the bursts: the NMDA-like current sustains them.
+        let apv = run_scene(
+            "scenes/aggregated_culture.toml",
+            "300",
+            seed,
+            &["pharmacology.apv_um=50"],
+        );
+        let (with, without) = (
+            f(&apv["bursts"]["neurons"]["median_duration_ms"]),
+            f(&b["median_duration_ms"]),
+        );
+        assert!(
+            with < 0.8 * without,
+            "seed {seed}: APV {with} ms, control {without} ms"
         );
     }
     // CNQX + APV remove the late phase and leave the direct response at the pad.
