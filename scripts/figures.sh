@@ -1,6 +1,7 @@
 #!/bin/sh
 # Regenerate the README's figures (docs/figures/: Figure 3 panels, the closed-loop tracking,
-# the probe scene's evoked responses, the clustered culture's map and raster) from the shipped
+# the probe scene's evoked responses, the clustered and aggregated cultures' maps and rasters,
+# Figure 3 on the aggregated culture) from the shipped
 # scenes.
 # Usage: scripts/figures.sh [path/to/culturesim]   (default: target/release/culturesim)
 set -eu
@@ -38,3 +39,10 @@ echo "psth_probe, asdr_probe: $(grep -c '"name"' "$tmp/probe.json") electrode re
     --plots "$tmp/clustered" --summary "$tmp/clustered.json" >/dev/null
 cp "$tmp/clustered/raster_bursts.png" "$out/raster_bursts_clustered.png"
 echo "map_clustered, raster_bursts_clustered: the clustered culture (seed 1 map, seed 2 raster)"
+"$bin" build scenes/aggregated_culture.toml --output "$tmp/aggregated.culture" \
+    --map "$out/map_aggregated.png" >/dev/null
+"$bin" run scenes/aggregated_culture.toml --engine cpu --seed 1 --duration 120 \
+    --plots "$tmp/aggregated" --summary "$tmp/aggregated.json" >/dev/null
+cp "$tmp/aggregated/raster_bursts.png" "$out/raster_bursts_aggregated.png"
+panel figure3_aggregated scenes/paper_aggregated.toml
+echo "map_aggregated, raster_bursts_aggregated, figure3_aggregated: the aggregated culture (seed 1)"
