@@ -304,6 +304,40 @@ fn the_stages_differ_as_the_literature_describes() {
     assert!(f(&old["bursts"]["neurons"]["recruitment"]["p10"]) > 0.9);
 }
 
+/// A culture in aggregates (the summary `s` of 300 s spontaneous, then single pulses): some
+/// bursts stay in one or a few aggregates, others take most of the dish, within the published
+/// ranges, and a pulse starts the late network response far from the pad.
+fn aggregates_burst_and_answer(s: &serde_json::Value, seed: &str) {
+    let b = &s["epochs"][0]["bursts"]["neurons"];
+    let r = &b["recruitment"];
+    assert!(f(&r["p10"]) < 0.5, "seed {seed}, local bursts: {b}");
+    assert!(f(&r["p90"]) > 0.7, "seed {seed}, dish-wide bursts: {b}");
+    assert!((1.0..=30.0).contains(&f(&b["rate_per_min"])), "{b}");
+    assert!(f(&b["burstiness_index"]) >= 0.4, "{b}");
+    assert!(f(&b["fraction_in_bursts"]) >= 0.3, "{b}");
+    assert!((0.3..=1.5).contains(&f(&b["ibi_cv"])), "{b}");
+    assert!((0.1..=5.0).contains(&f(&s["epochs"][0]["rate_hz"])), "{s}");
+    let far = &s["evoked"][0]["neurons"]["far"];
+    let (late, pre) = (f(&far["late_hz"]), f(&far["pre_hz"]));
+    assert!(late > 3.0 * pre && late > 1.0, "seed {seed}, far: {far}");
+}
+
+/// The same under CNQX + APV (`blocked`): no late phase far away, no network burst, and the
+/// direct response at the pad left.
+fn no_late_phase_under_a_synaptic_block(blocked: &serde_json::Value) {
+    let e = &blocked["evoked"][0]["neurons"];
+    assert!(f(&e["far"]["late_hz"]) < 0.5, "{e}");
+    assert!(
+        f(&e["near"]["early_hz"]) > 10.0 * f(&e["near"]["pre_hz"]).max(0.1),
+        "{e}"
+    );
+    assert_eq!(
+        blocked["bursts"]["neurons"]["count"], 0,
+        "{}",
+        blocked["bursts"]
+    );
+}
+
 #[test]
 fn an_aggregated_culture_bursts_with_varying_extent_answers_drugs_and_a_pulse_and_moves_the_arm() {
     // Small aggregates under the array (scenes/aggregated_culture.toml: 300 s spontaneous, then
@@ -311,20 +345,8 @@ fn an_aggregated_culture_bursts_with_varying_extent_answers_drugs_and_a_pulse_an
     // the same culture).
     for seed in ["1", "2"] {
         let s = run_scene("scenes/aggregated_culture.toml", "420", seed, &[]);
+        aggregates_burst_and_answer(&s, seed);
         let b = &s["epochs"][0]["bursts"]["neurons"];
-        let r = &b["recruitment"];
-        // Some bursts stay in a few aggregates, others take most of the dish.
-        assert!(f(&r["p10"]) < 0.5, "seed {seed}, local bursts: {b}");
-        assert!(f(&r["p90"]) > 0.7, "seed {seed}, dish-wide bursts: {b}");
-        assert!((1.0..=30.0).contains(&f(&b["rate_per_min"])), "{b}");
-        assert!(f(&b["burstiness_index"]) >= 0.4, "{b}");
-        assert!(f(&b["fraction_in_bursts"]) >= 0.3, "{b}");
-        assert!((0.3..=1.5).contains(&f(&b["ibi_cv"])), "{b}");
-        assert!((0.1..=5.0).contains(&f(&s["epochs"][0]["rate_hz"])), "{s}");
-        // A pulse starts a late network response far from the pad.
-        let far = &s["evoked"][0]["neurons"]["far"];
-        let (late, pre) = (f(&far["late_hz"]), f(&far["pre_hz"]));
-        assert!(late > 3.0 * pre && late > 1.0, "seed {seed}, far: {far}");
         // The paper's experiment: left stimulation turns the arm left, right stimulation right.
         let paper = run_scene("scenes/paper_aggregated.toml", "60", seed, &[]);
         let at = |t: f64| {
@@ -357,24 +379,14 @@ fn an_aggregated_culture_bursts_with_varying_extent_answers_drugs_and_a_pulse_an
             "seed {seed}: APV {with} ms, control {without} ms"
         );
     }
-    // CNQX + APV remove the late phase and leave the direct response at the pad.
+    // CNQX + APV remove the late phase.
     let blocked = run_scene(
         "scenes/aggregated_culture.toml",
         "420",
         "1",
         &["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"],
     );
-    let e = &blocked["evoked"][0]["neurons"];
-    assert!(f(&e["far"]["late_hz"]) < 0.5, "{e}");
-    assert!(
-        f(&e["near"]["early_hz"]) > 10.0 * f(&e["near"]["pre_hz"]).max(0.1),
-        "{e}"
-    );
-    assert_eq!(
-        blocked["bursts"]["neurons"]["count"], 0,
-        "{}",
-        blocked["bursts"]
-    );
+    no_late_phase_under_a_synaptic_block(&blocked);
 }
 
 #[test]
@@ -384,37 +396,14 @@ fn a_clustered_culture_bursts_with_varying_extent_and_answers_a_pulse_far_away()
     let scene = "scenes/clustered_culture.toml";
     for seed in ["1", "2"] {
         let s = run_scene(scene, "420", seed, &[]);
-        let b = &s["epochs"][0]["bursts"]["neurons"];
-        let r = &b["recruitment"];
-        // Some bursts stay in one or a few aggregates, others take most of the dish.
-        assert!(f(&r["p10"]) < 0.5, "seed {seed}, local bursts: {b}");
-        assert!(f(&r["p90"]) > 0.7, "seed {seed}, dish-wide bursts: {b}");
-        assert!((1.0..=30.0).contains(&f(&b["rate_per_min"])), "{b}");
-        assert!(f(&b["burstiness_index"]) >= 0.4, "{b}");
-        assert!(f(&b["fraction_in_bursts"]) >= 0.3, "{b}");
-        assert!((0.3..=1.5).contains(&f(&b["ibi_cv"])), "{b}");
-        assert!((0.1..=5.0).contains(&f(&s["epochs"][0]["rate_hz"])), "{s}");
-        // A pulse still starts a network response far from the pad: the late phase ...
-        let far = &s["evoked"][0]["neurons"]["far"];
-        let (late, pre) = (f(&far["late_hz"]), f(&far["pre_hz"]));
-        assert!(late > 3.0 * pre && late > 1.0, "seed {seed}, far: {far}");
+        aggregates_burst_and_answer(&s, seed);
     }
-    // ... which CNQX + APV remove, leaving the direct response at the pad.
+    // CNQX + APV remove the late phase.
     let blocked = run_scene(
         scene,
         "420",
         "1",
         &["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"],
     );
-    let e = &blocked["evoked"][0]["neurons"];
-    assert!(f(&e["far"]["late_hz"]) < 0.5, "{e}");
-    assert!(
-        f(&e["near"]["early_hz"]) > 10.0 * f(&e["near"]["pre_hz"]).max(0.1),
-        "{e}"
-    );
-    assert_eq!(
-        blocked["bursts"]["neurons"]["count"], 0,
-        "{}",
-        blocked["bursts"]
-    );
+    no_late_phase_under_a_synaptic_block(&blocked);
 }
