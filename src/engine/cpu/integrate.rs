@@ -20,10 +20,10 @@ use rayon::prelude::*;
 use super::NeuronSoa;
 use super::chunk::{Chunk, NoiseMode, Simd, StepCtx, integrate_chunk};
 use super::neuron::Cell;
-use super::readout::ReadoutHalves;
+use super::readout::{ReadoutHalves, recorded};
 use super::spikes::{Found, Reset, Spiking, record, scan};
 use super::spin::SpinPair;
-use crate::engine::{MODEL_LIF, SimParams, StepParams, V_PEAK};
+use crate::engine::{MODEL_LIF, SimParams, StepParams};
 
 /// Neurons per parallel chunk of `integrate`.
 const CHUNK: usize = 16384;
@@ -80,9 +80,8 @@ pub struct IntegrateWork {
     /// decay, their addition to the input and their stores): with both at +0 and no step or
     /// gain to move them, the skipped operations leave every bit as it is.
     slow_live: bool,
-    /// Whether the state's recorded-voltage section (`v_out`) holds only the recorded cells'
-    /// values of the last step (see [`Extras::recorded`]); [`IntegrateWork::complete_v_out`]
-    /// fills in the rest.
+    /// Whether the state's recorded-voltage section (`v_out`) is older than the last step (see
+    /// [`Extras::lazy_v_out`]); [`IntegrateWork::complete_v_out`] fills it in.
     v_out_partial: bool,
 }
 
@@ -140,15 +139,20 @@ impl IntegrateWork {
         self.noise.pair = None;
     }
 
-    /// Fill in the recorded voltage of every cell where the last step wrote only the recorded
-    /// cells' (`state` as that step left it): V_PEAK after a spike, v otherwise — what the
-    /// shader stores for every cell.
+    /// Fill in the recorded voltage of every cell where the last step left it unstored (`state`
+    /// as that step left it): V_PEAK after a spike, v otherwise — what the shader stores for
+    /// every cell.
     pub fn complete_v_out(&mut self, state: &mut [f32]) {
         if std::mem::take(&mut self.v_out_partial) {
             let n = self.flags.len();
             let (v, rest) = state.split_at_mut(n);
-            record_v_out(&self.flags, v, &mut rest[n..2 * n], 0, None);
+            record_v_out(&self.flags, v, &mut rest[n..2 * n]);
         }
+    }
+
+    /// The last step's flags (bit 0 spiked, bit 1 fault), one per neuron.
+    pub(crate) fn flags(&self) -> &[u8] {
+        &self.flags
     }
 
     /// The state was restored whole: its recorded voltages are every cell's.
@@ -219,38 +223,18 @@ pub(crate) struct Extras<'a> {
     /// Stage 4's partial pad sums of each half of the cells, into `parts` (see
     /// [`ReadoutHalves`]): where the step is split, each on the thread that integrated the half.
     pub(crate) readout: Option<(&'a ReadoutHalves, &'a mut [Vec<i32>; 2])>,
-    /// The cells whose recorded voltage (`v_out`) anything reads during the batch — the
-    /// readout's, ascending: only theirs is stored, and
-    /// [`IntegrateWork::complete_v_out`] fills in the rest when the state is read. `None`
-    /// stores every cell's, as the shader does.
-    pub(crate) recorded: Option<&'a [u32]>,
+    /// Leave the recorded voltages (`v_out`) unstored: the engine reads the pads from v and
+    /// the flags ([`readout_lean`](super::readout::readout_lean)), and
+    /// [`IntegrateWork::complete_v_out`] fills them in when the state is read. Without it every
+    /// cell's is stored, as the shader does.
+    pub(crate) lazy_v_out: bool,
 }
 
-/// Store the recorded voltage of neurons `first..first + v.len()` (all, or the `recorded`
-/// ones among them) from their flags and v after the reset: V_PEAK after a spike (flag 1),
-/// otherwise v — after a fault v is c, which is what the shader records then.
-fn record_v_out(
-    flags: &[u8],
-    v: &[f32],
-    v_out: &mut [f32],
-    first: usize,
-    recorded: Option<&[u32]>,
-) {
-    let rec = |k: usize| if flags[k] == 1 { V_PEAK } else { v[k] };
-    match recorded {
-        None => {
-            for (k, o) in v_out.iter_mut().enumerate() {
-                *o = rec(k);
-            }
-        }
-        Some(r) => {
-            let lo = r.partition_point(|&i| (i as usize) < first);
-            let hi = r.partition_point(|&i| (i as usize) < first + v.len());
-            for &i in &r[lo..hi] {
-                let k = i as usize - first;
-                v_out[k] = rec(k);
-            }
-        }
+/// Store the recorded voltage of every cell from its flag and its v after the reset (see
+/// [`recorded`]).
+fn record_v_out(flags: &[u8], v: &[f32], v_out: &mut [f32]) {
+    for ((o, &x), &f) in v_out.iter_mut().zip(v).zip(flags) {
+        *o = recorded(x, f);
     }
 }
 
@@ -322,9 +306,9 @@ fn integrate_with(
     let Extras {
         noise: given,
         mut readout,
-        recorded,
+        lazy_v_out,
     } = extras;
-    *v_out_partial = recorded.is_some();
+    *v_out_partial = lazy_v_out;
     let lif = sim.model == MODEL_LIF;
     *slow_live |= neurons.any_adapt || stp.g_nmda != 0.0;
     let slow = *slow_live;
@@ -394,19 +378,22 @@ fn integrate_with(
                     }
                     None => (None, None),
                 };
+                let (o0, o1) = if lazy_v_out {
+                    (None, None)
+                } else {
+                    (Some(o0), Some(o1))
+                };
                 let h0 = Half {
                     found: &mut f0[0],
                     readout: r0,
                     h: 0,
                     v_out: o0,
-                    recorded,
                 };
                 let h1 = Half {
                     found: &mut f1[0],
                     readout: r1,
                     h: 1,
                     v_out: o1,
-                    recorded,
                 };
                 pair.join(
                     || integrate_half(ctx, c0, h0),
@@ -454,10 +441,13 @@ fn integrate_with(
         scan(&flags[..n], 0, &mut found[0], &mut fix);
         found[1].spikes.clear();
         found[1].faults = 0;
-        record_v_out(&flags[..n], v, v_out, 0, recorded);
+        if !lazy_v_out {
+            record_v_out(&flags[..n], v, v_out);
+        }
         if let Some((halves, parts)) = readout {
-            halves.part(0, &v_out[..halves.mid], 0, &mut parts[0]);
-            halves.part(1, &v_out[halves.mid..], halves.mid, &mut parts[1]);
+            let (m, fl) = (halves.mid, &flags[..n]);
+            halves.part(0, &v[..m], &fl[..m], 0, &mut parts[0]);
+            halves.part(1, &v[m..], &fl[m..], m, &mut parts[1]);
         }
     }
     let spiking = Spiking {
@@ -470,13 +460,13 @@ fn integrate_with(
 }
 
 /// What one half of a split step returns beside its cells: its spikes and faults, its part of
-/// the pads (half `h` of the readout's halves), and its recorded voltages.
+/// the pads (half `h` of the readout's halves), and its recorded voltages where they are
+/// stored.
 struct Half<'a> {
     found: &'a mut Found,
     readout: Option<(&'a ReadoutHalves, &'a mut Vec<i32>)>,
     h: usize,
-    v_out: &'a mut [f32],
-    recorded: Option<&'a [u32]>,
+    v_out: Option<&'a mut [f32]>,
 }
 
 /// One half of a split step on this thread: integrate it, find and reset its spiking and
@@ -512,9 +502,11 @@ fn integrate_half(ctx: &StepCtx, mut c: Chunk, out: Half) {
         },
     };
     scan(flags, first, out.found, &mut fix);
-    record_v_out(flags, v, out.v_out, first, out.recorded);
+    if let Some(v_out) = out.v_out {
+        record_v_out(flags, v, v_out);
+    }
     if let Some((halves, part)) = out.readout {
-        halves.part(out.h, out.v_out, first, part);
+        halves.part(out.h, v, flags, first, part);
     }
 }
 

@@ -216,9 +216,8 @@ fn compare(
     let e = entries.len() as u32;
     let readout_ptr = [0, e / 3, 2 * e / 3, e];
     let halves = ReadoutHalves::new(&readout_ptr, &entries, n / 2);
-    // The engine stores the recorded voltage of the readout's cells alone, and fills in the
-    // rest when the state is read: every other step does so here.
-    let recorded: Vec<u32> = entries.iter().map(|e| e.neuron).collect();
+    // The engine stores no recorded voltage while it steps (the pads come from v and the
+    // flags), and fills them in when the state is read: every other step does so here.
     let mut parts: [Vec<i32>; 2] = Default::default();
     let sim3 = SimParams { n_pads: 3, ..sim };
     for b0 in (0..60u32).step_by(batch) {
@@ -272,9 +271,10 @@ fn compare(
                 Extras {
                     noise: given,
                     readout: Some((&halves, &mut parts)),
-                    recorded: (t % 2 == 1).then_some(&recorded[..]),
+                    lazy_v_out: t % 2 == 1,
                 },
             );
+            work.complete_v_out(&mut state);
             let mut want = vec![0i32; 3];
             readout(
                 &sim3,
@@ -287,7 +287,6 @@ fn compare(
             let got: Vec<i32> = (0..3)
                 .map(|p| parts[0][p].wrapping_add(parts[1][p]))
                 .collect();
-            work.complete_v_out(&mut state);
             for i in 0..n as u32 {
                 integrate_one(
                     &sim,

@@ -94,9 +94,6 @@ pub struct CpuEngine {
     /// first such batch) and each half's partial sums of the step.
     halves: Option<ReadoutHalves>,
     parts: [Vec<i32>; 2],
-    /// The cells the readout reads, ascending: the only ones whose recorded voltage each step
-    /// stores (`save_state` fills in the rest).
-    recorded: Vec<u32>,
     step: u64,
     /// Accumulated seconds per stage, kept when `timing` is on.
     stage_seconds: StageTimes,
@@ -126,12 +123,6 @@ impl CpuEngine {
             ahead: ahead::NoiseAhead::default(),
             halves: None,
             parts: Default::default(),
-            recorded: {
-                let mut r: Vec<u32> = net.readout_entries.iter().map(|e| e.neuron).collect();
-                r.sort_unstable();
-                r.dedup();
-                r
-            },
             step: 0,
             stage_seconds: StageTimes::default(),
             timing,
@@ -210,10 +201,8 @@ impl Engine for CpuEngine {
             ahead,
             halves,
             parts,
-            recorded,
             ..
         } = self;
-        let recorded = &recorded[..];
         // Every step of the batch; with `given`, its noise comes from the helper thread, and
         // with `halves` each thread of a split step sums its own cells' share of the pads.
         let mut run = |mut given: Option<ahead::Consumer>,
@@ -230,7 +219,7 @@ impl Engine for CpuEngine {
                 let extras = integrate::Extras {
                     noise: given.as_mut().map(|c| c.noise(sp.step)),
                     readout: halves.map(|h| (h, &mut *parts)),
-                    recorded: Some(recorded),
+                    lazy_v_out: true,
                 };
                 integrate::integrate_extras(
                     sim,
@@ -269,10 +258,14 @@ impl Engine for CpuEngine {
                         *o = parts[0][p].wrapping_add(parts[1][p]);
                     }
                 } else {
-                    readout(
+                    // The recorded voltages are not stored while stepping: the pads come
+                    // from v and the flags (the same sums as `readout`'s).
+                    let n = net.neurons();
+                    readout::readout_lean(
                         sim,
                         &sp,
-                        state,
+                        &state[..n],
+                        work.flags(),
                         &net.readout_ptr,
                         &net.readout_entries,
                         &mut out.readout,

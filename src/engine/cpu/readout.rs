@@ -3,7 +3,7 @@
 //! +30 mV peak on its step), accumulated in fixed point (2⁻¹⁰ mV) so the sum does not depend on
 //! the order of the entries.
 
-use crate::engine::{READOUT_SCALE, ReadoutEntry, SimParams, StepParams};
+use crate::engine::{READOUT_SCALE, ReadoutEntry, SimParams, StepParams, V_PEAK};
 
 /// Stage 4: pad voltages. GPU twin: `shaders/readout.wgsl`; arguments in its binding order
 /// (sim, stp, state, readout_ptr, readout_entries, pad_out).
@@ -26,6 +26,36 @@ pub fn readout(
         }
         pad_out[base + p] = acc;
     }
+}
+
+/// [`readout`] as the CPU engine runs it: the same sums, from each cell's v after the step's
+/// reset and its flag instead of the stored recorded voltage, which is V_PEAK after a spike
+/// (flag 1) and v otherwise (after a fault v is c, which the shader records then). The engine
+/// then stores no recorded voltage while it steps (`IntegrateWork::complete_v_out`).
+pub(crate) fn readout_lean(
+    sim: &SimParams,
+    step: &StepParams,
+    v: &[f32],
+    flags: &[u8],
+    readout_ptr: &[u32],
+    readout_entries: &[ReadoutEntry],
+    pad_out: &mut [i32],
+) {
+    let base = step.batch_step as usize * sim.n_pads as usize;
+    for p in 0..sim.n_pads as usize {
+        let mut acc = 0i32;
+        for e in &readout_entries[readout_ptr[p] as usize..readout_ptr[p + 1] as usize] {
+            let i = e.neuron as usize;
+            acc = acc.wrapping_add(term(recorded(v[i], flags[i]), e.weight));
+        }
+        pad_out[base + p] = acc;
+    }
+}
+
+/// The recorded voltage of a cell with voltage `v` after the step's reset and flag `flag`.
+#[inline(always)]
+pub(crate) fn recorded(v: f32, flag: u8) -> f32 {
+    if flag == 1 { V_PEAK } else { v }
 }
 
 /// One entry's share of its pad's sum, in fixed point.
@@ -59,16 +89,17 @@ impl ReadoutHalves {
         ReadoutHalves { mid, ptr, entries }
     }
 
-    /// Half `h`'s partial sum of every pad into `out`, from the recorded voltages `v_out` of
-    /// its cells (neurons `first..`).
-    pub fn part(&self, h: usize, v_out: &[f32], first: usize, out: &mut Vec<i32>) {
+    /// Half `h`'s partial sum of every pad into `out`, from the voltages `v` after the step's
+    /// reset and the flags of its cells (neurons `first..`), as [`readout_lean`] reads them.
+    pub fn part(&self, h: usize, v: &[f32], flags: &[u8], first: usize, out: &mut Vec<i32>) {
         let (ptr, entries) = (&self.ptr[h], &self.entries[h]);
         out.clear();
         out.extend(ptr.windows(2).map(|w| {
             entries[w[0] as usize..w[1] as usize]
                 .iter()
                 .fold(0i32, |acc, e| {
-                    acc.wrapping_add(term(v_out[e.neuron as usize - first], e.weight))
+                    let k = e.neuron as usize - first;
+                    acc.wrapping_add(term(recorded(v[k], flags[k]), e.weight))
                 })
         }));
     }
