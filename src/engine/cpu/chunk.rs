@@ -55,9 +55,10 @@ impl Simd {
         v
     }
 
-    /// The widest copy this CPU runs (feature detection is cached by std).
+    /// The widest copy this CPU runs, found once per process (every step asks).
     pub(super) fn best() -> Simd {
-        Simd::supported()[0]
+        static BEST: std::sync::OnceLock<Simd> = std::sync::OnceLock::new();
+        *BEST.get_or_init(|| Simd::supported()[0])
     }
 }
 
@@ -76,6 +77,10 @@ pub(super) struct StepCtx<'a> {
 
 /// One chunk of neurons: `first` and the chunk's slices of state, this step's ring slots and
 /// direct input, and workspace.
+///
+/// The fields repeat `neuron::Lanes`'s on purpose: a `Chunk` holding a `Lanes`, sliced per
+/// block through a method, made the compiled update loop 20–25 % slower (measured 2026-12-15,
+/// `bench` at 2 989 and 100 209 neurons and on the peer network).
 pub(super) struct Chunk<'a> {
     pub(super) first: usize,
     pub(super) v: &'a mut [f32],

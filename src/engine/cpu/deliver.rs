@@ -17,10 +17,10 @@ use crate::engine::{S_EFF_E, S_EFF_I, SimParams, StepParams};
 /// fork-join costs more than the additions).
 const PARALLEL_EVENTS: usize = 50_000;
 
-/// One synapse's ring row (plane and slot: `row · n` is where it starts), its target and its
-/// scaled weight (the shader's `add`).
+/// One synapse's ring row (plane and slot: `row · n` is where it starts) and its target (the
+/// shader's `add`).
 #[inline(always)]
-fn target_row(sim: &SimParams, t: u32, td: u32, w: i32, eff: f32) -> (usize, usize, i32) {
+fn target_row(sim: &SimParams, t: u32, td: u32, w: i32) -> (usize, usize) {
     let (at, slots) = (t.wrapping_add(td >> 24), sim.ring_slots);
     // The network's ring has a power-of-two size (`Network::from_culture`): a mask, not a
     // division (the same slot: x mod 2^k is x & (2^k − 1)).
@@ -30,15 +30,19 @@ fn target_row(sim: &SimParams, t: u32, td: u32, w: i32, eff: f32) -> (usize, usi
         at % slots
     };
     let plane = if w >= 0 { 0 } else { sim.ring_slots };
-    let row = (plane + slot) as usize;
-    (row, (td & 0x00ff_ffff) as usize, (w as f32 * eff) as i32)
+    ((plane + slot) as usize, (td & 0x00ff_ffff) as usize)
+}
+
+/// A weight scaled by its spike's efficacy as the shader scales it, `i32(f32(w) · eff)`.
+#[inline(always)]
+fn scaled(w: i32, eff: f32) -> i32 {
+    (w as f32 * eff) as i32
 }
 
 /// Each synapse of one range (`syn`, `weights`: a spike's excitatory or inhibitory targets,
-/// efficacy `eff`) as `add(ring row, target, scaled weight)`. The weight is scaled as the
-/// shader scales it, `i32(f32(w) · eff)`; with an efficacy of exactly 1 (static synapses) that
-/// is w itself wherever f32(w) is exact (|w| ≤ 2²⁴), so those weights are added as they are —
-/// the same integers, without the conversions.
+/// efficacy `eff`) as `add(ring row, target, scaled weight)`. With an efficacy of exactly 1
+/// (static synapses) the scaled weight is w itself wherever f32(w) is exact (|w| ≤ 2²⁴), so
+/// those weights are added as they are — the same integers, without the conversions.
 #[inline(always)]
 fn each_target(
     sim: &SimParams,
@@ -50,18 +54,18 @@ fn each_target(
 ) {
     if eff == 1.0 {
         for (&td, &w) in syn.iter().zip(weights) {
+            let (row, neuron) = target_row(sim, t, td, w);
+            // A branch, not a select: the conversions are left out, not computed and dropped.
             if w.unsigned_abs() <= 1 << 24 {
-                let (row, neuron, _) = target_row(sim, t, td, w, 1.0);
                 add(row, neuron, w);
             } else {
-                let (row, neuron, w) = target_row(sim, t, td, w, eff);
-                add(row, neuron, w);
+                add(row, neuron, scaled(w, eff));
             }
         }
     } else {
         for (&td, &w) in syn.iter().zip(weights) {
-            let (row, neuron, w) = target_row(sim, t, td, w, eff);
-            add(row, neuron, w);
+            let (row, neuron) = target_row(sim, t, td, w);
+            add(row, neuron, scaled(w, eff));
         }
     }
 }
@@ -69,8 +73,8 @@ fn each_target(
 /// One synapse's ring cell and scaled weight.
 #[inline(always)]
 fn target(sim: &SimParams, t: u32, td: u32, w: i32, eff: f32) -> (usize, i32) {
-    let (row, neuron, w) = target_row(sim, t, td, w, eff);
-    (row * sim.n_neurons as usize + neuron, w)
+    let (row, neuron) = target_row(sim, t, td, w);
+    (row * sim.n_neurons as usize + neuron, scaled(w, eff))
 }
 
 /// Stage 3: deliver this step's spikes through the CSR synapses into the ring.

@@ -198,7 +198,8 @@ pub fn integrate(
     decay_table: &[f32],
     work: &mut IntegrateWork,
 ) {
-    integrate_extras(
+    integrate_with(
+        Simd::best(),
         sim,
         stp,
         neurons,
@@ -238,48 +239,13 @@ fn record_v_out(flags: &[u8], v: &[f32], v_out: &mut [f32]) {
     }
 }
 
-/// [`integrate`] with the CPU engine's [`Extras`]: the same bits.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "integrate's arguments plus the engine's extras"
-)]
-pub(crate) fn integrate_extras(
-    sim: &SimParams,
-    stp: &StepParams,
-    neurons: &NeuronSoa,
-    state: &mut [f32],
-    ring: &mut [i32],
-    counters: &mut [u32],
-    spikes: &mut [u32],
-    raster: &mut [u32],
-    last_spike: &mut [u32],
-    decay_table: &[f32],
-    work: &mut IntegrateWork,
-    extras: Extras,
-) {
-    integrate_with(
-        Simd::best(),
-        sim,
-        stp,
-        neurons,
-        state,
-        ring,
-        counters,
-        spikes,
-        raster,
-        last_spike,
-        decay_table,
-        work,
-        extras,
-    )
-}
-
-/// [`integrate`] on a chosen copy of the chunk loop.
+/// [`integrate`] on a chosen copy of the chunk loop (the engine's is `Simd::best()`), with
+/// the CPU engine's [`Extras`]: the same bits.
 #[allow(
     clippy::too_many_arguments,
     reason = "integrate's arguments plus the copy to run and the engine's extras"
 )]
-fn integrate_with(
+pub(crate) fn integrate_with(
     simd: Simd,
     sim: &SimParams,
     stp: &StepParams,

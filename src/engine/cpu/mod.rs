@@ -221,7 +221,8 @@ impl Engine for CpuEngine {
                     readout: halves.map(|h| (h, &mut *parts)),
                     lazy_v_out: true,
                 };
-                integrate::integrate_extras(
+                integrate::integrate_with(
+                    chunk::Simd::best(),
                     sim,
                     &sp,
                     soa,
