@@ -10,7 +10,7 @@ use culturesim::culture::{self, growth};
 use culturesim::scene::{LoadedScene, Scene, load_scene};
 
 fn paper_scene() -> Scene {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/paper_left_right.toml");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/paper_uniform.toml");
     load_scene(Some(std::path::Path::new(path)), &[], None)
         .expect("paper scene")
         .scene

@@ -25,7 +25,7 @@ fn sizes() -> Vec<usize> {
 }
 
 fn network(n: usize) -> Network {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/paper_left_right.toml");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/paper_uniform.toml");
     let base = load_scene(Some(std::path::Path::new(path)), &[], None).expect("scene");
     let loaded = LoadedScene::from_scene(base.scene.scaled_to_neurons(n));
     let c = culture::build(&loaded).expect("culture").culture;

@@ -182,7 +182,8 @@ pub struct NeuronArgs {
 /// Benchmark the engines over culture sizes (same density, larger dish).
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Scene whose culture is scaled (default: the paper scene).
+    /// Scene whose culture is scaled (default: scenes/paper_uniform.toml, the paper's uniformly
+    /// plated culture).
     #[arg(long, value_name = "SCENE")]
     pub scene: Option<PathBuf>,
     /// Neuron counts, comma-separated.

@@ -107,7 +107,7 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
     let path = a
         .scene
         .clone()
-        .unwrap_or_else(|| PathBuf::from(crate::scene::DEFAULT_SCENE_PATH));
+        .unwrap_or_else(|| PathBuf::from(crate::scene::BENCH_SCENE_PATH));
     let loaded = load(Some(&path), &a.scene_args)?;
     let timing = crate::commands::bench::Timing {
         duration_s: a.duration,

@@ -84,10 +84,27 @@ pub enum CultureStage {
     Senescent,
 }
 
+/// How the cells lie on the dish and how far their connections reach.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CultureLayout {
+    /// The paper's simulated culture: plasma-fractal adhesion over the whole dish, 1000 cells per
+    /// mm² plated, connections peaking at 200 µm. Every network burst takes the whole dish.
+    #[default]
+    Uniform,
+    /// Small aggregates under the array: the cells on 200 µm discs on a 550 µm grid, connections
+    /// peaking at 120 µm, a larger NMDA-like share. Bursts of varying extent; every shipped
+    /// scene's culture (README, "Culture layouts").
+    Aggregated,
+}
+
 /// The `[culture]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct CultureTable {
     /// Its parameter set is the default of every key it sets; keys the scene writes override it.
     pub stage: CultureStage,
+    /// The layout's plating, growth and synapse values are the default of every key they set
+    /// (with the stage's, see `Scene::for_culture`); keys the scene writes override them.
+    pub layout: CultureLayout,
 }

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use super::validate::{Invalid, validate};
-use super::{CultureStage, Scene};
+use super::{CultureLayout, CultureStage, Scene};
 
 /// A scene as loaded, with where it came from (relative paths in it resolve against `base_dir`).
 #[derive(Debug, Clone)]
@@ -152,23 +152,30 @@ pub fn parse_scene_text(
         message: e.to_string().trim_end().to_string(),
     })?;
 
-    // The culture's stage: the last `--set culture.stage=…`, else the file's.
+    // The culture's stage and layout: the last `--set culture.stage=…` (`culture.layout=…`),
+    // else the file's.
     let mut stage = file_scene.culture.stage;
+    let mut layout = file_scene.culture.layout;
     for arg in sets {
         let (key, value) = parse_set(arg)?;
+        let bad = |e: toml::de::Error| SceneError::BadSet {
+            arg: arg.clone(),
+            message: format!("{key}: {}", first_line(&e.to_string())),
+        };
         if key == "culture.stage" {
-            stage = value
-                .try_into()
-                .map_err(|e: toml::de::Error| SceneError::BadSet {
-                    arg: arg.clone(),
-                    message: format!("culture.stage: {}", first_line(&e.to_string())),
-                })?;
+            stage = value.clone().try_into().map_err(bad)?;
+        } else if key == "culture.layout" {
+            layout = value.try_into().map_err(bad)?;
         }
     }
 
     let mut overridden: Vec<(String, String)> = Vec::new();
-    let scene = if sets.is_empty() && seed.is_none() && stage == CultureStage::default() {
-        // The Rust defaults are the default stage's.
+    let scene = if sets.is_empty()
+        && seed.is_none()
+        && stage == CultureStage::default()
+        && layout == CultureLayout::default()
+    {
+        // The Rust defaults are the default stage's and layout's.
         file_scene
     } else {
         // The stage's parameter set, the file's keys over it, then the overrides; they apply to
@@ -180,19 +187,31 @@ pub fn parse_scene_text(
                 message: e.to_string(),
             })
         };
-        let mut table = as_table(&Scene::for_stage(stage))?;
+        let mut table = as_table(&Scene::for_culture(stage, layout))?;
         let written: toml::Table = toml::from_str(text).map_err(|e| SceneError::Parse {
             location: location.to_string(),
             message: e.to_string().trim_end().to_string(),
         })?;
+        let clusters_written = written
+            .get("plating")
+            .and_then(|p| p.get("clusters"))
+            .is_some();
         merge(&mut table, written);
+        let mut clusters_set = false;
         for arg in sets {
             let (key, value) = parse_set(arg)?;
             set_path(&mut table, &key, value).map_err(|message| SceneError::BadSet {
                 arg: arg.clone(),
                 message,
             })?;
+            clusters_set |= key.starts_with("plating.clusters");
             overridden.push((key, format!("from --set {arg}")));
+        }
+        // The aggregated layout's discs are a default, not a written key: a scene (or `--set`)
+        // that plates another way drops them rather than meeting the check that
+        // `[plating.clusters]` goes with `adhesion = "clusters"` only.
+        if !clusters_written && !clusters_set {
+            drop_unused_clusters(&mut table);
         }
         if let Some(seed) = seed {
             let run = table
@@ -359,6 +378,15 @@ fn key_line(doc: &toml_edit::Document<&str>, text: &str, key: &str) -> Option<us
         .span()
         .or_else(|| item.as_table().and_then(|t| t.span()))?;
     Some(text[..span.start.min(text.len())].matches('\n').count() + 1)
+}
+
+/// Remove `plating.clusters` where `plating.adhesion` is not `"clusters"`.
+fn drop_unused_clusters(table: &mut toml::Table) {
+    if let Some(toml::Value::Table(p)) = table.get_mut("plating")
+        && p.get("adhesion").and_then(|a| a.as_str()) != Some("clusters")
+    {
+        p.remove("clusters");
+    }
 }
 
 #[cfg(test)]

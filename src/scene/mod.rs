@@ -30,6 +30,10 @@ use serde::{Deserialize, Serialize};
 /// The scene every command uses when none is given.
 pub const DEFAULT_SCENE_PATH: &str = "scenes/paper_left_right.toml";
 
+/// The scene `bench` scales when none is given: the paper's uniformly plated culture, on which
+/// every speed figure in the README is measured.
+pub const BENCH_SCENE_PATH: &str = "scenes/paper_uniform.toml";
+
 /// One experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]

@@ -14,8 +14,22 @@
 //!   stops (epileptiform), in which a stimulus's response drowns.
 //! - **senescent** (months): synapses lost (out-degree 14) but the survivors strong, slow
 //!   recovery and strong adaptation: rare, regular, stereotyped dish-wide bursts.
+//!
+//! The layouts (`[culture] layout`, [`Scene::for_culture`]): **uniform** is the Rust defaults
+//! (the paper's simulated culture); **aggregated** changes the plating, the growth and the
+//! excitatory synapses on top of each stage:
+//!
+//! - cells on 200 µm discs on a 550 µm grid (centres moved by up to 50 µm), 400 cells per mm²
+//!   plated on them: about 1 200 neurons under the array's pads, in aggregates;
+//! - connections peaking at 120 µm (σ 60 µm): dense inside an aggregate, few across the gaps;
+//! - an NMDA-like share of 0.45 with the stage's fast pulse kept: E weight × 0.7 / 0.55.
+//!
+//! The aggregates then lie at the verge of disconnection, where a burst takes one, some or all
+//! of them (README, "Culture layouts"). The senescent stage's axons have grown out over months:
+//! on this layout its connections peak at the paper's 200 µm (σ 100 µm) and bridge the
+//! aggregates, so every one of its bursts takes the whole dish, as on the uniform layout.
 
-use super::{CultureStage, Scene};
+use super::{AdhesionSource, Clusters, CultureLayout, CultureStage, Scene};
 
 impl Scene {
     /// The defaults of every key for a culture of `stage`.
@@ -43,4 +57,36 @@ impl Scene {
         }
         s
     }
+
+    /// The defaults of every key for a culture of `stage` on `layout` (see the module's text).
+    pub fn for_culture(stage: CultureStage, layout: CultureLayout) -> Scene {
+        let mut s = Scene::for_stage(stage);
+        s.culture.layout = layout;
+        if layout == CultureLayout::Aggregated {
+            s.plating.adhesion = AdhesionSource::Clusters;
+            s.plating.density_per_mm2 = 400.0;
+            s.plating.clusters = Some(Clusters {
+                radius_um: 200.0,
+                spacing_um: 550.0,
+                jitter_um: 50.0,
+            });
+            s.growth.peak_distance_um = 120.0;
+            s.growth.sigma_um = 60.0;
+            // The same fast (AMPA-like) pulse per unit weight as the stage's: w·(1 − f) kept.
+            let fast = s.synapses.weight_exc * (1.0 - s.synapses.nmda_fraction);
+            s.synapses.nmda_fraction = 0.45;
+            s.synapses.weight_exc = aggregated_weight(fast);
+            if stage == CultureStage::Senescent {
+                s.growth.peak_distance_um = 200.0;
+                s.growth.sigma_um = 100.0;
+            }
+        }
+        s
+    }
+}
+
+/// The E weight of the aggregated layout for a fast pulse `fast` (= weight × (1 − 0.45)), to
+/// 0.1: mature 21 · 0.7 → 26.7.
+fn aggregated_weight(fast: f64) -> f64 {
+    (fast / 0.55 * 10.0).round() / 10.0
 }

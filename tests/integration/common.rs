@@ -11,11 +11,14 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The paper's uniformly plated culture and run (`scenes/paper_uniform.toml`): the culture the
+/// plating, growth, engine and golden-hash tests are pinned on (the shipped scenes' aggregated
+/// layout has its own tests, in `dynamics` and `backend`).
 pub fn default_scene_path() -> PathBuf {
-    root().join("scenes/paper_left_right.toml")
+    root().join("scenes/paper_uniform.toml")
 }
 
-/// The default scene with overrides, as the CLI would load it.
+/// The paper's uniform scene with overrides, as the CLI would load it.
 pub fn scene_with(sets: &[&str]) -> Scene {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let path = default_scene_path();

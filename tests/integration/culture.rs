@@ -349,7 +349,7 @@ fn ctrl_c_stops_a_long_growth_and_writes_nothing() {
     let child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
         .args([
             "build",
-            "scenes/paper_left_right.toml",
+            "scenes/paper_uniform.toml",
             "--output",
             path_str(&out),
             "--set",

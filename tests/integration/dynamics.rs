@@ -2,7 +2,7 @@
 //! drugs' effects on the default culture (fixed seeds; the README's "Validation" table reports
 //! the same statistics over more seeds).
 
-use culturesim::scene::{CultureStage, Scene, parse_scene_text};
+use culturesim::scene::{AdhesionSource, CultureLayout, CultureStage, Scene, parse_scene_text};
 
 use crate::common::*;
 
@@ -40,6 +40,32 @@ fn a_stage_sets_the_defaults_and_written_keys_override_it() {
     );
     // The default stage is the Rust defaults.
     assert_eq!(Scene::for_stage(CultureStage::Mature), Scene::default());
+    // The layout: the aggregated one plates on discs with short connections, keeps each
+    // stage's fast pulse at a larger NMDA-like share, and gives the senescent stage the
+    // paper's reach; written keys beat it too.
+    let agg = parse_scene_text("[culture]\nlayout = \"aggregated\"\n", "agg", &[], None).unwrap();
+    assert_eq!(agg.plating.adhesion, AdhesionSource::Clusters);
+    assert_eq!(agg.growth.peak_distance_um, 120.0);
+    assert_eq!(agg.synapses.nmda_fraction, 0.45);
+    assert_eq!(agg.synapses.weight_exc, 26.7); // 21 · 0.7 / 0.55, to 0.1
+    let old = Scene::for_culture(CultureStage::Senescent, CultureLayout::Aggregated);
+    assert_eq!(old.growth.peak_distance_um, 200.0);
+    assert_eq!(old.growth.mean_out_degree, 14.0);
+    assert_eq!(old.synapses.weight_exc, 43.3); // 34 · 0.7 / 0.55
+    let text = "[culture]\nlayout = \"aggregated\"\n[plating]\nadhesion = \"plasma\"\n";
+    let plasma = parse_scene_text(text, "agg", &[], None).unwrap();
+    assert_eq!(plasma.plating.adhesion, AdhesionSource::Plasma);
+    assert_eq!(
+        plasma.plating.clusters, None,
+        "the layout's discs go with its adhesion"
+    );
+    assert_eq!(plasma.growth.peak_distance_um, 120.0);
+    let back = parse_scene_text(text, "agg", &["culture.layout=uniform".into()], None).unwrap();
+    assert_eq!(back.growth.peak_distance_um, 200.0);
+    assert_eq!(
+        Scene::for_culture(CultureStage::Young, CultureLayout::Uniform),
+        Scene::for_stage(CultureStage::Young)
+    );
 }
 
 #[test]
@@ -51,6 +77,21 @@ fn bad_dynamics_keys_are_errors_naming_the_key() {
     assert_eq!(o.status.code(), Some(2));
     assert!(
         stderr(&o).contains("ancient") && stderr(&o).contains("line 2"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::write(&file, "[culture]\n\nlayout = \"round\"\n").unwrap();
+    let o = culturesim(&["scene", path_str(&file)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("round") && stderr(&o).contains("line 3"),
+        "{}",
+        stderr(&o)
+    );
+    let o = culturesim(&["scene", "--set", "culture.layout=square"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("culture.layout") && stderr(&o).contains("square"),
         "{}",
         stderr(&o)
     );
@@ -153,10 +194,20 @@ fn f(v: &serde_json::Value) -> f64 {
 
 #[test]
 fn the_default_culture_bursts_within_the_published_ranges() {
-    for seed in ["1", "2"] {
-        let s = run_scene("scenes/control_no_stimulation.toml", "180", seed, &[]);
+    // The shipped scenes' culture (aggregated layout) on two seeds, and the paper's uniformly
+    // plated one on a third.
+    for (seed, layout) in [("1", "aggregated"), ("2", "aggregated"), ("3", "uniform")] {
+        let set = format!("culture.layout={layout}");
+        let s = run_scene("scenes/control_no_stimulation.toml", "300", seed, &[&set]);
         let b = &s["bursts"]["neurons"];
-        let what = format!("seed {seed}: {b}");
+        let what = format!("seed {seed}, {layout}: {b}");
+        if layout == "aggregated" {
+            // Bursts of varying extent: some stay in a few aggregates, some take most of the
+            // dish (the paper: "localized to one region, spread across the culture").
+            let r = &b["recruitment"];
+            assert!(f(&r["p10"]) < 0.5, "local bursts; {what}");
+            assert!(f(&r["p90"]) > 0.7, "dish-wide bursts; {what}");
+        }
         let rate = f(&s["mean_rate_hz"]);
         assert!((0.1..=5.0).contains(&rate), "rate {rate} Hz; {what}");
         let per_min = f(&b["rate_per_min"]);
@@ -174,7 +225,7 @@ fn the_default_culture_bursts_within_the_published_ranges() {
     }
 }
 
-/// The README's variant (Culture dynamics, "Known shortfalls"): excitation at the edge of
+/// The README's variant of the uniform layout (Culture layouts): excitation at the edge of
 /// ignition, a busier background and slow E→E recovery give bursts of varying extent — some
 /// local, most dish-wide — while every other statistic stays in its published range.
 #[test]
@@ -185,6 +236,8 @@ fn a_culture_at_the_edge_of_ignition_bursts_with_varying_extent() {
         "synapses.weight_exc=16",
         "plasticity.ee.tau_rec_ms=5000",
     ];
+    let uniform = "culture.layout=uniform";
+    let variant = [&[uniform][..], &variant[..]].concat();
     let s = run_scene("scenes/control_no_stimulation.toml", "300", "1", &variant);
     let b = &s["bursts"]["neurons"];
     let r = &b["recruitment"];
@@ -193,8 +246,8 @@ fn a_culture_at_the_edge_of_ignition_bursts_with_varying_extent() {
     assert!((1.0..=30.0).contains(&f(&b["rate_per_min"])), "{b}");
     assert!(f(&b["burstiness_index"]) >= 0.4, "{b}");
     assert!((0.3..=1.5).contains(&f(&b["ibi_cv"])), "{b}");
-    // The default culture's bursts are all dish-wide (the shortfall the variant answers).
-    let d = run_scene("scenes/control_no_stimulation.toml", "300", "1", &[]);
+    // The uniform culture's bursts are all dish-wide (the shortfall the variant answers).
+    let d = run_scene("scenes/control_no_stimulation.toml", "300", "1", &[uniform]);
     assert!(
         f(&d["bursts"]["neurons"]["recruitment"]["p10"]) > 0.9,
         "{}",
@@ -272,7 +325,7 @@ fn a_single_pulse_evokes_a_late_network_response_that_cnqx_and_apv_remove() {
 fn the_stages_differ_as_the_literature_describes() {
     let quiet = "scenes/control_no_stimulation.toml";
     let per_min = |s: &serde_json::Value| f(&s["bursts"]["neurons"]["rate_per_min"]);
-    let mature = run_scene(quiet, "120", "4", &[]);
+    let mature = run_scene(quiet, "300", "4", &[]);
     // Young: near-continuous, epileptiform activity ...
     let young = run_scene(quiet, "60", "4", &["culture.stage=young"]);
     assert!(
@@ -294,7 +347,7 @@ fn the_stages_differ_as_the_literature_describes() {
         "young, far from the pad: {far}"
     );
     // Senescent: rarer bursts than the mature culture's, every one dish-wide.
-    let old = run_scene(quiet, "120", "4", &["culture.stage=senescent"]);
+    let old = run_scene(quiet, "300", "4", &["culture.stage=senescent"]);
     assert!(
         per_min(&old) < 0.8 * per_min(&mature),
         "senescent {} vs mature {} bursts/min",
@@ -340,15 +393,15 @@ fn no_late_phase_under_a_synaptic_block(blocked: &serde_json::Value) {
 
 #[test]
 fn an_aggregated_culture_bursts_with_varying_extent_answers_drugs_and_a_pulse_and_moves_the_arm() {
-    // Small aggregates under the array (scenes/aggregated_culture.toml: 300 s spontaneous, then
-    // 120 s of single pulses on pad 44; scenes/paper_aggregated.toml: the paper's experiment on
-    // the same culture).
+    // The shipped scenes' culture, small aggregates under the array
+    // (scenes/aggregated_culture.toml: 300 s spontaneous, then 120 s of single pulses on pad 44;
+    // scenes/paper_left_right.toml: the paper's experiment on the same culture).
     for seed in ["1", "2"] {
         let s = run_scene("scenes/aggregated_culture.toml", "420", seed, &[]);
         aggregates_burst_and_answer(&s, seed);
         let b = &s["epochs"][0]["bursts"]["neurons"];
         // The paper's experiment: left stimulation turns the arm left, right stimulation right.
-        let paper = run_scene("scenes/paper_aggregated.toml", "60", seed, &[]);
+        let paper = run_scene("scenes/paper_left_right.toml", "60", seed, &[]);
         let at = |t: f64| {
             paper["total_motion"]
                 .as_array()

@@ -14,7 +14,8 @@ use culturesim::stimulus::Stimulus;
 
 use crate::common::*;
 
-const SCENE: &str = "scenes/paper_left_right.toml";
+/// The paper's uniform culture: these tests pin its neuron and spike counts.
+const SCENE: &str = "scenes/paper_uniform.toml";
 
 /// A spike file's rows `(t_ms, neuron)`, after checking its header and that every row is two
 /// whole numbers.

@@ -1,5 +1,6 @@
-//! Golden values of the default scene at seed 1: the culture (plating and growth), and the
-//! simulation state after [`STATE_STEPS`] steps of it with the scene's stimulation (on the CPU
+//! Golden values of the paper's uniform scene (`scenes/paper_uniform.toml`, the default scene
+//! until the shipped scenes took the aggregated layout) at seed 1: the culture (plating and
+//! growth), and the simulation state after [`STATE_STEPS`] steps of it with the scene's stimulation (on the CPU
 //! engine, and the same value from the GPU engine in `strict` float mode). Re-mint a value only
 //! in a commit whose message says why it changed (plating, growth, the model or the numeric
 //! conventions changed on purpose); an unexplained change is a bug.

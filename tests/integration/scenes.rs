@@ -1,7 +1,9 @@
 //! Scenes: defaults, `--set`/`--seed` overrides, and validation errors that name the key, the
 //! file and the line.
 
-use culturesim::scene::{Scene, SceneError, load_scene, parse_scene_text};
+use culturesim::scene::{
+    AdhesionSource, CultureLayout, CultureStage, Scene, SceneError, load_scene, parse_scene_text,
+};
 
 use crate::common::*;
 
@@ -11,7 +13,42 @@ fn parse(text: &str, sets: &[&str]) -> Result<Scene, SceneError> {
 }
 
 #[test]
-fn default_scene_file_is_the_paper_run() {
+fn the_default_scene_is_the_paper_run_on_the_aggregated_layout() {
+    let path = root().join(culturesim::scene::DEFAULT_SCENE_PATH);
+    let s = load_scene(Some(&path), &[], None).unwrap().scene;
+    let uniform = load_scene(Some(&default_scene_path()), &[], None)
+        .unwrap()
+        .scene;
+    // The same schedule, array, backend and run as the paper's uniform scene ...
+    assert_eq!(s.stimulus, uniform.stimulus);
+    assert_eq!(s.electrodes, uniform.electrodes);
+    assert_eq!(s.control, uniform.control);
+    assert_eq!(s.run, uniform.run);
+    // ... on the mature stage's aggregated culture, every culture key the layout's default.
+    assert_eq!(
+        Scene {
+            description: s.description.clone(),
+            ..Scene::for_culture(CultureStage::Mature, CultureLayout::Aggregated)
+        },
+        s
+    );
+    assert_eq!(s.plating.adhesion, AdhesionSource::Clusters);
+    assert_eq!(s.growth.peak_distance_um, 120.0);
+    // `--set culture.layout=uniform` turns it into the paper's uniform scene.
+    let back = load_scene(Some(&path), &["culture.layout=uniform".into()], None)
+        .unwrap()
+        .scene;
+    assert_eq!(
+        Scene {
+            description: uniform.description.clone(),
+            ..back
+        },
+        uniform
+    );
+}
+
+#[test]
+fn the_uniform_scene_file_is_the_paper_run() {
     let s = load_scene(Some(&default_scene_path()), &[], None)
         .unwrap()
         .scene;
@@ -251,7 +288,10 @@ fn printed_scene_round_trips() {
     assert_eq!(code(&o), 0, "{}", stderr(&o));
     let printed = stdout(&o);
     let again = parse(&printed, &[]).unwrap();
-    assert_eq!(again, scene_with(&["run.seed=4"]));
+    let path = root().join("scenes/paper_left_right.toml");
+    let want = load_scene(Some(&path), &[], Some(4)).unwrap().scene;
+    assert_eq!(again, want);
+    assert_eq!(again.culture.layout, CultureLayout::Aggregated);
 }
 
 // ------------------------------------------------------------------ hardening
