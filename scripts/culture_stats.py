@@ -3,11 +3,12 @@
 under each drug) over several seeds, from `culturesim run` summaries (burst keys: README, "Burst
 analysis"). Usage: scripts/culture_stats.py [--seeds 1,2,3,4,5] [--seconds 300] [--bin PATH]
 
-Each row is one condition: the unstimulated control scene (`control_no_stimulation.toml`) with
-the stage or the drug set on it, or the clustered or the aggregated culture
-(`clustered_culture.toml`, `aggregated_culture.toml`, their first 300 s: the spontaneous
-epoch); the statistics are the mean and the range over the seeds.
-`--only clustered` runs the clustered rows alone, `--only aggregated` the aggregated ones."""
+Each row is one condition: the unstimulated control scene (`control_no_stimulation.toml`, the
+shipped scenes' culture: the aggregated layout) with the stage or the drug set on it, the same
+on the paper's uniform layout (`culture.layout=uniform`), or the clustered culture
+(`clustered_culture.toml`, its first 300 s: the spontaneous epoch); the statistics are the mean
+and the range over the seeds. `--only uniform` runs the uniform rows alone, `--only clustered`
+the clustered ones."""
 import argparse, json, statistics, subprocess, sys
 
 ap = argparse.ArgumentParser()
@@ -20,7 +21,6 @@ seeds = [int(s) for s in a.seeds.split(",")]
 
 QUIET = "scenes/control_no_stimulation.toml"
 CLUSTERED = "scenes/clustered_culture.toml"
-AGGREGATED = "scenes/aggregated_culture.toml"
 CONDITIONS = [
     ("mature (default)", []),
     ("young", ["culture.stage=young"]),
@@ -30,18 +30,16 @@ CONDITIONS = [
     ("mature + CNQX 10 µM", ["pharmacology.cnqx_um=10"]),
     ("mature + CNQX 10 µM + APV 50 µM", ["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"]),
     ("mature + TTX 1 µM", ["pharmacology.ttx_nm=1000"]),
+]
+UNIFORM = "culture.layout=uniform"
+CONDITIONS += [("uniform " + name.replace(" (default)", ""), [UNIFORM] + sets)
+               for name, sets in CONDITIONS]
+CONDITIONS += [
     ("clustered", [], CLUSTERED),
     ("clustered + bicuculline 10 µM", ["pharmacology.bicuculline_um=10"], CLUSTERED),
     ("clustered + APV 50 µM", ["pharmacology.apv_um=50"], CLUSTERED),
     ("clustered + CNQX 10 µM + APV 50 µM",
      ["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"], CLUSTERED),
-    ("aggregated", [], AGGREGATED),
-    ("aggregated + bicuculline 10 µM", ["pharmacology.bicuculline_um=10"], AGGREGATED),
-    ("aggregated + APV 50 µM", ["pharmacology.apv_um=50"], AGGREGATED),
-    ("aggregated + CNQX 10 µM", ["pharmacology.cnqx_um=10"], AGGREGATED),
-    ("aggregated + CNQX 10 µM + APV 50 µM",
-     ["pharmacology.cnqx_um=10", "pharmacology.apv_um=50"], AGGREGATED),
-    ("aggregated + TTX 1 µM", ["pharmacology.ttx_nm=1000"], AGGREGATED),
 ]
 
 def run(sets, seed, scene):

@@ -1,8 +1,7 @@
 #!/bin/sh
 # Regenerate the README's figures (docs/figures/: Figure 3 panels, the closed-loop tracking,
 # the probe scene's evoked responses, the clustered and aggregated cultures' maps and rasters,
-# Figure 3 on the aggregated culture) from the shipped
-# scenes.
+# Figure 3 and the bursts of the paper's uniform culture) from the shipped scenes.
 # Usage: scripts/figures.sh [path/to/culturesim]   (default: target/release/culturesim)
 set -eu
 bin=${1:-target/release/culturesim}
@@ -21,6 +20,9 @@ cp "$tmp/figure3_culture/activation.png" "$out/activation_culture.png"
 panel figure3_no_stimulation scenes/control_no_stimulation.toml
 cp "$tmp/figure3_no_stimulation/raster_bursts.png" "$out/raster_bursts_mature.png"
 cp "$tmp/figure3_no_stimulation/asdr.png" "$out/asdr_mature.png"
+panel uniform_no_stimulation scenes/control_no_stimulation.toml --set culture.layout=uniform
+cp "$tmp/uniform_no_stimulation/raster_bursts.png" "$out/raster_bursts_uniform.png"
+rm "$out/uniform_no_stimulation.png"
 panel figure3_artefact_only scenes/control_artefact_only.toml
 panel figure3_artefact_only_unsuppressed scenes/control_artefact_only.toml \
     --set detector.blank_ms=0 --set detector.artefact_subtraction=false
@@ -44,5 +46,5 @@ echo "map_clustered, raster_bursts_clustered: the clustered culture (seed 1 map,
 "$bin" run scenes/aggregated_culture.toml --engine cpu --seed 1 --duration 120 \
     --plots "$tmp/aggregated" --summary "$tmp/aggregated.json" >/dev/null
 cp "$tmp/aggregated/raster_bursts.png" "$out/raster_bursts_aggregated.png"
-panel figure3_aggregated scenes/paper_aggregated.toml
-echo "map_aggregated, raster_bursts_aggregated, figure3_aggregated: the aggregated culture (seed 1)"
+echo "map_aggregated, raster_bursts_aggregated: the aggregated culture (seed 1)"
+panel figure3_uniform scenes/paper_uniform.toml
