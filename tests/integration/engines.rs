@@ -20,6 +20,43 @@ fn quiet(_: u64, _: usize) -> f32 {
 }
 
 #[test]
+fn ring_marks_leave_every_bit_as_reading_every_ring_cell_does() {
+    // A culture above the marks' threshold (about 40 000 neurons), busy enough that some
+    // blocks of a slot receive input and most do not; with stimulation on a few pads, and a
+    // save and restore half-way (which marks every block).
+    let scene = scene_with(&["dish.size_um=9180"]);
+    let c = build(scene.clone()).culture;
+    let net = Network::from_culture(&c, &scene).unwrap();
+    assert!(net.neurons() >= 32_768, "{}", net.neurons());
+    let pads = |first: u64, pad: usize| {
+        if pad.is_multiple_of(7) && (300..310).contains(&(first % 500)) {
+            40.0
+        } else {
+            0.0
+        }
+    };
+    let go = |mut e: CpuEngine| {
+        let mut outs = run(&mut e, 700, 100, &pads);
+        let saved = e.save_state().unwrap();
+        let mut again = CpuEngine::new(e.network().clone(), 1 << 20);
+        again.restore_state(&saved).unwrap();
+        outs.extend(run(&mut again, 700, 100, &pads));
+        (outs, again.save_state().unwrap())
+    };
+    let marked = CpuEngine::new(net.clone(), 1 << 20);
+    assert!(marked.has_ring_marks());
+    let (a, sa) = go(marked);
+    let (b, sb) = go(CpuEngine::new(net, 1 << 20).without_ring_marks());
+    let spikes: usize = a.iter().map(|o| o.spikes.len()).sum();
+    assert!(
+        spikes > 1000,
+        "{spikes} spikes: too quiet to test the marks"
+    );
+    assert!(a == b, "outputs differ with and without the ring's marks");
+    assert!(sa == sb, "states differ with and without the ring's marks");
+}
+
+#[test]
 fn one_and_two_threads_give_identical_output() {
     let (_, net) = paper();
     let pool = |n| {

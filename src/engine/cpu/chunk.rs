@@ -5,6 +5,7 @@
 //! give the same bits. Also the block draw of a step pair's noise that `ahead` shares.
 
 use super::NeuronSoa;
+use super::marks::RingMarks;
 use super::neuron::{Lanes, by_model};
 use crate::engine::{SimParams, StepParams, rng};
 
@@ -73,6 +74,9 @@ pub(super) struct StepCtx<'a> {
     pub(super) mode: NoiseMode<'a>,
     /// Integrate the adaptation and NMDA-like currents (see `IntegrateWork::slow_live`).
     pub(super) slow: bool,
+    /// The ring's marks and this step's slot: an unmarked block's ring cells are all 0 and are
+    /// neither read nor cleared (see `marks`).
+    pub(super) marks: Option<(&'a RingMarks, usize)>,
 }
 
 /// One chunk of neurons: `first` and the chunk's slices of state, this step's ring slots and
@@ -173,6 +177,7 @@ fn chunk_generic(ctx: &StepCtx, c: Chunk) {
         t,
         mode,
         slow,
+        marks,
         ..
     } = *ctx;
     let Chunk {
@@ -213,6 +218,9 @@ fn chunk_generic(ctx: &StepCtx, c: Chunk) {
             }
             NoiseMode::Given(_) => {}
         }
+        // A block whose ring cells `deliver` did not mark reads them as the zeros they are,
+        // without touching the ring (`RING = false`: the same operations on the same values).
+        let ring = !marks.is_some_and(|(marks, slot)| marks.clean(slot, g, m));
         let lanes = Lanes {
             v: &mut v[start..start + m],
             u: &mut u[start..start + m],
@@ -228,16 +236,22 @@ fn chunk_generic(ctx: &StepCtx, c: Chunk) {
             NoiseMode::Given(given) => &given[g..g + m],
             _ => &noise[..m],
         };
-        match (stim, p.any_bias, slow) {
-            (false, false, true) => by_model::<false, false, true>(sim, stp, p, g, nz, lanes),
-            (false, true, true) => by_model::<false, true, true>(sim, stp, p, g, nz, lanes),
-            (true, false, true) => by_model::<true, false, true>(sim, stp, p, g, nz, lanes),
-            (true, true, true) => by_model::<true, true, true>(sim, stp, p, g, nz, lanes),
-            (false, false, false) => by_model::<false, false, false>(sim, stp, p, g, nz, lanes),
-            (false, true, false) => by_model::<false, true, false>(sim, stp, p, g, nz, lanes),
-            (true, false, false) => by_model::<true, false, false>(sim, stp, p, g, nz, lanes),
-            (true, true, false) => by_model::<true, true, false>(sim, stp, p, g, nz, lanes),
+        /// `by_model` monomorphised for the block's (stimulation, bias, slow currents, ring).
+        macro_rules! update {
+            ($($s:literal $b:literal $w:literal $r:literal),*) => {
+                match (stim, p.any_bias, slow, ring) {
+                    $(($s, $b, $w, $r) => by_model::<$s, $b, $w, $r>(sim, stp, p, g, nz, lanes),)*
+                }
+            };
         }
+        update!(
+            false false false false, false false false true, false false true false,
+            false false true true, false true false false, false true false true,
+            false true true false, false true true true, true false false false,
+            true false false true, true false true false, true false true true,
+            true true false false, true true false true, true true true false,
+            true true true true
+        );
         start += m;
     }
 }

@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicI32, Ordering};
 
 use rayon::prelude::*;
 
+use super::marks::RingMarks;
 use super::spin::SpinPair;
 use crate::engine::{S_EFF_E, S_EFF_I, SimParams, StepParams};
 
@@ -97,20 +98,22 @@ pub fn deliver(
     ring: &mut [i32],
 ) {
     deliver_on(
-        None, sim, step, counters, spikes, row_ptr, row_split, syn, weights, state, ring,
+        None, None, sim, step, counters, spikes, row_ptr, row_split, syn, weights, state, ring,
     )
 }
 
 /// [`deliver`], or with `halves` on two threads, here and on the helper: each adds the
 /// synapses whose targets are on its side of neuron `mid` (its rows of the ring), reading every
 /// spike's row. The same integer sums, so the same bits; no atomics, and each side's ring rows
-/// stay in its own core's cache where the step is split at `mid` too.
+/// stay in its own core's cache where the step is split at `mid` too. With `marks`, every
+/// block of a slot it adds to is marked (see `marks`).
 #[allow(
     clippy::too_many_arguments,
-    reason = "deliver's arguments plus the helper and the split"
+    reason = "deliver's arguments plus the helper, the split and the ring's marks"
 )]
 pub(crate) fn deliver_on(
     halves: Option<(&mut SpinPair, usize)>,
+    marks: Option<&RingMarks>,
     sim: &SimParams,
     step: &StepParams,
     counters: &[u32],
@@ -138,6 +141,7 @@ pub(crate) fn deliver_on(
         );
         [(start..split, eff_e[j]), (split..end, eff_i[j])]
     };
+
     if let Some((pair, mid)) = halves {
         // The delay planes' rows (the direct input after them is not deliver's), each cut at
         // mid.
@@ -149,19 +153,25 @@ pub(crate) fn deliver_on(
         let side = |ring_rows: &mut [&mut [i32]], lo: usize, hi: usize| {
             for &j in spikes {
                 for (range, eff) in rows(j) {
-                    each_target(
-                        sim,
-                        t,
-                        &syn[range.clone()],
-                        &weights[range],
-                        eff,
-                        |row, neuron, w| {
+                    let (syn, weights) = (&syn[range.clone()], &weights[range]);
+                    let mut add = |row: usize, neuron: usize, w: i32| {
+                        let cell = &mut ring_rows[row][neuron - lo];
+                        *cell = cell.wrapping_add(w);
+                    };
+                    // Marking or not, chosen once per range rather than per synapse.
+                    match marks {
+                        Some(marks) => each_target(sim, t, syn, weights, eff, |row, neuron, w| {
                             if (lo..hi).contains(&neuron) {
-                                let cell = &mut ring_rows[row][neuron - lo];
-                                *cell = cell.wrapping_add(w);
+                                add(row, neuron, w);
+                                marks.mark(row, neuron);
                             }
-                        },
-                    );
+                        }),
+                        None => each_target(sim, t, syn, weights, eff, |row, neuron, w| {
+                            if (lo..hi).contains(&neuron) {
+                                add(row, neuron, w);
+                            }
+                        }),
+                    }
                 }
             }
         };
@@ -175,17 +185,18 @@ pub(crate) fn deliver_on(
     if events < PARALLEL_EVENTS {
         for &j in spikes {
             for (range, eff) in rows(j) {
-                each_target(
-                    sim,
-                    t,
-                    &syn[range.clone()],
-                    &weights[range],
-                    eff,
-                    |row, neuron, w| {
-                        let cell = row * n + neuron;
-                        ring[cell] = ring[cell].wrapping_add(w);
-                    },
-                );
+                let (syn, weights) = (&syn[range.clone()], &weights[range]);
+                let mut add = |row: usize, neuron: usize, w: i32| {
+                    let cell = row * n + neuron;
+                    ring[cell] = ring[cell].wrapping_add(w);
+                };
+                match marks {
+                    Some(marks) => each_target(sim, t, syn, weights, eff, |row, neuron, w| {
+                        add(row, neuron, w);
+                        marks.mark(row, neuron);
+                    }),
+                    None => each_target(sim, t, syn, weights, eff, &mut add),
+                }
             }
         }
     } else {
@@ -199,6 +210,9 @@ pub(crate) fn deliver_on(
                 for k in range {
                     let (cell, w) = target(sim, t, syn[k], weights[k], eff);
                     atomic[cell].fetch_add(w, Ordering::Relaxed);
+                    if let Some(marks) = marks {
+                        marks.mark(cell / n, cell % n);
+                    }
                 }
             }
         });
@@ -294,10 +308,76 @@ mod tests {
                 &sim, &step, &counters, &spikes, args.0, args.1, args.2, args.3, &state, &mut one,
             );
             assert_eq!(one, want, "{slots} slots: one thread");
+            // With marks: the same sums, and every block holding a non-zero cell marked.
+            let covered = |ring: &[i32], marks: &RingMarks| {
+                (0..slots as usize).all(|slot| {
+                    (0..n).step_by(64).all(|first| {
+                        let len = 64.min(n - first);
+                        let zero = [slot, slots as usize + slot].iter().all(|&row| {
+                            ring[row * n + first..row * n + first + len]
+                                .iter()
+                                .all(|&x| x == 0)
+                        });
+                        zero || !marks.clean(slot, first, len)
+                    })
+                })
+            };
+            let marks = RingMarks::new(slots as usize, n);
+            two.iter_mut().for_each(|x| *x = 0);
+            deliver_on(
+                None,
+                Some(&marks),
+                &sim,
+                &step,
+                &counters,
+                &spikes,
+                args.0,
+                args.1,
+                args.2,
+                args.3,
+                &state,
+                &mut two,
+            );
+            assert_eq!(one, two, "{slots} slots: one thread, marking");
+            assert!(
+                covered(&two, &marks),
+                "{slots} slots: an unmarked block holds input"
+            );
+            // The slot of this step itself receives nothing (delays 1–7 of 8 slots).
+            if slots == 8 {
+                assert!(marks.clean((t % slots) as usize, 0, n));
+            }
+            // Enough events for rayon's atomic path (every spike listed 7 times: 70 000).
+            let many: Vec<u32> = (0..7).flat_map(|_| spikes.iter().copied()).collect();
+            let mut counters7 = counters.clone();
+            counters7[COUNTER_STEPS] = many.len() as u32;
+            let (mut seven, mut seven_marked) = (vec![0i32; len], vec![0i32; len]);
+            deliver(
+                &sim, &step, &counters7, &many, args.0, args.1, args.2, args.3, &state, &mut seven,
+            );
+            let marks = RingMarks::new(slots as usize, n);
+            deliver_on(
+                None,
+                Some(&marks),
+                &sim,
+                &step,
+                &counters7,
+                &many,
+                args.0,
+                args.1,
+                args.2,
+                args.3,
+                &state,
+                &mut seven_marked,
+            );
+            assert_eq!(seven, seven_marked, "{slots} slots: atomic path, marking");
+            assert!(covered(&seven_marked, &marks), "{slots} slots: atomic path");
             for mid in [0, 1, n / 2, n - 1] {
                 two.iter_mut().for_each(|x| *x = 0);
+                let marks = RingMarks::new(slots as usize, n);
                 deliver_on(
                     Some((&mut pair, mid)),
+                    Some(&marks),
                     &sim,
                     &step,
                     &counters,
@@ -310,6 +390,10 @@ mod tests {
                     &mut two,
                 );
                 assert_eq!(one, two, "{slots} slots: split at {mid}");
+                assert!(
+                    covered(&two, &marks),
+                    "{slots} slots: split at {mid}, marks"
+                );
             }
             assert!(one.iter().filter(|&&x| x != 0).count() > n);
         }

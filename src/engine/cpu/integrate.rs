@@ -19,6 +19,7 @@ use rayon::prelude::*;
 
 use super::NeuronSoa;
 use super::chunk::{Chunk, NoiseMode, Simd, StepCtx, integrate_chunk};
+use super::marks::RingMarks;
 use super::neuron::Cell;
 use super::readout::{ReadoutHalves, recorded};
 use super::spikes::{Found, Reset, Spiking, record, scan};
@@ -229,6 +230,9 @@ pub(crate) struct Extras<'a> {
     /// [`IntegrateWork::complete_v_out`] fills them in when the state is read. Without it every
     /// cell's is stored, as the shader does.
     pub(crate) lazy_v_out: bool,
+    /// The ring's marks (`deliver` keeps them): the blocks of this step's slot it did not mark
+    /// are all 0 and left untouched (see `marks`). Without them every cell is read.
+    pub(crate) marks: Option<&'a RingMarks>,
 }
 
 /// Store the recorded voltage of every cell from its flag and its v after the reset (see
@@ -273,6 +277,7 @@ pub(crate) fn integrate_with(
         noise: given,
         mut readout,
         lazy_v_out,
+        marks,
     } = extras;
     *v_out_partial = lazy_v_out;
     let lif = sim.model == MODEL_LIF;
@@ -323,6 +328,7 @@ pub(crate) fn integrate_with(
             t,
             mode,
             slow,
+            marks: marks.map(|m| (m, slot)),
         };
         match pair {
             // The helper draws the noise ahead: every neuron here.

@@ -4,6 +4,7 @@
 use super::*;
 use crate::engine::cpu::ahead::draw_pair_on;
 use crate::engine::cpu::integrate_one;
+use crate::engine::cpu::marks::CELLS;
 use crate::engine::cpu::{ReadoutHalves, readout};
 use crate::engine::decay::DecayTable;
 use crate::engine::{
@@ -220,6 +221,7 @@ fn compare(
     // flags), and fills them in when the state is read: every other step does so here.
     let mut parts: [Vec<i32>; 2] = Default::default();
     let sim3 = SimParams { n_pads: 3, ..sim };
+    let marks = RingMarks::new(sim.ring_slots as usize, n);
     for b0 in (0..60u32).step_by(batch) {
         let mut counters = vec![0u32; COUNTER_STEPS + batch];
         let mut raster = vec![0u32; 2 * sim.raster_capacity as usize];
@@ -248,6 +250,28 @@ fn compare(
                 tiny(&mut state, &mut ring[slot * n..(slot + 1) * n], n, t);
                 tiny(&mut state_r, &mut ring_r[slot * n..(slot + 1) * n], n, t);
             }
+            // In the larger cultures, on even steps every third block of cells gets no synaptic
+            // input (its excitatory input moves to the direct plane); the marks then leave
+            // those blocks' ring cells unread (`RING = false`), as `deliver`'s would. (The
+            // smaller ones keep every input, so that their rasters still overflow.)
+            for first in (0..n).step_by(CELLS) {
+                let cells = first..(first + CELLS).min(n);
+                let rows = [slot, sim.ring_slots as usize + slot];
+                if n > 10_000 && t.is_multiple_of(2) && (first / CELLS) % 3 == 1 {
+                    for r in [&mut ring, &mut ring_r] {
+                        for i in cells.clone() {
+                            let e = std::mem::take(&mut r[slot * n + i]);
+                            r[2 * plane + i] = r[2 * plane + i].wrapping_add(e);
+                            r[plane + slot * n + i] = 0;
+                        }
+                    }
+                }
+                for row in rows {
+                    if ring[row * n..][cells.clone()].iter().any(|&x| x != 0) {
+                        marks.mark(row, first);
+                    }
+                }
+            }
             let given = ahead.then(|| {
                 if t & 1 == 0 || t == first {
                     let key = (sim.key0, sim.key1);
@@ -272,8 +296,10 @@ fn compare(
                     noise: given,
                     readout: Some((&halves, &mut parts)),
                     lazy_v_out: t % 2 == 1,
+                    marks: Some(&marks),
                 },
             );
+            marks.clear_slot(slot);
             work.complete_v_out(&mut state);
             let mut want = vec![0i32; 3];
             readout(
@@ -332,7 +358,9 @@ fn compare(
         total_faults += counters[COUNTER_FAULTS] as u64;
         assert!(
             counters[COUNTER_RASTER] > sim.raster_capacity || n < 1000,
-            "the raster never overflowed"
+            "the raster never overflowed: {} of {} (n {n}, model {model}, b0 {b0})",
+            counters[COUNTER_RASTER],
+            sim.raster_capacity
         );
     }
     // No slow current is left subnormal.

@@ -15,6 +15,7 @@ mod deliver;
 mod inject;
 mod integrate;
 mod integrate_one;
+mod marks;
 mod neuron;
 mod readout;
 mod release;
@@ -94,6 +95,9 @@ pub struct CpuEngine {
     /// first such batch) and each half's partial sums of the step.
     halves: Option<ReadoutHalves>,
     parts: [Vec<i32>; 2],
+    /// Which blocks of the ring's slots `deliver` added to, from [`marks::MARKS_MIN`] neurons
+    /// (see `marks`).
+    marks: Option<marks::RingMarks>,
     step: u64,
     /// Accumulated seconds per stage, kept when `timing` is on.
     stage_seconds: StageTimes,
@@ -123,12 +127,31 @@ impl CpuEngine {
             ahead: ahead::NoiseAhead::default(),
             halves: None,
             parts: Default::default(),
+            marks: (n >= marks::MARKS_MIN)
+                .then(|| marks::RingMarks::new(sim.ring_slots as usize, n)),
             step: 0,
             stage_seconds: StageTimes::default(),
             timing,
             sim,
             net,
         }
+    }
+}
+
+impl CpuEngine {
+    /// This engine without the ring's marks: `integrate` reads every ring cell, as the shader
+    /// does (the reference the marks are tested against; the same bits).
+    #[doc(hidden)]
+    pub fn without_ring_marks(mut self) -> CpuEngine {
+        self.marks = None;
+        self
+    }
+
+    /// Whether the engine keeps marks of the ring blocks `deliver` adds to (from
+    /// 32 768 neurons; see `marks`).
+    #[doc(hidden)]
+    pub fn has_ring_marks(&self) -> bool {
+        self.marks.is_some()
     }
 }
 
@@ -201,8 +224,10 @@ impl Engine for CpuEngine {
             ahead,
             halves,
             parts,
+            marks,
             ..
         } = self;
+        let marks = marks.as_ref();
         // Every step of the batch; with `given`, its noise comes from the helper thread, and
         // with `halves` each thread of a split step sums its own cells' share of the pads.
         let mut run = |mut given: Option<ahead::Consumer>,
@@ -220,6 +245,7 @@ impl Engine for CpuEngine {
                     noise: given.as_mut().map(|c| c.noise(sp.step)),
                     readout: halves.map(|h| (h, &mut *parts)),
                     lazy_v_out: true,
+                    marks,
                 };
                 integrate::integrate_with(
                     chunk::Simd::best(),
@@ -236,11 +262,16 @@ impl Engine for CpuEngine {
                     work,
                     extras,
                 );
+                // Integrate left this step's slot all 0.
+                if let Some(marks) = marks {
+                    marks.clear_slot((sp.step % sim.ring_slots) as usize);
+                }
                 laps.lap(Stage::Integrate, &mut acc);
                 // A split step: each thread delivers to its own half of the cells.
                 let split = halves.zip(work.helper()).map(|(h, pair)| (pair, h.mid));
                 deliver::deliver_on(
                     split,
+                    marks,
                     sim,
                     &sp,
                     counters,
@@ -327,6 +358,9 @@ impl Engine for CpuEngine {
         self.state.copy_from_slice(&packed);
         self.last_spike.copy_from_slice(&state.last_spike);
         self.ring.copy_from_slice(&state.ring);
+        if let Some(marks) = &self.marks {
+            marks.mark_all();
+        }
         self.step = state.step;
         self.work.forget_noise();
         self.work.v_out_restored();

@@ -25,7 +25,7 @@ pub(super) struct Lanes<'a> {
 
 /// [`update`] for the step's model and sodium block.
 #[inline(always)]
-pub(super) fn by_model<const STIM: bool, const BIAS: bool, const SLOW: bool>(
+pub(super) fn by_model<const STIM: bool, const BIAS: bool, const SLOW: bool, const RING: bool>(
     sim: &SimParams,
     stp: &StepParams,
     p: &NeuronSoa,
@@ -34,11 +34,11 @@ pub(super) fn by_model<const STIM: bool, const BIAS: bool, const SLOW: bool>(
     l: Lanes,
 ) {
     if sim.model == MODEL_LIF {
-        update::<STIM, BIAS, SLOW, false, true>(sim, stp, p, g, noise, l)
+        update::<STIM, BIAS, SLOW, RING, false, true>(sim, stp, p, g, noise, l)
     } else if stp.g_na < 1.0 {
-        update::<STIM, BIAS, SLOW, true, false>(sim, stp, p, g, noise, l)
+        update::<STIM, BIAS, SLOW, RING, true, false>(sim, stp, p, g, noise, l)
     } else {
-        update::<STIM, BIAS, SLOW, false, false>(sim, stp, p, g, noise, l)
+        update::<STIM, BIAS, SLOW, RING, false, false>(sim, stp, p, g, noise, l)
     }
 }
 
@@ -47,7 +47,9 @@ pub(super) fn by_model<const STIM: bool, const BIAS: bool, const SLOW: bool>(
 /// only where a cell has one, `BIAS` — the shader adds their zeros, which leaves the same bits,
 /// as the input is never −0), the slow currents (only with `SLOW`: without it both are +0 and
 /// stay so — no cell has an adaptation step and the NMDA gain is 0 — so adding, decaying and
-/// storing them would leave every bit as it is, and they are not touched), one Izhikevich
+/// storing them would leave every bit as it is, and they are not touched; without `RING` the
+/// block's ring cells are all 0 — `deliver` marked none of them — and are taken as 0 without
+/// being read or cleared: the same operations on the same values), one Izhikevich
 /// (`SODIUM`: with the sodium block) or LIF step, and the flags. What a spike or a fault
 /// changes in the cell itself (the Izhikevich reset, the adaptation step, the slow currents
 /// cleared) is left to [`reset`], which `scan` runs on the few flagged cells: so this pass
@@ -58,6 +60,7 @@ fn update<
     const STIM: bool,
     const BIAS: bool,
     const SLOW: bool,
+    const RING: bool,
     const SODIUM: bool,
     const LIF: bool,
 >(
@@ -83,10 +86,13 @@ fn update<
         flags,
     } = l;
     for k in 0..m {
-        let exc = ring_e[k] as f32 * (1.0 / CURRENT_SCALE);
-        let inh = ring_i[k] as f32 * (1.0 / CURRENT_SCALE);
-        ring_e[k] = 0;
-        ring_i[k] = 0;
+        let (e, i) = if RING { (ring_e[k], ring_i[k]) } else { (0, 0) };
+        let exc = e as f32 * (1.0 / CURRENT_SCALE);
+        let inh = i as f32 * (1.0 / CURRENT_SCALE);
+        if RING {
+            ring_e[k] = 0;
+            ring_i[k] = 0;
+        }
         let mut cur = exc * stp.g_ampa;
         let (nmda_k, adapt_k) = if SLOW {
             (
