@@ -355,6 +355,22 @@ fn the_stages_differ_as_the_literature_describes() {
         per_min(&mature)
     );
     assert!(f(&old["bursts"]["neurons"]["recruitment"]["p10"]) > 0.9);
+    // The same on the paper's uniform layout (README, "Culture stages").
+    let uniform = "culture.layout=uniform";
+    let mature = run_scene(quiet, "120", "4", &[uniform]);
+    let young = run_scene(quiet, "60", "4", &[uniform, "culture.stage=young"]);
+    assert!(
+        f(&young["mean_rate_hz"]) > 5.0 && per_min(&young) > 60.0,
+        "uniform young: {young}"
+    );
+    let old = run_scene(quiet, "120", "4", &[uniform, "culture.stage=senescent"]);
+    assert!(
+        per_min(&old) < 0.8 * per_min(&mature),
+        "uniform senescent {} vs mature {} bursts/min",
+        per_min(&old),
+        per_min(&mature)
+    );
+    assert!(f(&old["bursts"]["neurons"]["recruitment"]["p10"]) > 0.9);
 }
 
 /// A culture in aggregates (the summary `s` of 300 s spontaneous, then single pulses): some
