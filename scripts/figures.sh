@@ -35,16 +35,15 @@ echo "tracking_loop: final tracking error $(sed -n 's/.*"tracking_error_deg": *\
 cp "$tmp/probe/psth.png" "$out/psth_probe.png"
 cp "$tmp/probe/asdr.png" "$out/asdr_probe.png"
 echo "psth_probe, asdr_probe: $(grep -c '"name"' "$tmp/probe.json") electrode responses"
-"$bin" build scenes/clustered_culture.toml --output "$tmp/clustered.culture" \
-    --map "$out/map_clustered.png" >/dev/null
-"$bin" run scenes/clustered_culture.toml --engine cpu --seed 2 --duration 120 \
-    --plots "$tmp/clustered" --summary "$tmp/clustered.json" >/dev/null
-cp "$tmp/clustered/raster_bursts.png" "$out/raster_bursts_clustered.png"
-echo "map_clustered, raster_bursts_clustered: the clustered culture (seed 1 map, seed 2 raster)"
-"$bin" build scenes/aggregated_culture.toml --output "$tmp/aggregated.culture" \
-    --map "$out/map_aggregated.png" >/dev/null
-"$bin" run scenes/aggregated_culture.toml --engine cpu --seed 1 --duration 120 \
-    --plots "$tmp/aggregated" --summary "$tmp/aggregated.json" >/dev/null
-cp "$tmp/aggregated/raster_bursts.png" "$out/raster_bursts_aggregated.png"
-echo "map_aggregated, raster_bursts_aggregated: the aggregated culture (seed 1)"
+culture() { # name raster-seed: the culture's map (seed 1) and a 120 s raster of its bursts
+    name=$1; seed=$2
+    "$bin" build "scenes/${name}_culture.toml" --output "$tmp/$name.culture" \
+        --map "$out/map_$name.png" >/dev/null
+    "$bin" run "scenes/${name}_culture.toml" --engine cpu --seed "$seed" --duration 120 \
+        --plots "$tmp/$name" --summary "$tmp/$name.json" >/dev/null
+    cp "$tmp/$name/raster_bursts.png" "$out/raster_bursts_$name.png"
+    echo "map_$name, raster_bursts_$name: the $name culture (seed 1 map, seed $seed raster)"
+}
+culture clustered 2
+culture aggregated 1
 panel figure3_uniform scenes/paper_uniform.toml

@@ -71,13 +71,6 @@ fn each_target(
     }
 }
 
-/// One synapse's ring cell and scaled weight.
-#[inline(always)]
-fn target(sim: &SimParams, t: u32, td: u32, w: i32, eff: f32) -> (usize, i32) {
-    let (row, neuron) = target_row(sim, t, td, w);
-    (row * sim.n_neurons as usize + neuron, scaled(w, eff))
-}
-
 /// Stage 3: deliver this step's spikes through the CSR synapses into the ring.
 /// GPU twin: `shaders/deliver.wgsl`; arguments in its binding order (sim, stp, counters, spikes,
 /// row_ptr, row_split, syn, weights, state, ring).
@@ -208,10 +201,10 @@ pub(crate) fn deliver_on(
         spikes.par_iter().for_each(|&j| {
             for (range, eff) in rows(j) {
                 for k in range {
-                    let (cell, w) = target(sim, t, syn[k], weights[k], eff);
-                    atomic[cell].fetch_add(w, Ordering::Relaxed);
+                    let (row, neuron) = target_row(sim, t, syn[k], weights[k]);
+                    atomic[row * n + neuron].fetch_add(scaled(weights[k], eff), Ordering::Relaxed);
                     if let Some(marks) = marks {
-                        marks.mark(cell / n, cell % n);
+                        marks.mark(row, neuron);
                     }
                 }
             }
@@ -322,22 +315,30 @@ mod tests {
                     })
                 })
             };
-            let marks = RingMarks::new(slots as usize, n);
-            two.iter_mut().for_each(|x| *x = 0);
-            deliver_on(
-                None,
-                Some(&marks),
-                &sim,
-                &step,
-                &counters,
-                &spikes,
-                args.0,
-                args.1,
-                args.2,
-                args.3,
-                &state,
-                &mut two,
-            );
+            // `deliver_on` with fresh marks into a zeroed `out`; the marks.
+            let marked = |halves: Option<(&mut SpinPair, usize)>,
+                          counters: &[u32],
+                          spikes: &[u32],
+                          out: &mut [i32]| {
+                let marks = RingMarks::new(slots as usize, n);
+                out.fill(0);
+                deliver_on(
+                    halves,
+                    Some(&marks),
+                    &sim,
+                    &step,
+                    counters,
+                    spikes,
+                    args.0,
+                    args.1,
+                    args.2,
+                    args.3,
+                    &state,
+                    out,
+                );
+                marks
+            };
+            let marks = marked(None, &counters, &spikes, &mut two);
             assert_eq!(one, two, "{slots} slots: one thread, marking");
             assert!(
                 covered(&two, &marks),
@@ -355,40 +356,11 @@ mod tests {
             deliver(
                 &sim, &step, &counters7, &many, args.0, args.1, args.2, args.3, &state, &mut seven,
             );
-            let marks = RingMarks::new(slots as usize, n);
-            deliver_on(
-                None,
-                Some(&marks),
-                &sim,
-                &step,
-                &counters7,
-                &many,
-                args.0,
-                args.1,
-                args.2,
-                args.3,
-                &state,
-                &mut seven_marked,
-            );
+            let marks = marked(None, &counters7, &many, &mut seven_marked);
             assert_eq!(seven, seven_marked, "{slots} slots: atomic path, marking");
             assert!(covered(&seven_marked, &marks), "{slots} slots: atomic path");
             for mid in [0, 1, n / 2, n - 1] {
-                two.iter_mut().for_each(|x| *x = 0);
-                let marks = RingMarks::new(slots as usize, n);
-                deliver_on(
-                    Some((&mut pair, mid)),
-                    Some(&marks),
-                    &sim,
-                    &step,
-                    &counters,
-                    &spikes,
-                    args.0,
-                    args.1,
-                    args.2,
-                    args.3,
-                    &state,
-                    &mut two,
-                );
+                let marks = marked(Some((&mut pair, mid)), &counters, &spikes, &mut two);
                 assert_eq!(one, two, "{slots} slots: split at {mid}");
                 assert!(
                     covered(&two, &marks),

@@ -304,7 +304,6 @@ pub(crate) fn integrate_with(
         let (v_out, rest) = rest.split_at_mut(n);
         let (adapt, rest) = rest.split_at_mut(n);
         let nmda = &mut rest[..n];
-        let _ = v_out;
         let (exc_plane, rest) = ring.split_at_mut(plane);
         let (inh_plane, direct) = rest.split_at_mut(plane);
         let chunk = Chunk {

@@ -18,14 +18,9 @@ pub fn readout(
     let n = sim.n_neurons as usize;
     // The `state` binding holds v, u, v_out, n each.
     let v_out = &state[2 * n..3 * n];
-    let base = step.batch_step as usize * sim.n_pads as usize;
-    for p in 0..sim.n_pads as usize {
-        let mut acc = 0i32;
-        for e in &readout_entries[readout_ptr[p] as usize..readout_ptr[p + 1] as usize] {
-            acc = acc.wrapping_add(term(v_out[e.neuron as usize], e.weight));
-        }
-        pad_out[base + p] = acc;
-    }
+    pad_sums(sim, step, readout_ptr, readout_entries, pad_out, |i| {
+        v_out[i]
+    });
 }
 
 /// [`readout`] as the CPU engine runs it: the same sums, from each cell's v after the step's
@@ -41,12 +36,27 @@ pub(crate) fn readout_lean(
     readout_entries: &[ReadoutEntry],
     pad_out: &mut [i32],
 ) {
+    pad_sums(sim, step, readout_ptr, readout_entries, pad_out, |i| {
+        recorded(v[i], flags[i])
+    });
+}
+
+/// Every pad's sum of its entries' terms into this step's row of `pad_out`, with neuron i's
+/// recorded voltage `v_out(i)`.
+#[inline(always)]
+fn pad_sums(
+    sim: &SimParams,
+    step: &StepParams,
+    readout_ptr: &[u32],
+    readout_entries: &[ReadoutEntry],
+    pad_out: &mut [i32],
+    v_out: impl Fn(usize) -> f32,
+) {
     let base = step.batch_step as usize * sim.n_pads as usize;
     for p in 0..sim.n_pads as usize {
         let mut acc = 0i32;
         for e in &readout_entries[readout_ptr[p] as usize..readout_ptr[p + 1] as usize] {
-            let i = e.neuron as usize;
-            acc = acc.wrapping_add(term(recorded(v[i], flags[i]), e.weight));
+            acc = acc.wrapping_add(term(v_out(e.neuron as usize), e.weight));
         }
         pad_out[base + p] = acc;
     }
