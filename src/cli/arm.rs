@@ -166,6 +166,10 @@ pub fn main(args: &ArmArgs) -> Result<ExitCode> {
         .map(parse_status)
         .transpose()?
         .map(|(code, at_s)| EmulatedStatus { code, at_s });
+    let _outputs = crate::io::claim::Claims::new()
+        .file("--can-log", args.can_log.as_deref())
+        .input("the scene (--scene)", args.scene.as_deref())
+        .acquire()?;
     let loaded = super::load(args.scene.as_deref(), &args.scene_args)?;
     let mut cfg = ManusConfig::from_scene(&loaded.scene.arm);
     if let Some((mode, ..)) = jog {

@@ -7,13 +7,20 @@ use anyhow::{Context, Result, bail};
 use super::args::{BuildArgs, InfoArgs, PrintSceneArgs};
 use super::{load, note, stdout};
 use crate::culture::{self, file, map, stats};
+use crate::io::claim::Claims;
 
 /// `culturesim build`: plate and grow, write the culture file (and its map).
 pub fn build(a: BuildArgs) -> Result<ExitCode> {
-    // A map path of an unknown format is refused before the work.
+    // A map path of an unknown format is refused before the work, as is an output that cannot
+    // be written or is another process's.
     if let Some(m) = &a.map {
         crate::io::plot::Format::of(m).map_err(anyhow::Error::msg)?;
     }
+    let _outputs = Claims::new()
+        .file("-o", Some(&a.output))
+        .file("--map", a.map.as_deref())
+        .input("the scene", Some(&a.scene))
+        .acquire()?;
     let loaded = load(Some(&a.scene), &a.scene_args)?;
     // Ctrl-C or SIGTERM ends the growth early: nothing is written.
     let stop = super::stop_on_signal();
@@ -23,9 +30,10 @@ pub fn build(a: BuildArgs) -> Result<ExitCode> {
     let mut staged = crate::io::files::Staged::default();
     file::save_staged(&built.culture, &a.output, &mut staged)?;
     if let Some(m) = &a.map {
-        let tmp = staged.reserve(m);
-        map::save_png(&built.culture, &built.map, &tmp)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", m.display()))?;
+        let bytes = map::render(&built.culture, &built.map, m)?;
+        staged
+            .write(m, |w| std::io::Write::write_all(w, &bytes))
+            .with_context(|| format!("--map: cannot write {}", m.display()))?;
     }
     staged
         .commit()
@@ -51,6 +59,10 @@ pub fn build(a: BuildArgs) -> Result<ExitCode> {
 /// `culturesim info`: statistics of a culture file, or of the culture a scene would build.
 pub fn info(a: InfoArgs) -> Result<ExitCode> {
     let path = &a.file;
+    let _outputs = Claims::new()
+        .file("--cells", a.cells.as_deref())
+        .input("the file it describes", Some(path))
+        .acquire()?;
     let culture = if file::looks_like_culture(path) {
         if !a.scene_args.set.is_empty() || a.scene_args.seed.is_some() {
             bail!(
@@ -63,16 +75,31 @@ pub fn info(a: InfoArgs) -> Result<ExitCode> {
     } else {
         // Not a culture file: read it as a scene and build it in memory. An empty file would
         // be the default scene, which is never what `info FILE` means.
-        let bytes =
-            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        if bytes.iter().all(u8::is_ascii_whitespace) {
+        let text = match crate::io::input::read_text(path, "scene file") {
+            Ok(t) => t,
+            // Unreadable as text (not UTF-8): a damaged culture file, perhaps; name both.
+            Err(e @ crate::io::input::InputError::Io { .. }) => bail!(
+                "{} is neither a culture file (it does not start with the culturesim magic \
+                 number) nor a scene: {e}",
+                path.display()
+            ),
+            Err(e) => return Err(e.into()),
+        };
+        if text.bytes().all(|b| b.is_ascii_whitespace()) {
             bail!(
                 "{} is empty: neither a culture file nor a scene (`culturesim info` with no \
                  keys would only describe the defaults: `culturesim scene` prints them)",
                 path.display()
             );
         }
-        let loaded = match load(Some(path), &a.scene_args) {
+        let loaded = match crate::scene::load_scene_text(
+            Some(path),
+            &text,
+            &a.scene_args.set,
+            a.scene_args.seed,
+        )
+        .map_err(anyhow::Error::from)
+        {
             Ok(l) => l,
             // A file that is not even TOML may be a damaged culture file: name both readings.
             Err(e)

@@ -61,11 +61,15 @@ fn stop_on_signal() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     stop
 }
 
-/// A summary as pretty JSON, to `path` or stdout.
+/// A summary as pretty JSON, to `path` (atomically: an existing file stays as it was if the
+/// write fails) or stdout.
 fn write_summary(summary: &impl serde::Serialize, path: Option<&Path>) -> Result<()> {
     let json = serde_json::to_string_pretty(summary)? + "\n";
     match path {
-        Some(p) => std::fs::write(p, json).with_context(|| format!("cannot write {}", p.display())),
+        Some(p) => {
+            crate::io::files::write_atomically(p, |w| std::io::Write::write_all(w, json.as_bytes()))
+                .with_context(|| format!("--summary: cannot write {}", p.display()))
+        }
         None => stdout(&json),
     }
 }

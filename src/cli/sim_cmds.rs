@@ -1,7 +1,6 @@
 //! `run`, `replay` and `loop`: the commands that step a session, with their one-line reports
 //! and exit codes (1 when a run was interrupted, had neuron faults, or the arm faulted).
 
-use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Result, bail};
@@ -12,6 +11,7 @@ use super::{load, note, stop_on_signal, write_summary};
 use crate::commands::closed_loop::{LoopOptions, run_loop};
 use crate::commands::replay::{ReplayOptions, replay as replay_lvm};
 use crate::commands::run::{RunOptions, run as run_scene};
+use crate::io::claim::Claims;
 use crate::io::record::{Recorder, Sink};
 use crate::scene::EngineChoice;
 use crate::session::Stats;
@@ -48,43 +48,21 @@ fn faults_code(stats: &Stats) -> ExitCode {
     }
 }
 
-/// No two outputs of a command are one file (one would overwrite the other); devices and FIFOs
-/// (`/dev/null`), written through rather than replaced, may be shared.
-fn distinct_outputs(outputs: &[(&str, Option<PathBuf>)]) -> Result<()> {
-    use crate::io::files::{Target, target};
-    let given: Vec<(&str, &Path)> = outputs
-        .iter()
-        .filter_map(|(flag, p)| p.as_deref().map(|p| (*flag, p)))
-        .filter(|(_, p)| !matches!(target(p), Target::Special(_)))
-        .collect();
-    let real = |p: &Path| std::fs::canonicalize(p).ok();
-    for (k, &(fa, a)) in given.iter().enumerate() {
-        for &(fb, b) in &given[k + 1..] {
-            if a == b || real(a).is_some_and(|ra| real(b).is_some_and(|rb| ra == rb)) {
-                bail!(
-                    "{fa} and {fb} are the same file ({}): give each its own",
-                    a.display()
-                );
-            }
-        }
-    }
-    Ok(())
-}
-
 /// `culturesim run`.
 pub fn run(a: RunArgs) -> Result<ExitCode> {
     let args = with_engine(&a.scene_args, a.engine, a.duration)?;
-    // One output must not overwrite another.
-    distinct_outputs(&[
-        ("--lvm", a.lvm.clone()),
-        (
-            "the stimulation record of --lvm",
-            a.lvm.as_deref().map(crate::session::stimrecord::path_for),
-        ),
-        ("--summary", a.outputs.summary.clone()),
-        ("--spikes", a.spikes.clone()),
-        ("--record", a.outputs.record.clone()),
-    ])?;
+    // Every output checked, distinct and this process's own before any work (held to the end).
+    let stim_record = a.lvm.as_deref().map(crate::session::stimrecord::path_for);
+    let _outputs = Claims::new()
+        .file("--lvm", a.lvm.as_deref())
+        .file("the stimulation record of --lvm", stim_record.as_deref())
+        .file("--summary", a.outputs.summary.as_deref())
+        .file("--spikes", a.spikes.as_deref())
+        .file("--record", a.outputs.record.as_deref())
+        .folder("--plots", a.outputs.plots.as_deref())
+        .input("the scene", Some(&a.scene))
+        .input("the culture file (--culture)", a.culture.as_deref())
+        .acquire()?;
     let loaded = load(Some(&a.scene), &args)?;
     let opts = RunOptions {
         culture: a.culture,
@@ -123,6 +101,15 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
 
 /// `culturesim replay`.
 pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
+    let stim_record = crate::session::stimrecord::path_for(&a.lvm);
+    let _outputs = Claims::new()
+        .file("--summary", a.outputs.summary.as_deref())
+        .file("--record", a.outputs.record.as_deref())
+        .folder("--plots", a.outputs.plots.as_deref())
+        .input("the recording", Some(&a.lvm))
+        .input("the recording's stimulation record", Some(&stim_record))
+        .input("the scene (--scene)", a.scene.as_deref())
+        .acquire()?;
     let loaded = load(a.scene.as_deref(), &a.scene_args)?;
     let opts = ReplayOptions {
         realtime: a.realtime,
@@ -151,12 +138,15 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
 /// `culturesim loop`.
 pub fn closed_loop(a: LoopArgs) -> Result<ExitCode> {
     let args = with_engine(&a.scene_args, a.engine, a.duration)?;
-    distinct_outputs(&[
-        ("--summary", a.summary.clone()),
-        ("--spikes", a.spikes.clone()),
-        ("--record", a.record.clone()),
-        ("--can-log", a.can_log.clone()),
-    ])?;
+    let _outputs = Claims::new()
+        .file("--summary", a.summary.as_deref())
+        .file("--spikes", a.spikes.as_deref())
+        .file("--record", a.record.as_deref())
+        .file("--can-log", a.can_log.as_deref())
+        .folder("--plots", a.plots.as_deref())
+        .input("the scene", Some(&a.scene))
+        .input("the culture file (--culture)", a.culture.as_deref())
+        .acquire()?;
     let loaded = load(Some(&a.scene), &args)?;
     let names = crate::session::channel_names(&loaded)?;
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();

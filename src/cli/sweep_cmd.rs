@@ -33,6 +33,10 @@ pub fn sweep(a: SweepArgs) -> Result<ExitCode> {
         return Ok(
             match crate::sweep::exec::run_unit(&sweep, unit, Some(stop), &mut |l| note(l)) {
                 Ok(()) => ExitCode::SUCCESS,
+                Err(e @ crate::sweep::SweepError::Busy { .. }) => {
+                    note(&format!("error: {e}"));
+                    ExitCode::from(crate::sweep::exec::BUSY_EXIT)
+                }
                 Err(e) => {
                     note(&format!("error: {e}"));
                     ExitCode::from(1)
@@ -69,6 +73,12 @@ pub fn sweep(a: SweepArgs) -> Result<ExitCode> {
         jobs,
         r.failed.len()
     ));
+    if r.done_elsewhere > 0 {
+        note(&format!(
+            "sweep: {} points were run by another process (another sweep into the same out)",
+            r.done_elsewhere
+        ));
+    }
     if r.not_started > 0 {
         note(&format!(
             "stopped: {} points not started; run the sweep again to resume",

@@ -19,6 +19,12 @@ pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
     if a.duration_ms == 0 || a.duration_ms > 100_000_000 {
         bail!("--duration-ms must be within [1, 100000000]");
     }
+    if let Some(p) = &a.plot {
+        crate::io::plot::Format::of(p).map_err(anyhow::Error::msg)?;
+    }
+    let _outputs = crate::io::claim::Claims::new()
+        .file("--plot", a.plot.as_deref())
+        .acquire()?;
     let r = single::run_single(t, a.current, a.duration_ms, a.engine)?;
     if a.json {
         let v = serde_json::json!({ "spike_times_ms": r.spike_times_ms });
@@ -33,7 +39,7 @@ pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
             times.join(" ")
         ))?;
     }
-    if let Some(path) = a.plot {
+    if let Some(path) = &a.plot {
         let mut p = crate::io::plot::LinePlot::new(
             &format!("{} neuron, I = {}", a.neuron_type, a.current),
             "time (ms)",
@@ -48,7 +54,7 @@ pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
                 .collect(),
         );
         p.marks = r.spike_times_ms.iter().map(|&t| t as f64).collect();
-        p.save(&path).map_err(anyhow::Error::msg)?;
+        p.save(path).map_err(anyhow::Error::msg)?;
     }
     if r.faults > 0 {
         super::note(&format!(

@@ -62,7 +62,7 @@ pub enum LayoutError {
 #[derive(Debug, thiserror::Error)]
 pub enum LayoutFileError {
     #[error(transparent)]
-    Read(#[from] std::io::Error),
+    Read(#[from] crate::io::input::InputError),
     #[error(transparent)]
     Toml(#[from] toml::de::Error),
     #[error("{0} [[electrode]] entries, more than the {MAX_ELECTRODES} supported")]
@@ -214,7 +214,7 @@ fn load_layout_file(
         path: path.to_path_buf(),
         error,
     };
-    let text = std::fs::read_to_string(path).map_err(|x| err(x.into()))?;
+    let text = crate::io::input::read_text(path, "layout file").map_err(|x| err(x.into()))?;
     let file: LayoutFile = toml::from_str(&text).map_err(|x| err(x.into()))?;
     if file.electrode.is_empty() {
         return Err(err(LayoutFileError::NoElectrodes));

@@ -44,6 +44,8 @@ pub enum CultureFileError {
         path: PathBuf,
         error: std::io::Error,
     },
+    #[error(transparent)]
+    Input(#[from] crate::io::input::InputError),
     #[error("{path}: not a culture file (no culturesim magic number at the start)")]
     NotACulture { path: PathBuf },
     #[error(
@@ -81,13 +83,15 @@ pub enum CultureFileError {
 }
 
 /// Does this file start with the culture magic number? (Used to tell culture files from scenes.)
+/// Only a regular file is looked into: a pipe would lose the bytes read, and a device is no
+/// culture file.
 pub fn looks_like_culture(path: &Path) -> bool {
     use std::io::Read;
     let mut buf = [0u8; 8];
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_exact(&mut buf))
-        .map(|_| buf == MAGIC)
-        .unwrap_or(false)
+    std::fs::metadata(path).is_ok_and(|m| m.is_file())
+        && std::fs::File::open(path)
+            .and_then(|mut f| f.read_exact(&mut buf))
+            .is_ok_and(|_| buf == MAGIC)
 }
 
 /// A writer that keeps a running CRC-32 of what passes through it.
@@ -244,12 +248,20 @@ pub fn save_staged(
         .map_err(io)
 }
 
-/// Read a culture file.
+/// Most bytes of a culture file culturesim reads: 32 GiB, a culture of about 130 million
+/// neurons with 22 synapses each (and never more than this machine's memory).
+pub const MAX_CULTURE_BYTES: u64 = 32 << 30;
+
+/// Read a culture file: a regular file (a device or a pipe is refused by name: its size is not
+/// known before it is read), of at most [`MAX_CULTURE_BYTES`] and this machine's memory.
 pub fn load(path: &Path) -> Result<Culture, CultureFileError> {
-    let bytes = std::fs::read(path).map_err(|error| CultureFileError::Io {
-        path: path.to_path_buf(),
-        error,
-    })?;
+    use crate::io::input::{Accept, read_bytes};
+    let memory = super::memory::machine_bytes() as u64;
+    let (limit, note) = match memory < MAX_CULTURE_BYTES {
+        true => (memory, " on this machine (its memory)"),
+        false => (MAX_CULTURE_BYTES, ""),
+    };
+    let bytes = read_bytes(path, "culture file", Accept::Regular, limit, note)?;
     parse(&bytes, path)
 }
 

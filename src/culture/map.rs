@@ -39,8 +39,8 @@ pub struct CultureMap<'a> {
     pub max_sites: usize,
 }
 
-/// Render and save the map, as PNG or SVG by `path`'s extension.
-pub fn save_png(culture: &Culture, map: &AdhesionMap, path: &Path) -> Result<(), PlotError> {
+/// The map as the file `path` names (PNG or SVG by its extension; not written): its bytes.
+pub fn render(culture: &Culture, map: &AdhesionMap, path: &Path) -> Result<Vec<u8>, PlotError> {
     let max_sites = match Format::of(path)? {
         Format::Png => MAP_PX as usize,
         Format::Svg => SVG_MAX_SITES,
@@ -51,7 +51,7 @@ pub fn save_png(culture: &Culture, map: &AdhesionMap, path: &Path) -> Result<(),
         px: MAP_PX,
         max_sites,
     };
-    plot::save(&figure, path)
+    plot::render(&figure, path)
 }
 
 impl Figure for CultureMap<'_> {

@@ -125,16 +125,22 @@ pub trait Figure {
 
 /// Draw `figure` and write it to `path`, as PNG or SVG by the extension, atomically.
 pub fn save(figure: &impl Figure, path: &Path) -> Result<(), PlotError> {
+    let bytes = render(figure, path)?;
+    write_atomically(path, |out| out.write_all(&bytes)).map_err(|e| PlotError::Io {
+        path: path.to_path_buf(),
+        error: e,
+    })
+}
+
+/// Draw `figure` as the file `path` names (PNG or SVG by the extension; `path` is not
+/// written, and names the figure in messages): the file's bytes.
+pub fn render(figure: &impl Figure, path: &Path) -> Result<Vec<u8>, PlotError> {
     let format = Format::of(path)?;
     register_font()?;
     let font = text::font().ok_or(PlotError::Font)?;
     let (w, h) = figure.size();
     let (w, h) = (w.max(1), h.max(1));
     let draw_error = |e: Box<dyn std::error::Error + Send + Sync>| PlotError::Draw {
-        path: path.to_path_buf(),
-        error: e,
-    };
-    let io_error = |e: std::io::Error| PlotError::Io {
         path: path.to_path_buf(),
         error: e,
     };
@@ -150,15 +156,13 @@ pub fn save(figure: &impl Figure, path: &Path) -> Result<(), PlotError> {
             let img = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| {
                 draw_error("the bitmap buffer does not match the figure's size".into())
             })?;
-            write_atomically(path, |out| img.write_to(out, image::ImageFormat::Png)).map_err(|e| {
-                match e {
-                    image::ImageError::IoError(e) => io_error(e),
-                    e => PlotError::Png {
-                        path: path.to_path_buf(),
-                        error: e,
-                    },
-                }
-            })
+            let mut png = std::io::Cursor::new(Vec::new());
+            img.write_to(&mut png, image::ImageFormat::Png)
+                .map_err(|e| PlotError::Png {
+                    path: path.to_path_buf(),
+                    error: e,
+                })?;
+            Ok(png.into_inner())
         }
         Format::Svg => {
             let mut svg = String::new();
@@ -166,7 +170,7 @@ pub fn save(figure: &impl Figure, path: &Path) -> Result<(), PlotError> {
                 let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
                 paint(figure, &root).map_err(|e| draw_error(Box::new(e)))?;
             }
-            write_atomically(path, |out| out.write_all(svg.as_bytes())).map_err(io_error)
+            Ok(svg.into_bytes())
         }
     }
 }

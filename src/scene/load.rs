@@ -15,6 +15,10 @@ pub struct LoadedScene {
     pub path: Option<PathBuf>,
     /// Directory that relative paths in the scene are resolved against.
     pub base_dir: PathBuf,
+    /// `run.seed` was given on the command line (`--seed`, or `--set run.seed=…`): it then
+    /// also seeds a run of an already built culture (`run --culture`), whose own seed is the
+    /// run's otherwise.
+    pub seed_given: bool,
 }
 
 impl LoadedScene {
@@ -24,6 +28,7 @@ impl LoadedScene {
             scene,
             path: None,
             base_dir: PathBuf::from("."),
+            seed_given: false,
         }
     }
 
@@ -41,7 +46,7 @@ impl LoadedScene {
     /// writes it (for errors found after loading, such as pads missing from a layout file).
     pub fn locate(&self, key: &str) -> Option<String> {
         let path = self.path.as_ref()?;
-        let text = std::fs::read_to_string(path).ok()?;
+        let text = crate::io::input::read_text(path, "scene file").ok()?;
         let doc = toml_edit::Document::parse(text.as_str()).ok()?;
         let line = key_line(&doc, &text, key)?;
         Some(format!("{}:{line}", path.display()))
@@ -56,11 +61,10 @@ impl LoadedScene {
 /// Why a scene could not be loaded. All of these are bad input (exit code 2).
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("cannot read scene file {path}: {error}")]
-    Io {
-        path: PathBuf,
-        error: std::io::Error,
-    },
+    /// The file could not be read (missing, a device, larger than a scene can be: see
+    /// [`crate::io::input`]).
+    #[error(transparent)]
+    Io(#[from] crate::io::input::InputError),
     #[error("{location}: {message}")]
     Parse { location: String, message: String },
     #[error("--set {arg}: {message}")]
@@ -113,29 +117,42 @@ pub fn load_scene(
     sets: &[String],
     seed: Option<u64>,
 ) -> Result<LoadedScene, SceneError> {
-    let (text, location, base_dir) = match path {
+    let text = match path {
+        Some(p) => crate::io::input::read_text(p, "scene file")?,
+        None => String::new(),
+    };
+    load_scene_text(path, &text, sets, seed)
+}
+
+/// [`load_scene`] of scene text already read from `path` (`None`: the built-in defaults, and
+/// `text` is empty).
+pub fn load_scene_text(
+    path: Option<&Path>,
+    text: &str,
+    sets: &[String],
+    seed: Option<u64>,
+) -> Result<LoadedScene, SceneError> {
+    let (location, base_dir) = match path {
         Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|error| SceneError::Io {
-                path: p.to_path_buf(),
-                error,
-            })?;
             let base = p
                 .parent()
                 .map(Path::to_path_buf)
                 .unwrap_or_else(|| PathBuf::from("."));
-            (text, p.display().to_string(), base)
+            (p.display().to_string(), base)
         }
-        None => (
-            String::new(),
-            "(built-in defaults)".to_string(),
-            PathBuf::from("."),
-        ),
+        None => ("(built-in defaults)".to_string(), PathBuf::from(".")),
     };
-    let scene = parse_scene_text(&text, &location, sets, seed)?;
+    let scene = parse_scene_text(text, &location, sets, seed)?;
+    let seed_given = seed.is_some()
+        || sets.iter().any(|s| {
+            s.split_once('=')
+                .is_some_and(|(k, _)| k.trim() == "run.seed")
+        });
     Ok(LoadedScene {
         scene,
         path: path.map(Path::to_path_buf),
         base_dir,
+        seed_given,
     })
 }
 
@@ -158,14 +175,33 @@ pub fn parse_scene_text(
     let mut layout = file_scene.culture.layout;
     for arg in sets {
         let (key, value) = parse_set(arg)?;
-        let bad = |e: toml::de::Error| SceneError::BadSet {
-            arg: arg.clone(),
-            message: format!("{key}: {}", first_line(&e.to_string())),
+        let bad = |e: toml::de::Error, names: Option<String>| {
+            let message = first_line(&e.to_string()).to_string();
+            SceneError::BadSet {
+                arg: arg.clone(),
+                message: match (is_not_a_name(&message), names) {
+                    (true, Some(names)) => format!("{key}: {}", name_expected(&names, &value)),
+                    _ => format!("{key}: {message}"),
+                },
+            }
         };
+        // The names a key of enum `T` takes, from serde's message for a name it does not know.
+        fn names_of<T: serde::de::DeserializeOwned>() -> Option<String> {
+            toml::Value::String(PROBE.into())
+                .try_into::<T>()
+                .err()
+                .and_then(|e| expected_names(&e.to_string()))
+        }
         if key == "culture.stage" {
-            stage = value.clone().try_into().map_err(bad)?;
+            stage = value
+                .clone()
+                .try_into()
+                .map_err(|e| bad(e, names_of::<CultureStage>()))?;
         } else if key == "culture.layout" {
-            layout = value.try_into().map_err(bad)?;
+            layout = value
+                .clone()
+                .try_into()
+                .map_err(|e| bad(e, names_of::<CultureLayout>()))?;
         }
     }
 
@@ -239,18 +275,28 @@ pub fn parse_scene_text(
             overridden.push(("run.seed".into(), "from --seed".into()));
         }
         // The file parsed on its own, so an error here comes from an override.
-        let de = toml::Value::Table(table);
+        let de = toml::Value::Table(table.clone());
         serde_path_to_error::deserialize::<_, Scene>(de).map_err(|e| {
-            let path = e.path().to_string();
+            // Dotted as `--set` writes keys: `stimulus.epochs[1].pads` → `stimulus.epochs.1.pads`.
+            let path = e.path().to_string().replace('[', ".").replace(']', "");
             let arg = overridden
                 .iter()
                 .rev()
                 .find(|(k, _)| path.starts_with(k.as_str()) || k.starts_with(path.as_str()))
                 .map(|(_, o)| o.trim_start_matches("from --set ").to_string())
                 .unwrap_or_else(|| sets.join(" "));
+            let message = first_line(&e.inner().to_string()).to_string();
+            let message = match is_not_a_name(&message) {
+                true => not_a_name(&path, &table, |v| {
+                    serde_path_to_error::deserialize::<_, Scene>(v)
+                        .err()
+                        .map(|e| e.inner().to_string())
+                }),
+                false => message,
+            };
             SceneError::BadSet {
                 arg,
-                message: format!("{path}: {}", first_line(&e.inner().to_string())),
+                message: format!("{path}: {message}"),
             }
         })?
     };
@@ -280,6 +326,69 @@ pub fn parse_scene_text(
         location: location.to_string(),
         errors,
     })
+}
+
+/// A name no key takes, put in place of a value to learn from serde which names a key takes.
+const PROBE: &str = "\u{1}";
+
+/// What serde says (through the `toml` crate) when an enum key gets a number, a boolean or a
+/// list instead of one of its names.
+fn is_not_a_name(message: &str) -> bool {
+    message.contains("unit variant, expected string only")
+}
+
+/// The list after "expected" in serde's "unknown variant `…`, expected `a` or `b`".
+fn expected_names(message: &str) -> Option<String> {
+    let rest = message.split_once("unknown variant")?.1;
+    let names = rest.split_once("expected ")?.1;
+    Some(first_line(names).to_string())
+}
+
+/// "expected one of its names …, got VALUE" for the key at `path` of `table`, the names learnt
+/// by deserializing (`deserialize`) the table with [`PROBE`] in the key's place.
+fn not_a_name(
+    path: &str,
+    table: &toml::Table,
+    deserialize: impl Fn(toml::Value) -> Option<String>,
+) -> String {
+    let mut probe = table.clone();
+    let got = lookup(table, path).cloned();
+    let names = set_path(&mut probe, path, toml::Value::String(PROBE.into()))
+        .ok()
+        .and_then(|()| deserialize(toml::Value::Table(probe)))
+        .and_then(|m| expected_names(&m));
+    match (names, got) {
+        (Some(names), Some(got)) => name_expected(&names, &got),
+        _ => "expected a name, written as a string".into(),
+    }
+}
+
+/// The message for a value that should have been one of `names`.
+fn name_expected(names: &str, got: &toml::Value) -> String {
+    let what = match got {
+        toml::Value::Integer(_) => "the integer",
+        toml::Value::Float(_) => "the number",
+        toml::Value::Boolean(_) => "the boolean",
+        toml::Value::Array(_) => "the list",
+        toml::Value::Table(_) => "the table",
+        toml::Value::Datetime(_) => "the date",
+        toml::Value::String(_) => "the string",
+    };
+    format!("expected {names} (a name, written as a string); got {what} {got}")
+}
+
+/// The value at a dotted key of `table` (numeric segments index lists).
+fn lookup<'t>(table: &'t toml::Table, key: &str) -> Option<&'t toml::Value> {
+    let mut segs = key.split('.');
+    let mut cur = table.get(segs.next()?)?;
+    for seg in segs {
+        cur = match cur {
+            toml::Value::Table(t) => t.get(seg)?,
+            toml::Value::Array(a) => a.get(seg.parse::<usize>().ok()?)?,
+            _ => return None,
+        };
+    }
+    Some(cur)
 }
 
 /// Write `over`'s keys into `base`: tables merge key by key, anything else replaces.
@@ -347,10 +456,14 @@ fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()
                 .entry(*seg)
                 .or_insert_with(|| toml::Value::Table(toml::Table::new())),
             toml::Value::Array(a) => {
-                let i: usize = seg
-                    .parse()
-                    .map_err(|_| format!("`{walked}` is a list: index it with a number"))?;
                 let len = a.len();
+                let i: usize = match seg.parse() {
+                    Ok(i) => i,
+                    Err(_) if seg.bytes().all(|b| b.is_ascii_digit()) => {
+                        return Err(format!("`{walked}` has {len} entries, no index {seg}"));
+                    }
+                    Err(_) => return Err(format!("`{walked}` is a list: index it with a number")),
+                };
                 a.get_mut(i)
                     .ok_or_else(|| format!("`{walked}` has {len} entries, no index {i}"))?
             }

@@ -20,7 +20,7 @@ pub use closed_loop::*;
 pub use control::*;
 pub use culture::*;
 pub use dynamics::*;
-pub use load::{LoadedScene, SceneError, load_scene, parse_scene_text};
+pub use load::{LoadedScene, SceneError, load_scene, load_scene_text, parse_scene_text};
 pub use pharmacology::*;
 pub use stimulation::*;
 pub use validate::Invalid;

@@ -235,7 +235,9 @@ pub struct LvmTarget {
     pub options: LvmWriteOptions,
 }
 
-/// Pad-voltage rows spooled to disk as little-endian f64, then written as an LVM file.
+/// Pad-voltage rows spooled to disk as little-endian f64, then written as an LVM file. The
+/// spool has no name ([`crate::io::files::spool`]): nothing is left of it however the process
+/// ends; `path` is the LVM's, for messages.
 struct Spool {
     path: PathBuf,
     out: BufWriter<std::fs::File>,
@@ -246,9 +248,9 @@ struct Spool {
 
 impl Spool {
     fn create(target: LvmTarget, width: usize) -> Result<Spool, SessionError> {
-        let path = crate::io::files::hidden_sibling(&target.path, "rows");
-        let f = std::fs::File::create(&path).map_err(|source| SessionError::Io {
-            what: "cannot create",
+        let path = target.path.clone();
+        let f = crate::io::files::spool(&path).map_err(|source| SessionError::Io {
+            what: "cannot create the spool of",
             path: path.clone(),
             source,
         })?;
@@ -274,37 +276,65 @@ impl Spool {
         Ok(())
     }
 
-    /// Write the LVM file from the spool (atomically) and remove the spool.
-    fn finish(mut self) -> Result<(), SessionError> {
-        let flushed = self.out.flush();
-        drop(self.out);
-        let (rows, width, spool, lvm) = (self.rows, self.width, &self.path, &self.target.path);
-        let written = flushed.map_err(LvmWriteError::from).and_then(|()| {
-            crate::io::files::write_atomically(lvm, |out| -> Result<(), LvmWriteError> {
-                let t = &self.target;
-                let mut w = LvmWriter::new(out, &t.channels, 0.001, rows, &t.options)?;
-                let mut r = BufReader::with_capacity(1 << 20, std::fs::File::open(spool)?);
-                let mut bytes = vec![0u8; 8 * width];
-                let mut row = vec![0f64; width];
-                for _ in 0..rows {
-                    r.read_exact(&mut bytes)?;
-                    for (v, b) in row.iter_mut().zip(bytes.chunks_exact(8)) {
-                        *v = f64::from_le_bytes(b.try_into().unwrap_or([0; 8]));
+    /// Write the LVM file from the spool (atomically); the spool goes with its handle.
+    fn finish(self) -> Result<(), SessionError> {
+        let (rows, width, lvm) = (self.rows, self.width, &self.target.path);
+        let mut spool = match self.out.into_inner() {
+            Ok(f) => f,
+            Err(e) => {
+                return Err(SessionError::LvmWrite {
+                    lvm: lvm.clone(),
+                    kept: None,
+                    source: e.into_error().into(),
+                });
+            }
+        };
+        let written = std::io::Seek::rewind(&mut spool)
+            .map_err(LvmWriteError::from)
+            .and_then(|()| {
+                crate::io::files::write_atomically(lvm, |out| -> Result<(), LvmWriteError> {
+                    let t = &self.target;
+                    let mut w = LvmWriter::new(out, &t.channels, 0.001, rows, &t.options)?;
+                    let mut r = BufReader::with_capacity(1 << 20, &spool);
+                    let mut bytes = vec![0u8; 8 * width];
+                    let mut row = vec![0f64; width];
+                    for _ in 0..rows {
+                        r.read_exact(&mut bytes)?;
+                        for (v, b) in row.iter_mut().zip(bytes.chunks_exact(8)) {
+                            *v = f64::from_le_bytes(b.try_into().unwrap_or([0; 8]));
+                        }
+                        w.write_row(&row)?;
                     }
-                    w.write_row(&row)?;
-                }
-                w.finish()?;
-                Ok(())
-            })
-        });
+                    w.finish()?;
+                    Ok(())
+                })
+            });
         if let Err(source) = written {
             return Err(SessionError::LvmWrite {
                 lvm: lvm.clone(),
-                spool: spool.clone(),
+                kept: keep_spool(&mut spool, lvm),
                 source,
             });
         }
-        let _ = std::fs::remove_file(spool);
         Ok(())
+    }
+}
+
+/// The pad voltages of an LVM that could not be written, copied from its (nameless) spool to
+/// `NAME.rows` beside it (raw little-endian f64, one row per dish state) so that they are not
+/// lost; the path, if that worked.
+fn keep_spool(spool: &mut std::fs::File, lvm: &std::path::Path) -> Option<PathBuf> {
+    let kept = lvm.with_extension("rows");
+    let copied = std::io::Seek::rewind(spool).and_then(|()| {
+        let mut to = std::fs::File::create(&kept)?;
+        std::io::copy(spool, &mut to)?;
+        to.sync_all()
+    });
+    match copied {
+        Ok(()) => Some(kept),
+        Err(_) => {
+            let _ = std::fs::remove_file(&kept);
+            None
+        }
     }
 }

@@ -52,13 +52,12 @@ impl SpikeWriter {
             });
         }
         let mut staged = Staged::default();
-        let tmp = staged.reserve(path);
         let io = |source| SessionError::Io {
             what: "cannot create the spike file",
             path: path.to_path_buf(),
             source,
         };
-        let f = std::fs::File::create(&tmp).map_err(io)?;
+        let (f, tmp) = staged.create(path).map_err(io)?;
         let mut out = BufWriter::with_capacity(1 << 20, f);
         writeln!(out, "{SPIKES_HEADER}").map_err(io)?;
         Ok(SpikeWriter {

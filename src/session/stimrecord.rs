@@ -29,7 +29,10 @@ pub fn path_for(lvm: &Path) -> PathBuf {
 pub struct StimWriter {
     path: PathBuf,
     tmp: PathBuf,
+    /// Before `staged`: a writer dropped unfinished closes its file before the temporary is
+    /// removed.
     out: BufWriter<std::fs::File>,
+    staged: crate::io::files::Staged,
     names: Vec<String>,
     last: Vec<f32>,
 }
@@ -38,19 +41,20 @@ impl StimWriter {
     /// The record for the LVM file `lvm`, whose electrodes are `names`.
     pub fn create(lvm: &Path, names: &[String]) -> Result<StimWriter, SessionError> {
         let path = path_for(lvm);
-        let tmp = crate::io::files::hidden_sibling(&path, "tmp");
         let io = |source| SessionError::Io {
             what: "cannot create",
-            path: tmp.clone(),
+            path: path.clone(),
             source,
         };
-        let f = std::fs::File::create(&tmp).map_err(io)?;
+        let mut staged = crate::io::files::Staged::default();
+        let (f, tmp) = staged.create(&path).map_err(io)?;
         let mut out = BufWriter::new(f);
         writeln!(out, "step,electrode,amplitude_mv").map_err(io)?;
         Ok(StimWriter {
             path,
-            tmp: tmp.clone(),
+            tmp,
             out,
+            staged,
             names: names.to_vec(),
             last: vec![0.0; names.len()],
         })
@@ -82,7 +86,10 @@ impl StimWriter {
             source,
         };
         self.out.flush().map_err(|e| io("cannot write", e))?;
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| io("cannot put into place", e))
+        drop(self.out);
+        self.staged
+            .commit()
+            .map_err(|e| io("cannot put into place", e))
     }
 }
 
@@ -145,11 +152,23 @@ impl StimRecord {
                 .iter()
                 .position(|n| n == &rec[1])
                 .ok_or_else(|| bad(format!("`{}` is not an electrode of the layout", &rec[1])))?;
-            let amp: f32 = rec[2]
-                .parse()
-                .ok()
-                .filter(|a: &f32| a.is_finite())
-                .ok_or_else(|| bad(format!("amplitude `{}` is not a finite number", &rec[2])))?;
+            let amp: f32 = match rec[2].parse::<f64>() {
+                Ok(a) if a.is_finite() && (a as f32).is_finite() => a as f32,
+                Ok(a) if a.is_finite() => {
+                    return Err(bad(format!(
+                        "amplitude `{}` mV is beyond what a stimulus holds (at most {:e} in size, \
+                         a 32-bit float)",
+                        &rec[2],
+                        f32::MAX
+                    )));
+                }
+                _ => {
+                    return Err(bad(format!(
+                        "amplitude `{}` is not a finite number",
+                        &rec[2]
+                    )));
+                }
+            };
             if changes.last().is_some_and(|&(s, _, _)| s > step) {
                 return Err(bad(format!("step {step} comes after a later step")));
             }

@@ -364,10 +364,16 @@ fn huge_rates_and_layouts_finish_in_bounded_time() {
         }
         std::fs::write(&layout, text).unwrap();
     };
-    write_layout(300_000);
+    write_layout(100_000);
     let t = std::time::Instant::now();
     assert_bad_input(&Cli::info(&scene).run(), "65536 supported");
     assert!(t.elapsed().as_secs_f64() < 20.0, "{:?}", t.elapsed());
+    // A layout file larger than a text input may be is refused by its size.
+    write_layout(400_000);
+    assert_bad_input(
+        &Cli::info(&scene).run(),
+        "is larger than 16 MiB, the most culturesim reads from a layout file",
+    );
     write_layout(20_000);
     let t = std::time::Instant::now();
     let v = json_of(&Cli::info(&scene).set("dish.size_um=2500").json().run());

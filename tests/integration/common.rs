@@ -75,6 +75,31 @@ pub fn json_of(o: &Output) -> serde_json::Value {
 /// Start the binary with `args`, wait until `file` is being written (the command is in its
 /// loop), let it run `more` longer, then send SIGINT as Ctrl-C would; its output.
 pub fn interrupt_once_writing(args: &[&str], file: &Path, more: std::time::Duration) -> Output {
+    interrupt_when(
+        args,
+        &|_| std::fs::metadata(file).is_ok_and(|m| m.len() > 0),
+        more,
+    )
+}
+
+/// As [`interrupt_once_writing`], waiting until the run's LVM spool — a file without a name,
+/// seen among the process's open files as `… (deleted)` — holds data.
+pub fn interrupt_once_spooling(args: &[&str], more: std::time::Duration) -> Output {
+    interrupt_when(args, &spooling, more)
+}
+
+/// Whether process `pid` has a nameless (deleted) file open that holds data.
+pub fn spooling(pid: u32) -> bool {
+    let Ok(fds) = std::fs::read_dir(format!("/proc/{pid}/fd")) else {
+        return false;
+    };
+    fds.flatten().any(|fd| {
+        std::fs::read_link(fd.path()).is_ok_and(|t| t.to_string_lossy().ends_with(" (deleted)"))
+            && std::fs::metadata(fd.path()).is_ok_and(|m| m.len() > 0)
+    })
+}
+
+fn interrupt_when(args: &[&str], ready: &dyn Fn(u32) -> bool, more: std::time::Duration) -> Output {
     use std::process::Stdio;
     let child = Command::new(env!("CARGO_BIN_EXE_culturesim"))
         .args(args)
@@ -84,7 +109,7 @@ pub fn interrupt_once_writing(args: &[&str], file: &Path, more: std::time::Durat
         .spawn()
         .expect("start culturesim");
     for _ in 0..600 {
-        if std::fs::metadata(file).is_ok_and(|m| m.len() > 0) {
+        if ready(child.id()) {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(50));

@@ -424,8 +424,7 @@ fn ctrl_c_leaves_a_valid_lvm_and_summary() {
     let lvm = dir.path().join("int.lvm");
     let summary = dir.path().join("int.json");
     // Once rows are being spooled (the run is in its loop), interrupt.
-    let spool = dir.path().join(".int.lvm.rows");
-    let out = interrupt_once_writing(
+    let out = interrupt_once_spooling(
         &[
             "run",
             "scenes/paper_left_right.toml",
@@ -438,7 +437,6 @@ fn ctrl_c_leaves_a_valid_lvm_and_summary() {
             "--summary",
             path_str(&summary),
         ],
-        &spool,
         std::time::Duration::ZERO,
     );
     let err = String::from_utf8_lossy(&out.stderr);

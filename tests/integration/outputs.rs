@@ -128,7 +128,7 @@ fn an_interrupted_run_leaves_a_complete_spike_file() {
         dir.path().join("int.json"),
     );
     // Interrupt once the run is in its loop (the LVM spool is being written).
-    let out = interrupt_once_writing(
+    let out = interrupt_once_spooling(
         &[
             "run",
             SCENE,
@@ -143,7 +143,6 @@ fn an_interrupted_run_leaves_a_complete_spike_file() {
             "--summary",
             path_str(&summary),
         ],
-        &dir.path().join(".int.lvm.rows"),
         std::time::Duration::from_millis(300),
     );
     let err = String::from_utf8_lossy(&out.stderr);
@@ -338,7 +337,7 @@ fn a_cell_table_that_cannot_be_written_is_bad_input() {
     let missing = dir.path().join("nowhere/cells.csv");
     assert_bad_input(
         &culturesim(&["info", SCENE, "--cells", path_str(&missing)]),
-        "--cells: cannot write",
+        "--cells",
     );
     assert!(!missing.exists());
 }
