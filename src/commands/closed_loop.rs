@@ -120,7 +120,10 @@ pub struct LoopSummary {
     pub camera: String,
     pub neurons: usize,
     pub synapses: usize,
+    /// The seed of the run's random draws (noise): the culture's, or `--seed` with `--culture`.
     pub seed: u64,
+    /// The seed the culture was built with.
+    pub culture_seed: u64,
     /// `"realtime"` or `"fast"`.
     pub mode: String,
     /// Steps, rates, faults, raster drops, timing.
@@ -172,6 +175,9 @@ pub fn run_loop(
         return Err(SessionError::Invalid(format!(
             "--duration {duration_s}: shorter than one 1 ms step: give 0.001 s or more"
         )));
+    }
+    for late in scene.pharmacology.late_applications(duration_s) {
+        notice(&late);
     }
     let mut cam = camera::open(&scene.camera, opts.camera.as_deref())?;
     let perception = Perception::new(&scene.perception);
@@ -358,7 +364,8 @@ pub fn run_loop(
         camera: cam.describe(),
         neurons: end.net.neurons(),
         synapses: end.net.synapses(),
-        seed: end.culture.seed,
+        seed: end.net.seed,
+        culture_seed: end.culture.seed,
         mode: if opts.fast { "fast" } else { "realtime" }.to_string(),
         stats,
         frames,

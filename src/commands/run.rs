@@ -71,7 +71,10 @@ pub struct RunSummary {
     pub adapter: String,
     pub neurons: usize,
     pub synapses: usize,
+    /// The seed of the run's random draws (noise): the culture's, or `--seed` with `--culture`.
     pub seed: u64,
+    /// The seed the culture was built with.
+    pub culture_seed: u64,
     pub build_seconds: f64,
     /// Steps, rates, faults, raster drops, timing.
     #[serde(flatten)]
@@ -128,6 +131,9 @@ pub fn run(
     }
     if scene.arm.driver != ArmDriver::Sim {
         notice("arm: `run` drives the simulated arm; arm.driver applies to `culturesim loop`");
+    }
+    for late in scene.pharmacology.late_applications(duration_s) {
+        notice(&late);
     }
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
     if let Some(p) = &opts.record {
@@ -227,7 +233,8 @@ pub fn run(
         adapter: end.engine.adapter(),
         neurons: end.net.neurons(),
         synapses: end.net.synapses(),
-        seed: end.culture.seed,
+        seed: end.net.seed,
+        culture_seed: end.culture.seed,
         build_seconds: end.build_seconds,
         stats,
         epochs,

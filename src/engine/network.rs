@@ -23,7 +23,10 @@ pub enum NetworkError {
     TooManyNeurons(usize),
     #[error("a synapse has a delay of {0} ms; the engines support at most 255 ms")]
     DelayTooLong(u16),
-    #[error("the culture has no neurons")]
+    #[error(
+        "the culture has no neurons: no plated cell survived (plating.density_per_mm2, \
+         plating.survival and the adhesion map decide how many do)"
+    )]
     Empty,
 }
 

@@ -123,6 +123,23 @@ pub struct Application {
 }
 
 impl Pharmacology {
+    /// A notice for each application that starts at or after `duration_s`, the end of the run:
+    /// valid (a longer run would reach it), but it never acts in this one.
+    pub fn late_applications(&self, duration_s: f64) -> Vec<String> {
+        self.applications
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| a.start_s >= duration_s)
+            .map(|(i, a)| {
+                format!(
+                    "pharmacology.applications.{i}: {} starts at {} s, when the run ({duration_s} \
+                     s) is over: it has no effect on this run",
+                    a.drug, a.start_s
+                )
+            })
+            .collect()
+    }
+
     /// The concentration of `drug` from the start of the run, in its unit.
     pub fn initial(&self, drug: Drug) -> f64 {
         match drug {

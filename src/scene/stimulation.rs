@@ -27,7 +27,10 @@ pub enum StimTarget {
 /// Which pads an epoch stimulates: `"none"`, `"left"` (columns 1–4), `"right"` (columns 5–8),
 /// `"all"`, or a list of electrode names.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "expected a pad set: \"none\", \"left\", \"right\", \"all\" or a list of electrode names"
+)]
 pub enum PadSet {
     Named(String),
     List(Vec<String>),

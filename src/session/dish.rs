@@ -17,10 +17,11 @@ pub struct DishStates {
 }
 
 impl DishStates {
-    pub fn new(loaded: &LoadedScene, culture: &Culture) -> DishStates {
+    /// The dish states of `culture`'s run, its readout noise drawn from `seed`.
+    pub fn new(loaded: &LoadedScene, culture: &Culture, seed: u64) -> DishStates {
         let scene = &loaded.scene;
         DishStates {
-            noise: ReadoutNoise::new(loaded, culture.seed),
+            noise: ReadoutNoise::new(loaded, seed),
             gain_v_per_mv: scene.readout.gain_v_per_mv,
             artefact_gain: scene.stimulus.artefact_gain,
             reference: culture.layout.reference,

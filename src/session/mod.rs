@@ -86,10 +86,17 @@ pub enum SessionError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("writing {} failed: {source} (the pad voltages are kept in {})", lvm.display(), spool.display())]
+    #[error(
+        "writing {} failed: {source} ({})",
+        lvm.display(),
+        match kept {
+            Some(p) => format!("the pad voltages are kept in {}, raw f64 rows", p.display()),
+            None => "the pad voltages could not be kept either".into(),
+        }
+    )]
     LvmWrite {
         lvm: PathBuf,
-        spool: PathBuf,
+        kept: Option<PathBuf>,
         source: crate::io::lvm::LvmWriteError,
     },
     /// The engine's raster dropped spikes of a batch while every spike goes to a file.
@@ -221,7 +228,14 @@ impl Rig {
         let stimulus = Arc::new(Stimulus::from_scene(loaded, &culture.layout)?);
         let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
         let arm = crate::drivers::open_arm(arm_choice, scene, &opts.arm_options)?;
-        let net = open_network(loaded, &culture)?;
+        let mut net = open_network(loaded, &culture)?;
+        // The run's random draws (the neurons' noise, the readout's): the culture's seed, or
+        // the command line's where it gives one for a culture built before.
+        let seed = match opts.culture.is_some() && loaded.seed_given {
+            true => scene.run.seed,
+            false => culture.seed,
+        };
+        net.seed = seed;
         let mut engine_options = EngineOptions::from_scene(scene);
         let spike_file = match &opts.spikes {
             Some(path) => {
@@ -250,7 +264,7 @@ impl Rig {
             None => open_engine(net, &engine_options, notice)?,
         };
         let net = engine.network().clone();
-        let dish = DishStates::new(loaded, &culture);
+        let dish = DishStates::new(loaded, &culture, seed);
         let backend = Backend::new(scene, &culture.layout)?;
         let lvm = opts.lvm.map(|path| {
             let (date, time) = lvm_now();
@@ -264,7 +278,7 @@ impl Rig {
                         "culturesim {}: {} neurons, seed {}",
                         env!("CARGO_PKG_VERSION"),
                         net.neurons(),
-                        culture.seed
+                        seed
                     )),
                     ..Default::default()
                 },

@@ -8,6 +8,14 @@
 //! so a complete `summary.json` marks the point done; or `failed.json` (`{"point", "error"}`)
 //! when the point failed. A run stopped by Ctrl-C or SIGTERM writes no summary (it is not
 //! complete) and is run again by the next sweep.
+//!
+//! **One process per point**: a point is run only under its lock (`OUT/points/<K>/.point.lock`,
+//! see [`crate::io::claim::Lock`]), taken before any of its files is touched and held until its
+//! summary is written, so two sweeps of one file into one `out` never write one point's files
+//! at once. A point whose lock another process holds is refused ([`SweepError::Busy`]; `sweep
+//! --point` exits [`BUSY_EXIT`]); the local runner leaves it to that process and waits for it
+//! at the end. A rerun point's old `summary.json` and `failed.json` are removed under the lock
+//! first, so neither outlives the run that replaces it.
 
 use std::io::Write;
 use std::path::Path;
@@ -19,8 +27,48 @@ use serde_json::json;
 use super::{Output, Point, Sweep, SweepCommand, SweepError};
 use crate::commands::closed_loop::{LoopOptions, run_loop};
 use crate::commands::run::{RunOptions, run};
+use crate::io::claim::Lock;
 use crate::io::files::write_atomically;
 use crate::io::record::{Recorder, Sink};
+
+/// Exit code of `sweep --point` when another process holds a point (sysexits' `EX_TEMPFAIL`:
+/// try again later).
+pub const BUSY_EXIT: u8 = 75;
+
+/// The lock file of point `k`.
+pub fn lock_path(sweep: &Sweep, k: usize) -> std::path::PathBuf {
+    sweep.point_dir(k).join(".point.lock")
+}
+
+/// Whether another process runs point `k` now.
+pub fn is_busy(sweep: &Sweep, k: usize) -> bool {
+    Lock::is_held_elsewhere(&lock_path(sweep, k))
+}
+
+/// Lock point `k` for this process (its folder created), or say that another holds it.
+fn lock_point(sweep: &Sweep, k: usize) -> Result<Lock, SweepError> {
+    let dir = sweep.point_dir(k);
+    std::fs::create_dir_all(&dir).map_err(|error| SweepError::Io {
+        what: "cannot create",
+        path: dir.clone(),
+        error,
+    })?;
+    let path = lock_path(sweep, k);
+    match Lock::try_lock(&path) {
+        Ok(Some(lock)) => Ok(lock),
+        Ok(None) => Err(SweepError::Busy {
+            point: k,
+            holder: std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|t| t.trim().parse().ok()),
+        }),
+        Err(error) => Err(SweepError::Io {
+            what: "cannot lock",
+            path,
+            error,
+        }),
+    }
+}
 
 /// Slurm's variables recorded in `point.json` (proof of where a point ran).
 const SLURM_VARS: [&str; 3] = ["SLURM_ARRAY_JOB_ID", "SLURM_ARRAY_TASK_ID", "SLURM_JOB_ID"];
@@ -55,30 +103,31 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), Swee
     write_atomically(path, |w| std::io::Write::write_all(w, text.as_bytes())).map_err(io)
 }
 
-/// Record a point's failure in `failed.json` (best effort: the caller reports it anyway).
+/// Record a point's failure in `failed.json` (best effort: the caller reports it anyway), from
+/// a process that does not hold the point (the local runner, after its child failed): only if
+/// no other process runs the point now and it is not done.
 pub fn record_failure(sweep: &Sweep, point: usize, message: &str) {
-    let dir = sweep.point_dir(point);
-    if std::fs::create_dir_all(&dir).is_ok() {
-        let _ = write_json(
-            &dir.join("failed.json"),
-            &json!({"point": point, "error": message}),
-        );
+    if let Ok(_lock) = lock_point(sweep, point) {
+        let done = sweep.point(point).is_ok_and(|p| is_done(sweep, p));
+        if !done {
+            write_failure(sweep, point, message);
+        }
     }
 }
 
-/// Run point `k` here; on failure `failed.json` says why and the error is returned.
-pub fn run_point(
-    sweep: &Sweep,
-    k: usize,
-    stop: Option<Arc<AtomicBool>>,
-    notice: &mut dyn FnMut(&str),
-) -> Result<(), SweepError> {
-    run_point_on(sweep, k, stop, None, notice)
+/// `failed.json` of a point this process holds.
+fn write_failure(sweep: &Sweep, point: usize, message: &str) {
+    let _ = write_json(
+        &sweep.point_dir(point).join("failed.json"),
+        &json!({"point": point, "error": message}),
+    );
 }
 
-/// Run the points of one unit here (see [`Sweep::units`]): one point as [`run_point`]; several
-/// as one GPU batch, each point on its own thread with its own culture of the batch and its
-/// notices in its own `log.txt`. Every point is run; the first failure is returned.
+/// Run the points named by `sweep --point A,B,…` here, once every one of them is this
+/// process's (module doc): packed as [`Sweep::units`] packs them, a point alone, or a GPU batch
+/// with each point on its own thread with its own culture of the batch and its notices in its
+/// own `log.txt`. Every point is run; on failure its `failed.json` says why, and the first
+/// failure is returned.
 pub fn run_unit(
     sweep: &Sweep,
     unit: &[usize],
@@ -86,9 +135,40 @@ pub fn run_unit(
     notice: &mut dyn FnMut(&str),
 ) -> Result<(), SweepError> {
     sweep.check_unit(unit)?;
+    // Every point held before any runs: a point another process runs is left to it.
+    let _locks = unit
+        .iter()
+        .map(|&k| lock_point(sweep, k))
+        .collect::<Result<Vec<_>, _>>()?;
+    // A fresh log per run of a point (the local runner appends this process's stderr to the
+    // first point's: emptied here, it goes on at the new end).
+    for &k in unit {
+        let _ = std::fs::OpenOptions::new()
+            .write(true)
+            .truncate(true)
+            .open(sweep.point_dir(k).join("log.txt"));
+    }
+    // Batched only as the sweep would batch them (`gpu_batch`, `run.engine = "gpu"`).
+    let mut first_error = Ok(());
+    for batch in sweep.units(unit) {
+        let r = run_batch(sweep, &batch, stop.clone(), notice);
+        if first_error.is_ok() {
+            first_error = r;
+        }
+    }
+    first_error
+}
+
+/// One unit of [`Sweep::units`], its points held by this process.
+fn run_batch(
+    sweep: &Sweep,
+    unit: &[usize],
+    stop: Option<Arc<AtomicBool>>,
+    notice: &mut dyn FnMut(&str),
+) -> Result<(), SweepError> {
     match unit {
         [] => Ok(()),
-        [k] => run_point(sweep, *k, stop, notice),
+        [k] => run_point_on(sweep, *k, stop, None, notice),
         _ => {
             let mode = unit
                 .iter()
@@ -118,7 +198,7 @@ pub fn run_unit(
                     .map(|(h, &k)| {
                         h.join().unwrap_or_else(|_| {
                             let message = "its thread panicked".to_string();
-                            record_failure(sweep, k, &message);
+                            write_failure(sweep, k, &message);
                             Err(SweepError::Point { point: k, message })
                         })
                     })
@@ -166,12 +246,10 @@ fn run_point_on(
     notice: &mut dyn FnMut(&str),
 ) -> Result<(), SweepError> {
     let point = sweep.point(k)?;
+    // The folder exists: the point's lock is in it.
     let dir = sweep.point_dir(k);
-    std::fs::create_dir_all(&dir).map_err(|error| SweepError::Io {
-        what: "cannot create",
-        path: dir.clone(),
-        error,
-    })?;
+    // Neither an old summary nor an old failure outlives this run.
+    let _ = std::fs::remove_file(dir.join("summary.json"));
     let _ = std::fs::remove_file(dir.join("failed.json"));
     let result = run_here(sweep, point, &dir, stop, gpu_batch, notice);
     if let Err(e) = &result {
@@ -179,7 +257,7 @@ fn run_point_on(
             SweepError::Point { message, .. } => message.clone(),
             e => e.to_string(),
         };
-        record_failure(sweep, k, &message);
+        write_failure(sweep, k, &message);
     }
     result
 }

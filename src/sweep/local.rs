@@ -13,7 +13,13 @@
 //! `OUT/points/<K>/log.txt`.
 //!
 //! Ctrl-C (or SIGTERM) stops handing out points; those in flight finish (a terminal's Ctrl-C
-//! reaches them too, and they stop without a summary), and the sweep reports what is done.
+//! reaches them too, and they stop without a summary), and the sweep reports what is done. A
+//! point past its `timeout_s` gets SIGTERM (it stops as on Ctrl-C), then SIGKILL after a few
+//! seconds; whatever temporary files it left (named by its process id) are removed.
+//!
+//! Two sweeps of one file into one `out` at once share the work: a point the other one runs
+//! (locked, see [`super::exec`]) is put off, then waited for, and run here only if the other
+//! did not finish it; both end with every point done and the same table.
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -22,6 +28,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
+use super::exec::is_done;
 use super::{Sweep, SweepError};
 
 /// How often a worker looks at its child (for the timeout and the progress bar).
@@ -46,6 +53,8 @@ pub struct LocalReport {
     /// Points already done before this run (not run again).
     pub skipped: usize,
     pub ran: usize,
+    /// Points another process (another sweep into the same `out`) ran while this one waited.
+    pub done_elsewhere: usize,
     /// `(point, why)` of the points that failed.
     pub failed: Vec<(usize, String)>,
     /// Points not started because the sweep was stopped.
@@ -53,7 +62,15 @@ pub struct LocalReport {
     pub wall_seconds: f64,
 }
 
+/// How long a point past its `timeout_s` has, after SIGTERM, to finish its files before it is
+/// killed.
+const GRACE: Duration = Duration::from_secs(5);
+
 /// Run every point that is not done, `opts.jobs` at once; `notice` gets a line per failure.
+///
+/// A unit another process runs now (its points locked: see [`super::exec`]) is put off to the
+/// end, and then waited for: if that process finished it, it is done; if not (it failed, or was
+/// stopped), it is run here.
 pub fn run_local(
     sweep: &Sweep,
     opts: &LocalOptions,
@@ -66,13 +83,16 @@ pub fn run_local(
     let started = Instant::now();
     let bar = progress_bar(opts.progress, sweep.points.len() as u64, skipped as u64);
     let next = AtomicUsize::new(0);
+    let put_off: Mutex<Vec<&Vec<usize>>> = Mutex::new(Vec::new());
     let failed = Mutex::new(Vec::new());
     let ran = AtomicUsize::new(0);
+    let elsewhere = AtomicUsize::new(0);
     let stopped = || {
         opts.stop
             .as_ref()
             .is_some_and(|s| s.load(Ordering::Relaxed))
     };
+    let busy = |unit: &[usize]| unit.iter().any(|&k| super::exec::is_busy(sweep, k));
     std::thread::scope(|scope| {
         for _ in 0..opts.jobs.clamp(1, units.len().max(1)) {
             scope.spawn(|| {
@@ -81,16 +101,57 @@ pub fn run_local(
                         break;
                     }
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(unit) = units.get(i) else { break };
-                    ran.fetch_add(unit.len(), Ordering::Relaxed);
-                    for (k, why) in run_child(sweep, unit, opts) {
-                        super::exec::record_failure(sweep, k, &why);
-                        notice(&format!("point {k} failed: {why}"));
-                        if let Ok(mut f) = failed.lock() {
-                            f.push((k, why));
+                    let unit = match units.get(i) {
+                        Some(unit) if busy(unit) => {
+                            if let Ok(mut p) = put_off.lock() {
+                                p.push(unit);
+                            }
+                            continue;
+                        }
+                        Some(unit) => unit,
+                        None => match put_off.lock().ok().and_then(|mut p| p.pop()) {
+                            Some(unit) => unit,
+                            None => break,
+                        },
+                    };
+                    loop {
+                        // Wait for another process to let go of the unit; then run what it
+                        // did not finish.
+                        while busy(unit) && !stopped() {
+                            std::thread::sleep(POLL * 5);
+                        }
+                        if stopped() {
+                            break;
+                        }
+                        let todo: Vec<usize> = unit
+                            .iter()
+                            .copied()
+                            .filter(|&k| sweep.point(k).is_ok_and(|p| !is_done(sweep, p)))
+                            .collect();
+                        let finished = unit.len() - todo.len();
+                        if finished > 0 {
+                            elsewhere.fetch_add(finished, Ordering::Relaxed);
+                            bar.inc(finished as u64);
+                        }
+                        if todo.is_empty() {
+                            break;
+                        }
+                        match run_child(sweep, &todo, opts) {
+                            Child::Busy => continue,
+                            Child::Ended(failures) => {
+                                ran.fetch_add(todo.len(), Ordering::Relaxed);
+                                for (k, why) in failures {
+                                    super::exec::record_failure(sweep, k, &why);
+                                    notice(&format!("point {k} failed: {why}"));
+                                    if let Ok(mut f) = failed.lock() {
+                                        f.push((k, why));
+                                    }
+                                }
+                                bar.inc(todo.len() as u64);
+                                break;
+                            }
                         }
                     }
-                    bar.inc(unit.len() as u64);
                 }
             });
         }
@@ -98,37 +159,49 @@ pub fn run_local(
     bar.finish_and_clear();
     let mut failed = failed.into_inner().unwrap_or_default();
     failed.sort();
-    let ran = ran.into_inner().min(pending.len());
+    let ran = ran.into_inner();
+    let done_elsewhere = elsewhere.into_inner();
     Ok(LocalReport {
         skipped,
         ran,
+        done_elsewhere,
         failed,
-        not_started: pending.len() - ran,
+        not_started: pending.len().saturating_sub(ran + done_elsewhere),
         wall_seconds: started.elapsed().as_secs_f64(),
     })
 }
 
-/// Run one unit (a point, or a GPU batch of points) as a child process; `(point, why)` for
-/// each of its points that did not end with a complete summary.
-fn run_child(sweep: &Sweep, unit: &[usize], opts: &LocalOptions) -> Vec<(usize, String)> {
-    let all = |why: String| unit.iter().map(|&k| (k, why.clone())).collect();
+/// How a child ended.
+enum Child {
+    /// It ran: `(point, why)` for each of its points that did not end with a complete summary.
+    Ended(Vec<(usize, String)>),
+    /// Another process holds one of its points: it ran nothing.
+    Busy,
+}
+
+/// Run one unit (a point, or a GPU batch of points) as a child process.
+fn run_child(sweep: &Sweep, unit: &[usize], opts: &LocalOptions) -> Child {
+    let all = |why: String| Child::Ended(unit.iter().map(|&k| (k, why.clone())).collect());
     let Some(&first) = unit.first() else {
-        return Vec::new();
+        return Child::Ended(Vec::new());
     };
     for &k in unit {
         let dir = sweep.point_dir(k);
         if let Err(e) = std::fs::create_dir_all(&dir) {
             return all(format!("cannot create {}: {e}", dir.display()));
         }
-        // A fresh log per point (a batch's points append their own lines to theirs).
-        if k != first {
-            let _ = std::fs::File::create(dir.join("log.txt"));
-        }
     }
+    // The child writes its own log: appended to, so that a child refused as busy does not
+    // empty the log of the process that holds the point. `log.txt` starts afresh per run
+    // (the child empties it once it holds the point).
     let log_path = sweep.point_dir(first).join("log.txt");
-    let log = match std::fs::File::create(&log_path) {
+    let log = match std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+    {
         Ok(f) => f,
-        Err(e) => return all(format!("cannot create {}: {e}", log_path.display())),
+        Err(e) => return all(format!("cannot open {}: {e}", log_path.display())),
     };
     let list: Vec<String> = unit.iter().map(usize::to_string).collect();
     let mut child = match Command::new(&opts.exe)
@@ -155,19 +228,25 @@ fn run_child(sweep: &Sweep, unit: &[usize], opts: &LocalOptions) -> Vec<(usize, 
         if let Some(limit) = sweep.timeout_s
             && started.elapsed().as_secs_f64() > limit
         {
-            let _ = child.kill();
-            let _ = child.wait();
-            return all(format!("timed out after {limit} s (timeout_s), killed"));
+            let how = stop_child(&mut child);
+            // What it could not finish: its temporary files, by its process id.
+            for &k in unit {
+                crate::io::files::remove_temporaries(&sweep.point_dir(k), child.id());
+            }
+            return all(format!("timed out after {limit} s (timeout_s), {how}"));
         }
         std::thread::sleep(POLL);
     };
+    if status.code() == Some(i32::from(super::exec::BUSY_EXIT)) {
+        return Child::Busy;
+    }
     let mut failures = Vec::new();
     for &k in unit {
         let Ok(point) = sweep.point(k) else {
             failures.push((k, "no such point".to_string()));
             continue;
         };
-        if super::exec::is_done(sweep, point) {
+        if is_done(sweep, point) {
             continue;
         }
         let dir = sweep.point_dir(k);
@@ -193,7 +272,28 @@ fn run_child(sweep: &Sweep, unit: &[usize], opts: &LocalOptions) -> Vec<(usize, 
             }),
         ));
     }
-    failures
+    Child::Ended(failures)
+}
+
+/// Stop a child past its time: SIGTERM (it stops as on Ctrl-C, finishing its files), then
+/// SIGKILL if it has not ended after [`GRACE`]; how it ended.
+fn stop_child(child: &mut std::process::Child) -> &'static str {
+    use nix::sys::signal::{Signal, kill};
+    use nix::unistd::Pid;
+    if let Ok(pid) = i32::try_from(child.id())
+        && kill(Pid::from_raw(pid), Signal::SIGTERM).is_ok()
+    {
+        let asked = Instant::now();
+        while asked.elapsed() < GRACE {
+            if let Ok(Some(_)) = child.try_wait() {
+                return "stopped";
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    "killed"
 }
 
 #[cfg(unix)]

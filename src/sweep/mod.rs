@@ -32,11 +32,8 @@ use crate::scene::SceneError;
 /// own faults (exit 2) from faults of running it.
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
-    #[error("cannot read sweep file {}: {error}", path.display())]
-    Read {
-        path: PathBuf,
-        error: std::io::Error,
-    },
+    #[error(transparent)]
+    Read(#[from] crate::io::input::InputError),
     #[error("{location}: {message}")]
     Parse { location: String, message: String },
     /// A key of the sweep file that cannot be valid; `line` is where it is written.
@@ -51,6 +48,13 @@ pub enum SweepError {
     Scene(#[source] SceneError),
     #[error("point {point}: {message}")]
     Point { point: usize, message: String },
+    /// Another process runs the point now (another sweep of the same file into the same `out`).
+    #[error(
+        "point {point} is being run by another culturesim process{} (another sweep into the same \
+         out folder); it is left to that one",
+        holder.map(|p| format!(" (pid {p})")).unwrap_or_default()
+    )]
+    Busy { point: usize, holder: Option<u32> },
     #[error("{what} {}: {error}", path.display())]
     Io {
         what: &'static str,
@@ -68,7 +72,7 @@ impl SweepError {
     pub fn is_bad_input(&self) -> bool {
         matches!(
             self,
-            SweepError::Read { .. }
+            SweepError::Read(_)
                 | SweepError::Parse { .. }
                 | SweepError::Invalid { .. }
                 | SweepError::Scene(_)
@@ -147,13 +151,13 @@ pub struct Sweep {
 impl Sweep {
     /// Read and validate a sweep file (module doc: what is refused here).
     pub fn load(path: &Path) -> Result<Sweep, SweepError> {
-        let text = std::fs::read_to_string(path).map_err(|error| SweepError::Read {
-            path: path.to_path_buf(),
-            error,
-        })?;
-        let file = std::path::absolute(path).map_err(|error| SweepError::Read {
-            path: path.to_path_buf(),
-            error,
+        let text = crate::io::input::read_text(path, "sweep file")?;
+        let file = std::path::absolute(path).map_err(|error| {
+            SweepError::Read(crate::io::input::InputError::Io {
+                what: "sweep file",
+                path: path.to_path_buf(),
+                error,
+            })
         })?;
         Sweep::parse(&text, &file)
     }
@@ -189,9 +193,23 @@ impl Sweep {
         if raw.out.trim().is_empty() {
             return Err(invalid("out", "must name a folder".into()));
         }
+        let out = resolve(&raw.out);
+        if let Some(file) = out
+            .ancestors()
+            .find(|a| std::fs::metadata(a).is_ok_and(|m| !m.is_dir()))
+        {
+            return Err(invalid(
+                "out",
+                format!(
+                    "{} is a file, not a folder: `out` names the folder the points' results go \
+                     in",
+                    file.display()
+                ),
+            ));
+        }
         let scene = resolve(&raw.scene);
-        let scene_text = std::fs::read_to_string(&scene)
-            .map_err(|e| invalid("scene", format!("cannot read {}: {e}", scene.display())))?;
+        let scene_text = crate::io::input::read_text(&scene, "scene file")
+            .map_err(|e| invalid("scene", e.to_string()))?;
         if let Some(t) = raw.timeout_s
             && !(t > 0.0 && t.is_finite())
         {
@@ -226,6 +244,21 @@ impl Sweep {
                     format!("{c:?}: a summary key, dotted for nested ones"),
                 ));
             }
+            if table::FIXED_COLUMNS.contains(&c.as_str()) {
+                return Err(invalid(
+                    &format!("columns.{i}"),
+                    format!(
+                        "{c:?} is always a column of results.csv ({}): leave it out",
+                        table::FIXED_COLUMNS.join(", ")
+                    ),
+                ));
+            }
+            if let Some(j) = raw.columns[..i].iter().position(|d| d == c) {
+                return Err(invalid(
+                    &format!("columns.{i}"),
+                    format!("{c:?} is given twice (also columns.{j})"),
+                ));
+            }
         }
         let sets = points::flatten_sets(&raw.set, &spans)
             .map_err(|(key, message)| invalid(&key, message))?
@@ -244,6 +277,21 @@ impl Sweep {
         })?;
         let (keys, points) = points::expand(raw.grid.as_ref(), raw.points.as_deref(), &spans)
             .map_err(|(key, message)| invalid(&key, message))?;
+        // A swept key is a column of its own already.
+        if let Some((i, c)) = raw
+            .columns
+            .iter()
+            .enumerate()
+            .find(|(_, c)| keys.contains(c))
+        {
+            return Err(invalid(
+                &format!("columns.{i}"),
+                format!(
+                    "{c:?} is a swept key, a column of results.csv already (after `point`): \
+                     leave it out"
+                ),
+            ));
+        }
         let from_grid = raw.grid.is_some();
         points::check_keys(
             &keys,
@@ -258,7 +306,7 @@ impl Sweep {
             file: file.to_path_buf(),
             scene,
             command: raw.command,
-            out: resolve(&raw.out),
+            out,
             columns: raw.columns,
             outputs: raw.outputs,
             timeout_s: raw.timeout_s,
@@ -289,8 +337,9 @@ impl Sweep {
         })
     }
 
-    /// The points of one unit named on the command line (`--point A,B,…`): each exists and
-    /// none is given twice.
+    /// The points named on the command line (`--point A,B,…`): each exists and none is given
+    /// twice. They run as [`Sweep::units`] packs them: in GPU batches only where the sweep's
+    /// `gpu_batch` and each point's `run.engine = "gpu"` say so, one after another otherwise.
     pub fn check_unit(&self, unit: &[usize]) -> Result<(), SweepError> {
         for (i, &k) in unit.iter().enumerate() {
             self.point(k)?;

@@ -47,7 +47,11 @@ impl Spans<'_> {
     /// `columns.1`); a key that is a quoted dotted name (`"run.seed"`) is found as well.
     pub fn line(&self, key: &str) -> Option<usize> {
         let segs: Vec<&str> = key.split('.').collect();
-        let item = find(self.doc.as_item(), &segs)?;
+        self.line_of(find(self.doc.as_item(), &segs)?)
+    }
+
+    /// 1-based line where `item` starts.
+    fn line_of(&self, item: &toml_edit::Item) -> Option<usize> {
         let span = item
             .span()
             .or_else(|| item.as_table().and_then(|t| t.span()))?;
@@ -57,6 +61,17 @@ impl Spans<'_> {
                 .count()
                 + 1,
         )
+    }
+
+    /// Every line the dotted `key` is written on, however its segments are quoted together.
+    pub fn lines(&self, key: &str) -> Vec<usize> {
+        let segs: Vec<&str> = key.split('.').collect();
+        let mut found = Vec::new();
+        find_all(self.doc.as_item(), &segs, &mut found);
+        let mut lines: Vec<usize> = found.into_iter().filter_map(|i| self.line_of(i)).collect();
+        lines.sort_unstable();
+        lines.dedup();
+        lines
     }
 
     /// Dotted keys under the table at `prefix`, in the order written.
@@ -85,6 +100,20 @@ fn find<'i>(item: &'i toml_edit::Item, segs: &[&str]) -> Option<&'i toml_edit::I
         }
     }
     None
+}
+
+/// Every item at `segs`, over all splits of the segments into (possibly quoted dotted) keys.
+fn find_all<'i>(item: &'i toml_edit::Item, segs: &[&str], out: &mut Vec<&'i toml_edit::Item>) {
+    if segs.is_empty() {
+        out.push(item);
+        return;
+    }
+    for n in 1..=segs.len() {
+        let name = segs[..n].join(".");
+        if let Some(next) = item.as_table_like().and_then(|t| t.get(&name)) {
+            find_all(next, &segs[n..], out);
+        }
+    }
 }
 
 fn walk(item: &toml_edit::Item, prefix: &str, out: &mut Vec<String>) {
@@ -128,8 +157,20 @@ fn ordered(
 ) -> Result<Vec<(String, toml::Value)>, (String, String)> {
     let mut values = HashMap::new();
     flatten(table, "", &mut values);
-    let mut out = Vec::new();
+    let mut out: Vec<(String, toml::Value)> = Vec::new();
     for key in spans.order(at) {
+        if out.iter().any(|(k, _)| *k == key) {
+            let at_key = format!("{}.{key}", at.join("."));
+            let lines: Vec<String> = spans.lines(&at_key).iter().map(usize::to_string).collect();
+            return Err((
+                at_key,
+                format!(
+                    "`{key}` is given twice, on lines {} (a quoted dotted name and a nested \
+                     table are one key): give it once",
+                    lines.join(" and ")
+                ),
+            ));
+        }
         let value = values.remove(&key).ok_or_else(|| {
             (
                 format!("{}.{key}", at.join(".")),

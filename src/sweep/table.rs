@@ -15,6 +15,9 @@ use serde_json::Value;
 use super::exec::read_json;
 use super::{Sweep, SweepError};
 
+/// The columns every table has besides the swept keys and the sweep's `columns`.
+pub const FIXED_COLUMNS: [&str; 3] = ["point", "status", "error"];
+
 /// What the table says.
 #[derive(Debug, Clone, Default)]
 pub struct TableReport {

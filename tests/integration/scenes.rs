@@ -448,7 +448,7 @@ fn bad_pharmacology_names_the_key_and_its_line() {
             "pharmacology.applications=[{drug = \"apv\", concentration = 5, start_s = 1}, \
              {drug = \"apv\", concentration = 9, start_s = 1}]",
             "pharmacology.applications.1.start_s",
-            "overlaps application 0",
+            "starts at 1 s, as application 0 does",
         ),
     ] {
         let e = invalid(&[set]);

@@ -66,7 +66,17 @@ pub(super) fn check_pharmacology(c: &mut Checker, p: &Pharmacology) {
         for pair in apps.windows(2) {
             let ((j, prev), (i, cur)) = (pair[0], pair[1]);
             let end = prev.start_s + prev.wash_in_s;
-            if cur.start_s < end || cur.start_s == prev.start_s {
+            if cur.start_s == prev.start_s {
+                c.fail(
+                    &format!("pharmacology.applications.{i}.start_s"),
+                    format!(
+                        "this {drug} application starts at {} s, as application {j} does: one \
+                         drug takes one application at a time (give the concentration it should \
+                         reach in one of them, or start this one later than {end} s)",
+                        cur.start_s
+                    ),
+                );
+            } else if cur.start_s < end {
                 c.fail(
                     &format!("pharmacology.applications.{i}.start_s"),
                     format!(

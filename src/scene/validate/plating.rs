@@ -7,6 +7,14 @@ use crate::scene::{AdhesionSource, Scene};
 pub(super) fn check_plating(c: &mut Checker, s: &Scene) {
     let p = &s.plating;
     c.probability("plating.survival", p.survival);
+    if p.survival == 0.0 {
+        c.fail(
+            "plating.survival",
+            "0 kills every plated cell, so no culture is left to simulate: give the share that \
+             survives, in (0, 1] (the paper's 0.475)"
+                .into(),
+        );
+    }
     if c.finite("plating.roughness", p.roughness) && !(p.roughness > 0.0 && p.roughness <= 1.0) {
         c.fail(
             "plating.roughness",
