@@ -7,7 +7,8 @@
 //! (the chain after the dish states), `bursts` (burst analysis and evoked responses in every
 //! summary, the burst figures, `/bursts`), `outputs` (the spike file and the cell table),
 //! `dynamics` (stages, the slow mechanisms' keys, drugs), `sweeps` (local and Slurm),
-//! `batching` (GPU batches of cultures).
+//! `batching` (GPU batches of cultures), `hardening` (bad input with real processes: two
+//! writers of one output, spellings of one file, endless inputs, concurrent sweeps).
 
 mod backend;
 mod batching;
@@ -20,6 +21,7 @@ mod dynamics;
 mod engines;
 mod formats;
 mod fuzz;
+mod hardening;
 mod live;
 mod manus;
 mod models;
