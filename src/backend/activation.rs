@@ -1,8 +1,8 @@
-//! Stage 3 of the backend: the activation vector. At each spike on channel n,
+//! Part 3 of the backend: the activation vector. At each spike on channel n,
 //! A ← A·e^(−β·Δt) + 1; between spikes A decays, and the vector read out is V = tanh(δ·A).
 //! Times in s, β in s⁻¹ (the paper's 1 s⁻¹), δ dimensionless (0.1).
 
-/// Stage 3: the activation vector.
+/// Part 3: the activation vector.
 pub struct Activation {
     beta_per_s: f64,
     delta: f64,

@@ -1,4 +1,4 @@
-//! Stage 4 of the backend: the decoder. The Euclidean distance from the activation vector V to
+//! Part 4 of the backend: the decoder. The Euclidean distance from the activation vector V to
 //! each template; the nearest wins when the next is farther by more than the dead band, else no
 //! command (a single template wins when V is within the dead band of it). V and the templates
 //! are dimensionless, in [0, 1].
@@ -13,7 +13,7 @@ pub struct Template {
     pub vector: Vec<f64>,
 }
 
-/// Stage 4: nearest template with a dead band.
+/// Part 4: nearest template with a dead band.
 pub struct Decoder {
     pub templates: Vec<Template>,
     pub deadband: f64,

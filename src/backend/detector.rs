@@ -1,4 +1,4 @@
-//! Stage 2 of the backend: the threshold-crossing spike detector. Per channel, the centre and
+//! Part 2 of the backend: the threshold-crossing spike detector. Per channel, the centre and
 //! noise σ of the first `window` dish states (no detection meanwhile); afterwards a spike is each
 //! crossing from below to beyond `threshold_sd` σ from the centre (upward for `positive`,
 //! downward for `negative`, either for `both`). Samples in mV at the pad, one per ms.
@@ -19,7 +19,7 @@ use crate::scene::{NoiseEstimate, Polarity};
 /// estimates σ (Φ⁻¹(3/4) = 0.6745).
 pub const MAD_TO_SD: f64 = 0.6745;
 
-/// Stage 2: threshold-crossing spike detector.
+/// Part 2: threshold-crossing spike detector.
 pub struct Detector {
     window: u64,
     threshold_sd: f64,

@@ -1,6 +1,6 @@
 //! The backend: the paper's acquisition and control chain, the same whatever produces the dish
 //! states (the simulator, an LVM playback, a DAQ). A dish state is one voltage per electrode at
-//! one instant, 1000 per second. Stages, each a small unit with its own tests:
+//! one instant, 1000 per second. Parts, each a small unit with its own tests:
 //!
 //! 1. [`Notch`] — optional IIR biquad notch per channel at 50 or 60 Hz (and harmonics below
 //!    Nyquist), before detection;
@@ -14,7 +14,7 @@
 //! 5. total motion — −1 per `left` command, +1 per `right` command, summed (Figure 3).
 //!
 //! Before the notch, [`Artefacts`] blanks or subtracts the stimulus on the stimulated pads. Each
-//! stage lives in its own file (`notch.rs`, `detector.rs`, `artefacts.rs`, `activation.rs`,
+//! part lives in its own file (`notch.rs`, `detector.rs`, `artefacts.rs`, `activation.rs`,
 //! `decoder.rs`) with its unit tests; this file is the chain that feeds one dish state through
 //! them and keeps the run's record (spike counts, commands, total motion, the arm's yaw). Dish
 //! states in mV at the pad, times in s.

@@ -1,4 +1,4 @@
-//! Stage 1 of the backend: an optional IIR biquad notch per channel at the mains frequency
+//! Part 1 of the backend: an optional IIR biquad notch per channel at the mains frequency
 //! (50 or 60 Hz) and, on request, its harmonics below Nyquist, before detection. Samples are
 //! the dish state's units (mV at the pad); the rate is [`RATE_HZ`] dish states per second. Q is
 //! 30, so each notch is f0/30 wide (2 Hz at 60 Hz).
@@ -7,7 +7,7 @@ use biquad::{Biquad, Coefficients, DirectForm2Transposed, ToHertz, Type};
 
 use super::{BackendError, RATE_HZ};
 
-/// Stage 1: notch filters, one chain per channel.
+/// Part 1: notch filters, one chain per channel.
 pub struct Notch {
     chains: Vec<Vec<DirectForm2Transposed<f64>>>,
 }

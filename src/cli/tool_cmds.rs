@@ -143,16 +143,16 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
             r.synaptic_events_per_s,
             r.mean_rate_hz
         ));
-        if let Some(s) = &r.stage_seconds_per_bio_s {
-            t.push_str(&stage_line(s));
+        if let Some(s) = &r.kernel_seconds_per_bio_s {
+            t.push_str(&kernel_line(s));
         }
     }
     stdout(&t)?;
     Ok(ExitCode::SUCCESS)
 }
 
-/// The table's line of seconds per simulated second in each stage.
-fn stage_line(s: &crate::engine::StageTimes) -> String {
+/// The table's line of seconds per simulated second in each kernel.
+fn kernel_line(s: &crate::engine::KernelTimes) -> String {
     format!(
         "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, readout \
          {:.4} s\n",
@@ -192,8 +192,8 @@ fn bench_cultures(
             r.neuron_steps_per_s,
             r.mean_rate_hz
         ));
-        if let Some(s) = &r.stage_seconds_per_bio_s {
-            t.push_str(&stage_line(s));
+        if let Some(s) = &r.kernel_seconds_per_bio_s {
+            t.push_str(&kernel_line(s));
         }
     }
     stdout(&t)?;

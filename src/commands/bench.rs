@@ -1,6 +1,6 @@
 //! `culturesim bench`: cultures of several sizes (the scene's density on a larger dish), each run
 //! unstimulated on each engine; reports steps/s, the real-time factor, synaptic events/s and the
-//! time per stage of the simulation loop alone (building the culture is timed apart).
+//! time per kernel of the simulation loop alone (building the culture is timed apart).
 
 use std::time::Instant;
 
@@ -26,23 +26,27 @@ pub struct BenchRow {
     pub realtime_factor: f64,
     pub synaptic_events_per_s: f64,
     pub mean_rate_hz: f64,
-    /// Seconds per simulated second in each stage: CPU clock around each stage function; GPU
+    /// Seconds per simulated second in each kernel: CPU clock around each kernel function; GPU
     /// timestamps between dispatches, where the adapter has them (absent otherwise).
-    pub stage_seconds_per_bio_s: Option<StageTimes>,
+    pub kernel_seconds_per_bio_s: Option<KernelTimes>,
     /// GPU: `integrate`'s memory traffic per second of its own time, GB/s
     /// ([`INTEGRATE_BYTES_PER_NEURON_STEP`](crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP)
-    /// per neuron-step; against the card's bandwidth, the stage's share of its roofline).
+    /// per neuron-step; against the card's bandwidth, the kernel's share of its roofline).
     pub integrate_gbytes_per_s: Option<f64>,
 }
 
 /// `integrate`'s GB/s on the GPU, from its seconds per simulated second.
-fn integrate_gbytes_per_s(kind: EngineKind, neurons: usize, s: Option<&StageTimes>) -> Option<f64> {
+fn integrate_gbytes_per_s(
+    kind: EngineKind,
+    neurons: usize,
+    s: Option<&KernelTimes>,
+) -> Option<f64> {
     let s = s.filter(|s| kind == EngineKind::Gpu && s.integrate > 0.0)?;
     let bytes = crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP as f64;
     Some(bytes * neurons as f64 * 1000.0 / s.integrate / 1e9)
 }
 
-pub use crate::engine::StageTimes;
+pub use crate::engine::KernelTimes;
 
 /// Measure `engines` at every size in `neurons`.
 pub fn bench(
@@ -160,7 +164,7 @@ fn measure(
     let warm = warm_up(timing.warmup, warm_batch, |steps| {
         engine.step_batch(&stim[..steps * pads], steps, &mut out)
     })?;
-    let base_stage = engine.stage_seconds();
+    let base_kernels = engine.kernel_seconds();
     let degree = |i: u32| (net.row_ptr[i as usize + 1] - net.row_ptr[i as usize]) as u64;
     let mut stats = RunStats::default();
     let mut events = 0u64;
@@ -174,9 +178,9 @@ fn measure(
     let wall = t.elapsed().as_secs_f64();
     let exc = net.excitatory.iter().filter(|&&e| e).count();
     let st = stats.report(net.neurons(), exc, wall);
-    let stage = engine
-        .stage_seconds()
-        .map(|s| s.since(&base_stage.unwrap_or_default(), st.bio_seconds));
+    let kernel = engine
+        .kernel_seconds()
+        .map(|s| s.since(&base_kernels.unwrap_or_default(), st.bio_seconds));
     Ok(BenchRow {
         engine: engine.kind().to_string(),
         adapter: engine.adapter(),
@@ -193,9 +197,9 @@ fn measure(
         integrate_gbytes_per_s: integrate_gbytes_per_s(
             engine.kind(),
             net.neurons(),
-            stage.as_ref(),
+            kernel.as_ref(),
         ),
-        stage_seconds_per_bio_s: stage,
+        kernel_seconds_per_bio_s: kernel,
     })
 }
 
@@ -221,9 +225,9 @@ pub struct CulturesRow {
     /// pace on the GPU; on the CPU, run one after another, each culture's share).
     pub realtime_factor_per_culture: f64,
     pub mean_rate_hz: f64,
-    /// Seconds per simulated second in each stage, for the whole batch (GPU timestamps, where
+    /// Seconds per simulated second in each kernel, for the whole batch (GPU timestamps, where
     /// the adapter has them).
-    pub stage_seconds_per_bio_s: Option<StageTimes>,
+    pub kernel_seconds_per_bio_s: Option<KernelTimes>,
     /// As in [`BenchRow`], for the whole batch.
     pub integrate_gbytes_per_s: Option<f64>,
 }
@@ -310,7 +314,7 @@ fn measure_batch(
     warm_up(timing.warmup, warm_batch, |steps| {
         step(&mut engine, steps, &mut outs)
     })?;
-    let base_stage = engine.stage_seconds();
+    let base_kernels = engine.kernel_seconds();
     let (neurons, synapses, exc) = totals(nets);
     let mut stats = RunStats::default();
     let t = Instant::now();
@@ -326,9 +330,9 @@ fn measure_batch(
     let wall = t.elapsed().as_secs_f64();
     let bio = total as f64 / 1000.0;
     let spikes = stats.report(neurons, exc, wall).spikes_total;
-    let stage = engine
-        .stage_seconds()
-        .map(|s| s.since(&base_stage.unwrap_or_default(), bio));
+    let kernel = engine
+        .kernel_seconds()
+        .map(|s| s.since(&base_kernels.unwrap_or_default(), bio));
     Ok(CulturesRow {
         engine: EngineKind::Gpu.to_string(),
         adapter: engine.adapter().to_string(),
@@ -341,8 +345,8 @@ fn measure_batch(
         neuron_steps_per_s: neurons as f64 * total as f64 / wall,
         realtime_factor_per_culture: bio / wall,
         mean_rate_hz: spikes as f64 / (neurons as f64 * bio),
-        integrate_gbytes_per_s: integrate_gbytes_per_s(EngineKind::Gpu, neurons, stage.as_ref()),
-        stage_seconds_per_bio_s: stage,
+        integrate_gbytes_per_s: integrate_gbytes_per_s(EngineKind::Gpu, neurons, kernel.as_ref()),
+        kernel_seconds_per_bio_s: kernel,
     })
 }
 
@@ -376,7 +380,7 @@ fn measure_one_by_one(
         neuron_steps_per_s: neurons as f64 * bio * 1000.0 / wall,
         realtime_factor_per_culture: bio / wall,
         mean_rate_hz: spikes as f64 / (neurons as f64 * bio),
-        stage_seconds_per_bio_s: None,
+        kernel_seconds_per_bio_s: None,
         integrate_gbytes_per_s: None,
     })
 }

@@ -130,7 +130,7 @@ pub fn layout_for(loaded: &LoadedScene) -> Result<Layout, LayoutError> {
     )
 }
 
-/// The plating stage alone: the scene's adhesion map and the surviving cells.
+/// Plating alone: the scene's adhesion map and the surviving cells.
 pub fn plate_scene(loaded: &LoadedScene) -> Result<(AdhesionMap, plating::Plated), PlatingError> {
     let scene = &loaded.scene;
     let seed = scene.run.seed;

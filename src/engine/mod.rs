@@ -1,9 +1,9 @@
 //! Engines: the culture uploaded and stepped, 1 ms per step, in batches.
 //!
-//! One design, two engines. Each step runs four stages, named once and used three times
-//! (`shaders/<stage>.wgsl`, the GPU host code, the CPU function [`cpu::inject`] etc.; the one
-//! table of them is [`stages::STAGES`]; the structs and constants shared with WGSL are in
-//! [`layout`]):
+//! One design, two engines. Each step runs four kernels, named once and used three times
+//! (`shaders/<kernel>.wgsl`, the GPU host code, the CPU function [`cpu::inject`] etc.; the one
+//! table of them is [`kernels::KERNELS`]; the structs and constants shared with WGSL are in
+//! [`structs`]):
 //!
 //! 1. `inject` — stimulation: each pad's amplitude this step, times each nearby neuron's
 //!    distance weight, added as fixed-point input current to the neuron's slot of this step in
@@ -27,17 +27,17 @@
 pub mod cpu;
 pub mod decay;
 pub mod gpu;
-pub mod layout;
+pub mod kernels;
 pub mod model;
 pub mod network;
 pub mod rng;
 pub mod shader;
 pub mod single;
-pub mod stages;
+pub mod structs;
 
-pub use layout::*;
+pub use kernels::{Kernel, KernelTimes};
 pub use network::{Dynamics, Network, NetworkError};
-pub use stages::{Stage, StageTimes};
+pub use structs::*;
 
 /// Which engine (`--engine` of `neuron` and `bench`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
@@ -190,9 +190,9 @@ pub trait Engine {
     ) -> Result<(), EngineError>;
     fn save_state(&mut self) -> Result<SimState, EngineError>;
     fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError>;
-    /// Accumulated seconds per stage, where the engine was opened with timing and can measure
+    /// Accumulated seconds per kernel, where the engine was opened with timing and can measure
     /// them.
-    fn stage_seconds(&self) -> Option<StageTimes> {
+    fn kernel_seconds(&self) -> Option<KernelTimes> {
         None
     }
 }
@@ -226,8 +226,8 @@ pub struct EngineOptions {
     pub gpu_float: crate::scene::GpuFloat,
     pub batch_steps: usize,
     pub raster_capacity: u32,
-    /// Time each stage (CPU clock around each stage function; GPU timestamps between
-    /// dispatches, where the adapter has them); read with [`Engine::stage_seconds`].
+    /// Time each kernel (CPU clock around each kernel function; GPU timestamps between
+    /// dispatches, where the adapter has them); read with [`Engine::kernel_seconds`].
     pub timing: bool,
 }
 

@@ -23,7 +23,7 @@ const KS_PARITY: u32 = 0x1BD1_1BDA;
 /// Threefry-2x32-13 of counter `(c0, c1)` under key `(k0, k1)`: 13 rounds, the fewest that
 /// Random123's authors found Crush-resistant for this variant (Salmon et al. 2011; their
 /// default of 20 adds a safety margin). Measured here: 13 rounds make the CPU engine's
-/// integrate stage about 17 % faster than 20. Written out round by round (constant
+/// integrate kernel about 17 % faster than 20. Written out round by round (constant
 /// rotations), so loops over neurons vectorise.
 #[inline(always)]
 pub fn threefry2x32(k0: u32, k1: u32, c0: u32, c1: u32) -> (u32, u32) {

@@ -1,10 +1,10 @@
 //! Shader sources and their two compiled forms.
 //!
-//! Each stage's source is: a generated prelude (the constants the host and the shaders share,
+//! Each kernel's source is: a generated prelude (the constants the host and the shaders share,
 //! written from the Rust constants as exact hexadecimal float literals, so no decimal literal is
 //! ever rounded twice) + `shaders/common.wgsl` (structs, the random generator, the polynomial
-//! functions) + `shaders/<stage>.wgsl`, the latter taken from the one table of stages,
-//! [`super::stages::STAGES`].
+//! functions) + `shaders/<kernel>.wgsl`, the latter taken from the one table of kernels,
+//! [`super::kernels::KERNELS`].
 //!
 //! **Float modes.** `relaxed`: the WGSL as wgpu hands it to the driver. Measured on llvmpipe,
 //! its f32 Izhikevich step differs from Rust's in the last bit within the first steps: the
@@ -22,8 +22,8 @@ use rspirv::dr::{Instruction, Operand};
 use rspirv::spirv::{Decoration, Op};
 
 use super::decay::{DECAY_LO, DECAY_LO_BITS, DECAY_LO_MASK, DECAY_SLOT_LEN, DECAY_SPAN};
+use super::kernels::Kernel;
 use super::rng::{self, consts as rc};
-use super::stages::Stage;
 use super::{
     COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2, IZH_VMIN,
     KIND_CULTURE_SHIFT, MODEL_LIF, READOUT_SCALE, S_ADAPT, S_EFF_E, S_EFF_I, S_NMDA, S_X_E,
@@ -108,27 +108,27 @@ pub fn prelude() -> String {
     s
 }
 
-/// The full WGSL of a stage: prelude + common + stage.
-pub fn full_source(stage: Stage) -> String {
-    format!("{}\n{}\n{}", prelude(), COMMON, stage.source())
+/// The full WGSL of a kernel: prelude + common + kernel.
+pub fn full_source(kernel: Kernel) -> String {
+    format!("{}\n{}\n{}", prelude(), COMMON, kernel.source())
 }
 
 /// Why a shader could not be compiled.
 #[derive(Debug, thiserror::Error)]
 pub enum ShaderError {
-    #[error("shaders/{stage}.wgsl does not parse: {message}")]
-    Parse { stage: Stage, message: String },
-    #[error("shaders/{stage}.wgsl does not validate: {message}")]
-    Validate { stage: Stage, message: String },
-    #[error("shaders/{stage}.wgsl: SPIR-V: {message}")]
-    Spirv { stage: Stage, message: String },
+    #[error("shaders/{kernel}.wgsl does not parse: {message}")]
+    Parse { kernel: Kernel, message: String },
+    #[error("shaders/{kernel}.wgsl does not validate: {message}")]
+    Validate { kernel: Kernel, message: String },
+    #[error("shaders/{kernel}.wgsl: SPIR-V: {message}")]
+    Spirv { kernel: Kernel, message: String },
 }
 
-/// Parse and validate a stage with naga; returns the module and its info.
-pub fn validate(stage: Stage) -> Result<(naga::Module, naga::valid::ModuleInfo), ShaderError> {
-    let src = full_source(stage);
+/// Parse and validate a kernel with naga; returns the module and its info.
+pub fn validate(kernel: Kernel) -> Result<(naga::Module, naga::valid::ModuleInfo), ShaderError> {
+    let src = full_source(kernel);
     let module = naga::front::wgsl::parse_str(&src).map_err(|e| ShaderError::Parse {
-        stage,
+        kernel,
         message: e.emit_to_string(&src),
     })?;
     let info = naga::valid::Validator::new(
@@ -137,7 +137,7 @@ pub fn validate(stage: Stage) -> Result<(naga::Module, naga::valid::ModuleInfo),
     )
     .validate(&module)
     .map_err(|e| ShaderError::Validate {
-        stage,
+        kernel,
         message: e.emit_to_string(&src),
     })?;
     Ok((module, info))
@@ -164,11 +164,11 @@ fn is_float_arith(op: Op) -> bool {
     )
 }
 
-/// SPIR-V of a stage with `NoContraction` on every float arithmetic instruction; also returns
+/// SPIR-V of a kernel with `NoContraction` on every float arithmetic instruction; also returns
 /// how many instructions were decorated.
-pub fn strict_spirv(stage: Stage) -> Result<(Vec<u32>, usize), ShaderError> {
-    let (module, info) = validate(stage)?;
-    let spv_err = |message: String| ShaderError::Spirv { stage, message };
+pub fn strict_spirv(kernel: Kernel) -> Result<(Vec<u32>, usize), ShaderError> {
+    let (module, info) = validate(kernel)?;
+    let spv_err = |message: String| ShaderError::Spirv { kernel, message };
     let mut options = naga::back::spv::Options {
         lang_version: (1, 0),
         ..Default::default()
@@ -214,6 +214,6 @@ pub fn strict_spirv(stage: Stage) -> Result<(Vec<u32>, usize), ShaderError> {
 }
 
 /// Convenience for wgpu: the WGSL source as a `Cow`.
-pub fn wgsl(stage: Stage) -> Cow<'static, str> {
-    Cow::Owned(full_source(stage))
+pub fn wgsl(kernel: Kernel) -> Cow<'static, str> {
+    Cow::Owned(full_source(kernel))
 }

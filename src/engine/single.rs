@@ -59,7 +59,7 @@ pub struct SingleRun {
 /// The lowest membrane potential at which the Izhikevich half-step v ← v + h·v'(v) (h = 0.5 ms)
 /// is stable: |1 + h·(2·K2·v + K1)| ≤ 1 needs v ≥ (−2/h − K1) / (2·K2) = −112.5 mV.
 pub const IZH_STABLE_MIN_MV: f64 =
-    (-2.0 / 0.5 - super::layout::IZH_K1 as f64) / (2.0 * super::layout::IZH_K2 as f64);
+    (-2.0 / 0.5 - super::structs::IZH_K1 as f64) / (2.0 * super::structs::IZH_K2 as f64);
 
 /// The network of one neuron of this type.
 pub fn single_network(t: SingleType) -> Network {
@@ -108,7 +108,7 @@ pub fn run_single(
 /// the engines' output (a diverging step reports the spike peak), so the neuron's recurrence is
 /// replayed here on the host — the same scheme as the engines, checked, not trusted bit for bit.
 pub fn unstable_steps(p: model::IzhParams, current: f32, duration_ms: u64) -> (u64, Option<u64>) {
-    use super::layout::{IZH_K0, IZH_K1, IZH_K2, V_PEAK};
+    use super::structs::{IZH_K0, IZH_K1, IZH_K2, V_PEAK};
     let dv = |v: f32, u: f32| ((IZH_K2 * v) * v + IZH_K1 * v) + IZH_K0 - u + current;
     let (mut v, mut u) = (p.c, p.b * p.c);
     let (mut n, mut first) = (0u64, None);

@@ -1,20 +1,20 @@
-//! Shaders, checked without a GPU: every WGSL stage parses and validates with naga; the structs
-//! shared with Rust have the Rust side's size and member offsets; each stage's bindings are the
+//! Shaders, checked without a GPU: every WGSL kernel parses and validates with naga; the structs
+//! shared with Rust have the Rust side's size and member offsets; each kernel's bindings are the
 //! bind group layout the GPU engine creates; the generated constants are exactly the Rust
 //! constants; the strict SPIR-V carries NoContraction on its float arithmetic.
 
 use std::mem::{offset_of, size_of};
 
+use culturesim::engine::kernels::{Binding, Kernel};
 use culturesim::engine::shader;
-use culturesim::engine::stages::{Binding, Stage};
 use culturesim::engine::{
     CultureParams, NeuronParams, ReadoutEntry, SimParams, StepParams, StimEntry,
 };
 
 #[test]
-fn every_stage_parses_and_validates() {
-    for stage in Stage::ALL {
-        if let Err(e) = shader::validate(stage) {
+fn every_kernel_parses_and_validates() {
+    for kernel in Kernel::ALL {
+        if let Err(e) = shader::validate(kernel) {
             panic!("{e}");
         }
     }
@@ -35,7 +35,7 @@ fn struct_layout(module: &naga::Module, name: &str) -> Option<(u32, Vec<(String,
 
 #[test]
 fn shared_structs_match_the_rust_side() {
-    let (module, _) = shader::validate(Stage::Integrate).unwrap();
+    let (module, _) = shader::validate(Kernel::Integrate).unwrap();
     let check = |name: &str, size: usize, offsets: &[(&str, usize)]| {
         let (span, members) =
             struct_layout(&module, name).unwrap_or_else(|| panic!("no struct {name} in WGSL"));
@@ -134,14 +134,14 @@ fn shared_structs_match_the_rust_side() {
 
 #[test]
 fn bindings_match_the_bind_group_layouts() {
-    for stage in Stage::ALL {
-        let (module, _) = shader::validate(stage).unwrap();
+    for kernel in Kernel::ALL {
+        let (module, _) = shader::validate(kernel).unwrap();
         let mut found: Vec<(u32, Binding)> = module
             .global_variables
             .iter()
             .filter_map(|(_, g)| {
                 let b = g.binding.as_ref()?;
-                assert_eq!(b.group, 0, "{stage}: group {}", b.group);
+                assert_eq!(b.group, 0, "{kernel}: group {}", b.group);
                 let kind = match g.space {
                     naga::AddressSpace::Uniform => {
                         if b.binding == 1 {
@@ -157,25 +157,25 @@ fn bindings_match_the_bind_group_layouts() {
                             Binding::StorageRead
                         }
                     }
-                    other => panic!("{stage}: unexpected address space {other:?}"),
+                    other => panic!("{kernel}: unexpected address space {other:?}"),
                 };
                 Some((b.binding, kind))
             })
             .collect();
         found.sort_by_key(|&(b, _)| b);
-        let want: Vec<(u32, Binding)> = stage
+        let want: Vec<(u32, Binding)> = kernel
             .bindings()
             .iter()
             .enumerate()
             .map(|(k, &b)| (k as u32, b))
             .collect();
-        assert_eq!(found, want, "{stage}: WGSL bindings vs the host layout");
+        assert_eq!(found, want, "{kernel}: WGSL bindings vs the host layout");
     }
 }
 
 #[test]
 fn generated_constants_are_the_rust_constants_exactly() {
-    let (module, _) = shader::validate(Stage::Integrate).unwrap();
+    let (module, _) = shader::validate(Kernel::Integrate).unwrap();
     let value = |name: &str| -> f32 {
         let (_, c) = module
             .constants
@@ -214,8 +214,8 @@ fn generated_constants_are_the_rust_constants_exactly() {
 
 #[test]
 fn strict_spirv_decorates_float_arithmetic() {
-    for stage in Stage::ALL {
-        let (words, decorated) = shader::strict_spirv(stage).unwrap();
+    for kernel in Kernel::ALL {
+        let (words, decorated) = shader::strict_spirv(kernel).unwrap();
         assert_eq!(words[0], 0x0723_0203, "SPIR-V magic");
         let module = rspirv::dr::load_words(&words).unwrap();
         let no_contraction = module
@@ -230,7 +230,7 @@ fn strict_spirv_decorates_float_arithmetic() {
                 })
             })
             .count();
-        assert_eq!(no_contraction, decorated, "{stage}");
+        assert_eq!(no_contraction, decorated, "{kernel}");
         // Every float add/sub/mul in the module is decorated.
         let mut float_ops = 0;
         for f in &module.functions {
@@ -245,9 +245,9 @@ fn strict_spirv_decorates_float_arithmetic() {
         }
         assert!(
             decorated >= float_ops,
-            "{stage}: {decorated} decorated of {float_ops}"
+            "{kernel}: {decorated} decorated of {float_ops}"
         );
-        if stage == Stage::Integrate {
+        if kernel == Kernel::Integrate {
             assert!(
                 decorated > 100,
                 "integrate has only {decorated} float operations?"

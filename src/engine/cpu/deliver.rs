@@ -1,4 +1,4 @@
-//! Stage 3 on the CPU, mirroring `shaders/deliver.wgsl`: every spike of this step sends its
+//! Kernel 3 on the CPU, mirroring `shaders/deliver.wgsl`: every spike of this step sends its
 //! fixed-point weight (2⁻¹⁶), scaled by the spike's Tsodyks–Markram efficacy for the target's
 //! kind, through each outgoing CSR synapse into the target's ring slot `delay` ms ahead:
 //! excitatory weights (≥ 0) into the excitatory plane, inhibitory ones into the inhibitory plane.
@@ -71,7 +71,7 @@ fn each_target(
     }
 }
 
-/// Stage 3: deliver this step's spikes through the CSR synapses into the ring.
+/// Kernel 3: deliver this step's spikes through the CSR synapses into the ring.
 /// GPU twin: `shaders/deliver.wgsl`; arguments in its binding order (sim, stp, counters, spikes,
 /// row_ptr, row_split, syn, weights, state, ring).
 #[allow(

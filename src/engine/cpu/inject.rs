@@ -1,4 +1,4 @@
-//! Stage 1 on the CPU, mirroring `shaders/inject.wgsl`: each stimulated pad's amplitude this
+//! Kernel 1 on the CPU, mirroring `shaders/inject.wgsl`: each stimulated pad's amplitude this
 //! step (mV-equivalent input current), times each nearby neuron's distance weight, added in
 //! fixed point (2⁻¹⁶) to the neuron's direct input of this step (the ring's last plane, which
 //! no drug acts on). Integer sums, so the entries' order (one GPU invocation each) does not
@@ -6,7 +6,7 @@
 
 use crate::engine::{CURRENT_SCALE, SimParams, StepParams, StimEntry};
 
-/// Stage 1: stimulation into this step's direct input. GPU twin: `shaders/inject.wgsl`;
+/// Kernel 1: stimulation into this step's direct input. GPU twin: `shaders/inject.wgsl`;
 /// arguments in its binding order (sim, stp, stim_amp, stim_entries, ring).
 pub fn inject(
     sim: &SimParams,

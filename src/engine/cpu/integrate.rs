@@ -1,4 +1,4 @@
-//! Stage 2 on the CPU, mirroring `shaders/integrate.wgsl`: one 1 ms step of every neuron. Input
+//! Kernel 2 on the CPU, mirroring `shaders/integrate.wgsl`: one 1 ms step of every neuron. Input
 //! = this step's ring slot (synaptic and stimulation current, fixed point 2⁻¹⁶, read and
 //! cleared) + background noise (N(0, 1) from `engine::rng` times the cell's SD); then one Izhikevich
 //! 2003 step (v in two 0.5 ms half-steps, u from the new v, spike test at 30 mV and reset) or one
@@ -33,7 +33,7 @@ const CHUNK: usize = 16384;
 /// step in two between the calling thread and a spinning helper ([`SpinPair`]) instead of rayon, whose per-step
 /// fork-join costs as much as the work at tens of thousands of neurons (measured on 2 cores:
 /// 8 000 neurons 18 → 12 ms of `integrate` per simulated second, 20 000 75 → 31 ms; from 40 000
-/// up the stage is memory-bound and both ways cost the same). With more threads the pair serves
+/// up the kernel is memory-bound and both ways cost the same). With more threads the pair serves
 /// up to [`PAIR_MAX`] and rayon's chunks the larger cultures. Each half also finds its own
 /// spikes and sums its own cells' share of the pads, and the engine splits `deliver` by target
 /// at the same neuron, so little crosses between the cores (README, "Benchmarks").
@@ -179,7 +179,7 @@ struct NoiseCache {
     pair: Option<u32>,
 }
 
-/// Stage 2: integrate every neuron one step. GPU twin: `shaders/integrate.wgsl`; arguments in
+/// Kernel 2: integrate every neuron one step. GPU twin: `shaders/integrate.wgsl`; arguments in
 /// its binding order (sim, stp, neurons, state, ring, counters, spikes, raster, last_spike,
 /// decay_table), the neuron parameters as a structure of arrays, then the CPU's workspace.
 #[allow(
@@ -222,7 +222,7 @@ pub(crate) struct Extras<'a> {
     /// This step's scaled noise for every cell, drawn ahead (`ahead::draw_pair`, by the engine's
     /// helper thread: see `ahead`): then every cell is integrated on this thread.
     pub(crate) noise: Option<&'a [f32]>,
-    /// Stage 4's partial pad sums of each half of the cells, into `parts` (see
+    /// Kernel 4's partial pad sums of each half of the cells, into `parts` (see
     /// [`ReadoutHalves`]): where the step is split, each on the thread that integrated the half.
     pub(crate) readout: Option<(&'a ReadoutHalves, &'a mut [Vec<i32>; 2])>,
     /// Leave the recorded voltages (`v_out`) unstored: the engine reads the pads from v and

@@ -205,7 +205,7 @@ fn compare(
     let batch = 10usize;
     let (mut total_spikes, mut total_faults) = (0u64, 0u64);
     let (mut even, mut odd) = (vec![0f32; n], vec![0f32; n]);
-    // Three pads over cells of both halves, summed per half (the split step's stage 4) and
+    // Three pads over cells of both halves, summed per half (the split step's kernel 4) and
     // held to `readout`.
     let entries: Vec<ReadoutEntry> = (0..n)
         .step_by(7)

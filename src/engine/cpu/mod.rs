@@ -1,5 +1,5 @@
-//! The CPU engine: the four stages as plain Rust functions of the shaders' names, each in its own
-//! file mirroring `shaders/<stage>.wgsl` function by function, arguments in binding order
+//! The CPU engine: the four kernels as plain Rust functions of the shaders' names, each in its own
+//! file mirroring `shaders/<kernel>.wgsl` function by function, arguments in binding order
 //! ([`inject`], [`integrate`], [`deliver`], [`readout`]; the neuron parameters are held as a
 //! structure of arrays, the CPU's layout of the shader's `array<NeuronParams>`).
 //!
@@ -30,14 +30,14 @@ pub use readout::{ReadoutHalves, readout};
 pub use release::{release, sodium};
 
 /// The Izhikevich constants and the fault limit, where they were first published (they live
-/// with the other constants shared with WGSL in [`crate::engine::layout`]).
-pub use crate::engine::layout::{IZH_K0, IZH_K1, IZH_K2, STATE_LIMIT};
+/// with the other constants shared with WGSL in [`crate::engine::structs`]).
+pub use crate::engine::structs::{IZH_K0, IZH_K1, IZH_K2, STATE_LIMIT};
 
 use std::time::Instant;
 
 use super::{
     BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, Engine, EngineError, EngineKind,
-    Network, S_ADAPT, S_NMDA, SimParams, SimState, Stage, StageTimes,
+    Kernel, KernelTimes, Network, S_ADAPT, S_NMDA, SimParams, SimState,
 };
 
 /// Neuron parameters as a structure of arrays.
@@ -99,8 +99,8 @@ pub struct CpuEngine {
     /// (see `marks`).
     marks: Option<marks::RingMarks>,
     step: u64,
-    /// Accumulated seconds per stage, kept when `timing` is on.
-    stage_seconds: StageTimes,
+    /// Accumulated seconds per kernel, kept when `timing` is on.
+    kernel_seconds: KernelTimes,
     timing: bool,
 }
 
@@ -110,8 +110,8 @@ impl CpuEngine {
         Self::with_timing(net, raster_capacity, false)
     }
 
-    /// As [`CpuEngine::new`]; with `timing`, the clock is read around each stage function
-    /// (`Engine::stage_seconds`).
+    /// As [`CpuEngine::new`]; with `timing`, the clock is read around each kernel function
+    /// (`Engine::kernel_seconds`).
     pub fn with_timing(net: Network, raster_capacity: u32, timing: bool) -> CpuEngine {
         let n = net.neurons();
         let sim = net.sim_params(raster_capacity);
@@ -130,7 +130,7 @@ impl CpuEngine {
             marks: (n >= marks::MARKS_MIN)
                 .then(|| marks::RingMarks::new(sim.ring_slots as usize, n)),
             step: 0,
-            stage_seconds: StageTimes::default(),
+            kernel_seconds: KernelTimes::default(),
             timing,
             sim,
             net,
@@ -155,17 +155,17 @@ impl CpuEngine {
     }
 }
 
-/// Adds the time since the last lap to a stage, when timing.
+/// Adds the time since the last lap to a kernel, when timing.
 struct Laps {
     on: bool,
     clock: Instant,
 }
 
 impl Laps {
-    fn lap(&mut self, stage: Stage, acc: &mut StageTimes) {
+    fn lap(&mut self, kernel: Kernel, acc: &mut KernelTimes) {
         if self.on {
             let now = Instant::now();
-            *acc.get_mut(stage) += (now - self.clock).as_secs_f64();
+            *acc.get_mut(kernel) += (now - self.clock).as_secs_f64();
             self.clock = now;
         }
     }
@@ -208,7 +208,7 @@ impl Engine for CpuEngine {
             on: self.timing,
             clock: Instant::now(),
         };
-        let mut acc = self.stage_seconds;
+        let mut acc = self.kernel_seconds;
         let first = self.step;
         let CpuEngine {
             net,
@@ -240,7 +240,7 @@ impl Engine for CpuEngine {
                 if sp.stimulated != 0 {
                     inject(sim, &sp, stim, &net.stim_entries, ring);
                 }
-                laps.lap(Stage::Inject, &mut acc);
+                laps.lap(Kernel::Inject, &mut acc);
                 let extras = integrate::Extras {
                     noise: given.as_mut().map(|c| c.noise(sp.step)),
                     readout: halves.map(|h| (h, &mut *parts)),
@@ -266,7 +266,7 @@ impl Engine for CpuEngine {
                 if let Some(marks) = marks {
                     marks.clear_slot((sp.step % sim.ring_slots) as usize);
                 }
-                laps.lap(Stage::Integrate, &mut acc);
+                laps.lap(Kernel::Integrate, &mut acc);
                 // A split step: each thread delivers to its own half of the cells.
                 let split = halves.zip(work.helper()).map(|(h, pair)| (pair, h.mid));
                 deliver::deliver_on(
@@ -283,7 +283,7 @@ impl Engine for CpuEngine {
                     state,
                     ring,
                 );
-                laps.lap(Stage::Deliver, &mut acc);
+                laps.lap(Kernel::Deliver, &mut acc);
                 if halves.is_some() {
                     let pad_out = &mut out.readout[s * pads..(s + 1) * pads];
                     for (p, o) in pad_out.iter_mut().enumerate() {
@@ -303,7 +303,7 @@ impl Engine for CpuEngine {
                         &mut out.readout,
                     );
                 }
-                laps.lap(Stage::Readout, &mut acc);
+                laps.lap(Kernel::Readout, &mut acc);
             }
         };
         let n = net.neurons();
@@ -329,7 +329,7 @@ impl Engine for CpuEngine {
             integrate::Plan::Alone => run(None, None, work),
         }
         self.step += steps as u64;
-        self.stage_seconds = acc;
+        self.kernel_seconds = acc;
         let entries =
             (self.counters[COUNTER_RASTER] as usize).min(self.sim.raster_capacity as usize);
         out.spikes = super::sorted_spikes(&self.raster, entries);
@@ -339,8 +339,8 @@ impl Engine for CpuEngine {
         Ok(())
     }
 
-    fn stage_seconds(&self) -> Option<StageTimes> {
-        self.timing.then_some(self.stage_seconds)
+    fn kernel_seconds(&self) -> Option<KernelTimes> {
+        self.timing.then_some(self.kernel_seconds)
     }
 
     fn save_state(&mut self) -> Result<SimState, EngineError> {

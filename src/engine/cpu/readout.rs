@@ -1,11 +1,11 @@
-//! Stage 4 on the CPU, mirroring `shaders/readout.wgsl`: each pad's voltage, the
+//! Kernel 4 on the CPU, mirroring `shaders/readout.wgsl`: each pad's voltage, the
 //! distance-weighted sum of nearby neurons' recorded membrane voltage (`v_out`, mV; a spike's
 //! +30 mV peak on its step), accumulated in fixed point (2⁻¹⁰ mV) so the sum does not depend on
 //! the order of the entries.
 
 use crate::engine::{READOUT_SCALE, ReadoutEntry, SimParams, StepParams, V_PEAK};
 
-/// Stage 4: pad voltages. GPU twin: `shaders/readout.wgsl`; arguments in its binding order
+/// Kernel 4: pad voltages. GPU twin: `shaders/readout.wgsl`; arguments in its binding order
 /// (sim, stp, state, readout_ptr, readout_entries, pad_out).
 pub fn readout(
     sim: &SimParams,

@@ -1,6 +1,6 @@
 //! The GPU engine's buffers, created once per engine: the network (read-only), the simulation
 //! state and delay ring, the per-batch outputs (counters, raster, pad voltages), the per-step
-//! uniforms, the stage-time queries and the one staging buffer every read-back goes through.
+//! uniforms, the kernel-time queries and the one staging buffer every read-back goes through.
 //! [`Sizes`] computes every buffer's size once, and checks them against the device's limits
 //! (a culture too large is an error naming the buffer, not a wgpu panic).
 
@@ -93,7 +93,7 @@ impl Sizes {
     }
 }
 
-/// Every buffer of the engine; the stages bind them in their shaders' binding order (see
+/// Every buffer of the engine; the kernels bind them in their shaders' binding order (see
 /// `pipelines`).
 pub(super) struct Buffers {
     pub sim: wgpu::Buffer,
@@ -124,7 +124,7 @@ pub(super) struct Buffers {
     pub readout_entries: wgpu::Buffer,
     pub pad_out: wgpu::Buffer,
     pub staging: wgpu::Buffer,
-    /// Query set and resolve buffer when timing stages.
+    /// Query set and resolve buffer when timing kernels.
     pub queries: Option<(wgpu::QuerySet, wgpu::Buffer)>,
 }
 
@@ -163,12 +163,12 @@ impl Buffers {
         let queries = (sizes.stamps > 0).then(|| {
             (
                 device.create_query_set(&wgpu::QuerySetDescriptor {
-                    label: Some("stage times"),
+                    label: Some("kernel times"),
                     ty: wgpu::QueryType::Timestamp,
                     count: max_batch as u32 * STAMPS,
                 }),
                 zeroed(
-                    "stage times",
+                    "kernel times",
                     sizes.stamps,
                     wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
                 ),

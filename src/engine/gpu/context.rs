@@ -1,6 +1,6 @@
 //! The GPU engine's adapter and device: the adapters wgpu sees (`culturesim devices`), the one
 //! `--engine gpu` picks, and the device opened on it with the features the float mode and the
-//! stage timers need. Errors the device reports later are collected for the next batch to
+//! kernel timers need. Errors the device reports later are collected for the next batch to
 //! return, never a panic.
 
 use std::sync::{Arc, Mutex};
@@ -26,7 +26,7 @@ pub struct AdapterReport {
     pub driver_info: String,
     pub shader_int64: bool,
     pub passthrough_shaders: bool,
-    /// Timestamps between dispatches (per-stage GPU times in `bench`).
+    /// Timestamps between dispatches (per-kernel GPU times in `bench`).
     pub timestamp_query_inside_passes: bool,
     pub max_storage_buffer_binding_size: u64,
     pub max_buffer_size: u64,
@@ -104,7 +104,7 @@ pub(super) struct Context {
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
-    /// Whether the stages are timed (asked for, and the adapter can).
+    /// Whether the kernels are timed (asked for, and the adapter can).
     pub timing: bool,
     /// Errors the device reported since the last batch.
     pub errors: Arc<Mutex<Vec<String>>>,

@@ -1,11 +1,11 @@
 //! The GPU engine on wgpu: device, pipelines, buffers and bind groups are created once
 //! (`context`, `buffers`, `pipelines`); a batch of steps is recorded into one command buffer
-//! (four dispatches per step, in the order of [`STAGES`](crate::engine::stages::STAGES),
+//! (four dispatches per step, in the order of [`KERNELS`](crate::engine::kernels::KERNELS),
 //! per-step parameters by dynamic uniform offset), submitted once, and read back once (pad
 //! voltages, spike counts, raster) — never a round trip per step. Shaders: `shaders/*.wgsl`.
 //!
 //! **Batches of cultures.** [`GpuBatch`] steps K cultures side by side in one set of buffers,
-//! one dispatch per stage per step for all of them and one read-back per batch of steps; each
+//! one dispatch per kernel per step for all of them and one read-back per batch of steps; each
 //! culture's pad voltages, spikes and state are bit for bit those of its own single run (layout
 //! in `pack`). [`GpuEngine`] is a batch of one behind the [`Engine`](crate::engine::Engine)
 //! trait; [`lanes`] shares a batch among K sessions, one `Engine` each.
@@ -32,8 +32,8 @@ use pack::Placement;
 use pipelines::Pipelines;
 
 use super::{
-    BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, EngineError, Network,
-    STATE_SECTIONS, STEP_PARAMS_STRIDE, SimState, Stage, StageTimes, StepParams, WORKGROUP,
+    BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, EngineError, Kernel, KernelTimes,
+    Network, STATE_SECTIONS, STEP_PARAMS_STRIDE, SimState, StepParams, WORKGROUP,
 };
 use crate::scene::GpuFloat;
 
@@ -41,7 +41,7 @@ use crate::scene::GpuFloat;
 /// counted from `shaders/integrate.wgsl`: its two ring slots read and cleared (16), its
 /// `NeuronParams` (32), v, u, the adaptation and NMDA-like currents read (16), and v, u, the
 /// recorded v and the two currents written (20); the culture's parameters and gains are shared
-/// by every neuron of the culture and stay in cache. `bench` turns it into the stage's memory
+/// by every neuron of the culture and stay in cache. `bench` turns it into the kernel's memory
 /// bandwidth (`integrate_gbytes_per_s`), the number to hold against the card's roofline.
 pub const INTEGRATE_BYTES_PER_NEURON_STEP: u64 = 84;
 
@@ -61,14 +61,14 @@ pub struct GpuBatch {
     buffers: Buffers,
     max_workgroups: u32,
     timestamp_period_ns: f64,
-    stage_seconds: StageTimes,
+    kernel_seconds: KernelTimes,
     step: u64,
 }
 
 impl GpuBatch {
     /// Upload `nets` (at least one) to the preferred adapter. `max_batch` is the most steps per
     /// batch; `raster_capacity` bounds the spikes kept per batch, per culture. With `timing`, and
-    /// where the adapter has timestamps between dispatches, every step's stages are timed on the
+    /// where the adapter has timestamps between dispatches, every step's kernels are timed on the
     /// GPU (for the whole batch of cultures).
     pub fn new(
         nets: Vec<Network>,
@@ -125,7 +125,7 @@ impl GpuBatch {
             float_mode,
             pipelines,
             buffers,
-            stage_seconds: StageTimes::default(),
+            kernel_seconds: KernelTimes::default(),
             step: 0,
         })
     }
@@ -158,9 +158,9 @@ impl GpuBatch {
         self.step
     }
 
-    /// Accumulated GPU seconds per stage (all cultures together), when timing.
-    pub fn stage_seconds(&self) -> Option<StageTimes> {
-        self.buffers.queries.as_ref().map(|_| self.stage_seconds)
+    /// Accumulated GPU seconds per kernel (all cultures together), when timing.
+    pub fn kernel_seconds(&self) -> Option<KernelTimes> {
+        self.buffers.queries.as_ref().map(|_| self.kernel_seconds)
     }
 
     /// Workgroup grid covering `items` invocations (2-D past the per-dimension limit).
@@ -174,15 +174,15 @@ impl GpuBatch {
         }
     }
 
-    /// Invocations of a stage per step: one per stimulation entry, neuron, spike-list stride
+    /// Invocations of a kernel per step: one per stimulation entry, neuron, spike-list stride
     /// slot, or pad (of the whole batch).
-    fn invocations(&self, stage: Stage) -> u32 {
+    fn invocations(&self, kernel: Kernel) -> u32 {
         let n = self.place.neurons() as u32;
-        match stage {
-            Stage::Inject => self.nets.iter().map(|x| x.stim_entries.len() as u32).sum(),
-            Stage::Integrate => n,
-            Stage::Deliver => n.min(DELIVER_INVOCATIONS),
-            Stage::Readout => self.place.pads() as u32,
+        match kernel {
+            Kernel::Inject => self.nets.iter().map(|x| x.stim_entries.len() as u32).sum(),
+            Kernel::Integrate => n,
+            Kernel::Deliver => n.min(DELIVER_INVOCATIONS),
+            Kernel::Readout => self.place.pads() as u32,
         }
     }
     /// Record copies of `(buffer, source offset, length)` ranges into the staging buffer, one
@@ -253,11 +253,11 @@ impl GpuBatch {
         Ok(out)
     }
 
-    /// Record a batch's dispatches: per step (`params`, the blocks uploaded for it), every stage
+    /// Record a batch's dispatches: per step (`params`, the blocks uploaded for it), every kernel
     /// of the table in order (inject only on a stimulated step), with a timestamp before the
     /// first and after each when timing.
     fn record_steps(&self, enc: &mut wgpu::CommandEncoder, params: &[StepParams]) {
-        let grids = Stage::ALL.map(|stage| self.grid(self.invocations(stage)));
+        let grids = Kernel::ALL.map(|kernel| self.grid(self.invocations(kernel)));
         let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("steps"),
             timestamp_writes: None,
@@ -272,17 +272,17 @@ impl GpuBatch {
             let offset = [(s as u64 * STEP_PARAMS_STRIDE) as u32];
             let stimulated = p.stimulated != 0;
             stamp(&mut pass, s, 0);
-            for stage in Stage::ALL {
-                let skip =
-                    stage == Stage::Inject && !(stimulated && self.invocations(Stage::Inject) > 0);
+            for kernel in Kernel::ALL {
+                let skip = kernel == Kernel::Inject
+                    && !(stimulated && self.invocations(Kernel::Inject) > 0);
                 if !skip {
-                    let p = self.pipelines.get(stage);
-                    let (x, y) = grids[stage as usize];
+                    let p = self.pipelines.get(kernel);
+                    let (x, y) = grids[kernel as usize];
                     pass.set_pipeline(&p.pipeline);
                     pass.set_bind_group(0, &p.bind_group, &offset);
                     pass.dispatch_workgroups(x, y, 1);
                 }
-                stamp(&mut pass, s, stage as u32 + 1);
+                stamp(&mut pass, s, kernel as u32 + 1);
             }
         }
     }
@@ -436,8 +436,8 @@ impl GpuBatch {
             let ns = self.timestamp_period_ns * 1e-9;
             for s in 0..steps {
                 let b = s * STAMPS as usize;
-                for (j, stage) in Stage::ALL.into_iter().enumerate() {
-                    *self.stage_seconds.get_mut(stage) +=
+                for (j, kernel) in Kernel::ALL.into_iter().enumerate() {
+                    *self.kernel_seconds.get_mut(kernel) +=
                         t[b + j + 1].saturating_sub(t[b + j]) as f64 * ns;
                 }
             }

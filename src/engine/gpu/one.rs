@@ -1,7 +1,7 @@
 //! [`GpuEngine`]: one culture on the GPU, a [`GpuBatch`] of one behind the [`Engine`] trait.
 
 use super::GpuBatch;
-use crate::engine::{BatchOutput, Engine, EngineError, EngineKind, Network, SimState, StageTimes};
+use crate::engine::{BatchOutput, Engine, EngineError, EngineKind, KernelTimes, Network, SimState};
 use crate::scene::GpuFloat;
 
 /// The GPU engine: one culture (a [`GpuBatch`] of one).
@@ -23,7 +23,7 @@ impl GpuEngine {
     }
 
     /// As [`GpuEngine::new`]; with `timing`, and where the adapter has timestamps between
-    /// dispatches, every step's stages are timed on the GPU (`Engine::stage_seconds`).
+    /// dispatches, every step's kernels are timed on the GPU (`Engine::kernel_seconds`).
     pub fn with_timing(
         net: Network,
         float_mode: GpuFloat,
@@ -72,8 +72,8 @@ impl Engine for GpuEngine {
         r
     }
 
-    fn stage_seconds(&self) -> Option<StageTimes> {
-        self.batch.stage_seconds()
+    fn kernel_seconds(&self) -> Option<KernelTimes> {
+        self.batch.kernel_seconds()
     }
 
     fn save_state(&mut self) -> Result<SimState, EngineError> {

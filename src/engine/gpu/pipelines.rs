@@ -1,53 +1,53 @@
-//! The GPU engine's compute pipelines and bind groups, one per stage of [`STAGES`], created once:
-//! each stage's bind group layout comes from its row of the table, its buffers in its shader's
+//! The GPU engine's compute pipelines and bind groups, one per kernel of [`KERNELS`], created once:
+//! each kernel's bind group layout comes from its row of the table, its buffers in its shader's
 //! binding order, and its module in the float mode asked for (`strict`: naga's SPIR-V with
 //! `NoContraction` on every float operation, loaded through passthrough; `relaxed`: the WGSL).
 
 use std::borrow::Cow;
 
 use super::buffers::Buffers;
-use crate::engine::stages::{Binding, STAGES, Stage};
+use crate::engine::kernels::{Binding, KERNELS, Kernel};
 use crate::engine::{EngineError, StepParams, WORKGROUP, shader};
 use crate::scene::GpuFloat;
 
-/// One stage, ready to dispatch.
-pub(super) struct StagePipeline {
+/// One kernel, ready to dispatch.
+pub(super) struct KernelPipeline {
     pub pipeline: wgpu::ComputePipeline,
     pub bind_group: wgpu::BindGroup,
 }
 
-/// The four stages' pipelines, indexed by `Stage as usize`.
-pub(super) struct Pipelines(Vec<StagePipeline>);
+/// The four kernels' pipelines, indexed by `Kernel as usize`.
+pub(super) struct Pipelines(Vec<KernelPipeline>);
 
 impl Pipelines {
-    /// Every stage's pipeline and bind group; a validation error of any is returned.
+    /// Every kernel's pipeline and bind group; a validation error of any is returned.
     pub fn create(
         device: &wgpu::Device,
         float_mode: GpuFloat,
         buffers: &Buffers,
     ) -> Result<Pipelines, EngineError> {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let stages = STAGES
+        let kernels = KERNELS
             .iter()
-            .map(|d| make(device, float_mode, d.stage, buffers))
+            .map(|d| make(device, float_mode, d.kernel, buffers))
             .collect::<Result<Vec<_>, _>>();
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(EngineError::Gpu(format!("pipeline creation failed: {e}")));
         }
-        Ok(Pipelines(stages?))
+        Ok(Pipelines(kernels?))
     }
 
-    pub fn get(&self, stage: Stage) -> &StagePipeline {
-        &self.0[stage as usize]
+    pub fn get(&self, kernel: Kernel) -> &KernelPipeline {
+        &self.0[kernel as usize]
     }
 }
 
-/// The buffers a stage binds from binding 2 on (0 is `sim`, 1 the per-step block), in its
+/// The buffers a kernel binds from binding 2 on (0 is `sim`, 1 the per-step block), in its
 /// shader's declaration order.
-fn stage_buffers(stage: Stage, b: &Buffers) -> Vec<&wgpu::Buffer> {
-    match stage {
-        Stage::Inject => vec![&b.stim_amp, &b.stim_entries, &b.ring],
-        Stage::Integrate => vec![
+fn kernel_buffers(kernel: Kernel, b: &Buffers) -> Vec<&wgpu::Buffer> {
+    match kernel {
+        Kernel::Inject => vec![&b.stim_amp, &b.stim_entries, &b.ring],
+        Kernel::Integrate => vec![
             &b.neurons,
             &b.state,
             &b.ring,
@@ -59,7 +59,7 @@ fn stage_buffers(stage: Stage, b: &Buffers) -> Vec<&wgpu::Buffer> {
             &b.cultures,
             &b.gains,
         ],
-        Stage::Deliver => vec![
+        Kernel::Deliver => vec![
             &b.counters,
             &b.spikes,
             &b.row_ptr,
@@ -69,7 +69,7 @@ fn stage_buffers(stage: Stage, b: &Buffers) -> Vec<&wgpu::Buffer> {
             &b.state,
             &b.ring,
         ],
-        Stage::Readout => vec![&b.state, &b.readout_ptr, &b.readout_entries, &b.pad_out],
+        Kernel::Readout => vec![&b.state, &b.readout_ptr, &b.readout_entries, &b.pad_out],
     }
 }
 
@@ -95,19 +95,19 @@ fn layout_entry(binding: u32, b: Binding) -> wgpu::BindGroupLayoutEntry {
 fn module(
     device: &wgpu::Device,
     float_mode: GpuFloat,
-    stage: Stage,
+    kernel: Kernel,
 ) -> Result<wgpu::ShaderModule, EngineError> {
     Ok(match float_mode {
         GpuFloat::Strict => {
             let (words, _) =
-                shader::strict_spirv(stage).map_err(|e| EngineError::Gpu(e.to_string()))?;
+                shader::strict_spirv(kernel).map_err(|e| EngineError::Gpu(e.to_string()))?;
             // SAFETY: the SPIR-V is naga's translation of WGSL that naga validated; the only
             // change is NoContraction decorations, which restrict the driver and change no
             // interface. The bind group layout matches its bindings (checked by the shader
             // tests against the same table).
             unsafe {
                 device.create_shader_module_passthrough(wgpu::ShaderModuleDescriptorPassthrough {
-                    label: Some(stage.name()),
+                    label: Some(kernel.name()),
                     entry_points: Cow::Owned(vec![wgpu::PassthroughShaderEntryPoint {
                         name: Cow::Borrowed("main"),
                         workgroup_size: (WORKGROUP, 1, 1),
@@ -118,8 +118,8 @@ fn module(
             }
         }
         GpuFloat::Relaxed => device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(stage.name()),
-            source: wgpu::ShaderSource::Wgsl(shader::wgsl(stage)),
+            label: Some(kernel.name()),
+            source: wgpu::ShaderSource::Wgsl(shader::wgsl(kernel)),
         }),
     })
 }
@@ -127,15 +127,15 @@ fn module(
 fn make(
     device: &wgpu::Device,
     float_mode: GpuFloat,
-    stage: Stage,
+    kernel: Kernel,
     buffers: &Buffers,
-) -> Result<StagePipeline, EngineError> {
-    let name = stage.name();
-    let bindings = stage.bindings();
-    let bound = stage_buffers(stage, buffers);
+) -> Result<KernelPipeline, EngineError> {
+    let name = kernel.name();
+    let bindings = kernel.bindings();
+    let bound = kernel_buffers(kernel, buffers);
     if bound.len() + 2 != bindings.len() {
         return Err(EngineError::Gpu(format!(
-            "stage {name} declares {} bindings but is given {} buffers",
+            "kernel {name} declares {} bindings but is given {} buffers",
             bindings.len(),
             bound.len() + 2
         )));
@@ -154,7 +154,7 @@ fn make(
         bind_group_layouts: &[Some(&bgl)],
         immediate_size: 0,
     });
-    let module = module(device, float_mode, stage)?;
+    let module = module(device, float_mode, kernel)?;
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(name),
         layout: Some(&pl),
@@ -190,7 +190,7 @@ fn make(
         layout: &bgl,
         entries: &entries,
     });
-    Ok(StagePipeline {
+    Ok(KernelPipeline {
         pipeline,
         bind_group,
     })

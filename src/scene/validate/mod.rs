@@ -190,7 +190,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         };
         let longest = reach.min(s.dish.size_um * std::f64::consts::SQRT_2);
         let v = s.synapses.conduction_velocity_um_per_ms;
-        let max = crate::engine::layout::MAX_DELAY_MS as f64;
+        let max = crate::engine::structs::MAX_DELAY_MS as f64;
         if (longest / v).round() > max {
             c.fail(
                 "synapses.conduction_velocity_um_per_ms",

@@ -1,4 +1,4 @@
-//! Criterion benchmarks of the CPU engine's stages, one group per stage (`inject`, `integrate`,
+//! Criterion benchmarks of the CPU engine's kernels, one group per kernel (`inject`, `integrate`,
 //! `deliver`, `readout`), at 1 k, 10 k and 100 k neurons (the paper scene's density on a larger
 //! dish). `deliver` is given one spike per 150 neurons per step (about the culture's 6.7 Hz).
 //! `CULTURESIM_BENCH_QUICK=1` keeps only 1 k.
@@ -32,7 +32,7 @@ fn network(n: usize) -> Network {
     Network::from_culture(&c, &loaded.scene).expect("network")
 }
 
-fn stages(c: &mut Criterion) {
+fn kernels(c: &mut Criterion) {
     for n in sizes() {
         let net = network(n);
         let nn = net.neurons();
@@ -126,5 +126,5 @@ fn stages(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, stages);
+criterion_group!(benches, kernels);
 criterion_main!(benches);

@@ -1,12 +1,12 @@
-//! The four stages of a step, named once: each [`Stage`] has one row in [`STAGES`] giving its
+//! The four kernels of a step, named once: each [`Kernel`] has one row in [`KERNELS`] giving its
 //! name (`shaders/<name>.wgsl`, the CPU twin `cpu::<name>`), its WGSL source and its bind group
 //! layout. The GPU pipelines, the shader checks (`shader.rs`, `tests/integration/shaders.rs`) and
-//! the stage timers ([`StageTimes`]) all read this table, so a stage cannot be misspelt in one
+//! the kernel timers ([`KernelTimes`]) all read this table, so a kernel cannot be misspelt in one
 //! place and silently get another's (or an empty) layout.
 
-/// One stage, in the order a step runs them.
+/// One kernel, in the order a step runs them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Stage {
+pub enum Kernel {
     /// Stimulation into this step's ring slot (`shaders/inject.wgsl`).
     Inject = 0,
     /// One neuron update, spike compaction and raster (`shaders/integrate.wgsl`).
@@ -17,7 +17,7 @@ pub enum Stage {
     Readout = 3,
 }
 
-/// How a stage binds a buffer (group 0, binding = index in [`StageDef::bindings`]).
+/// How a kernel binds a buffer (group 0, binding = index in [`KernelDef::bindings`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Binding {
     Uniform,
@@ -27,13 +27,13 @@ pub enum Binding {
     StorageReadWrite,
 }
 
-/// A stage's row of the table.
+/// A kernel's row of the table.
 #[derive(Debug)]
-pub struct StageDef {
-    pub stage: Stage,
+pub struct KernelDef {
+    pub kernel: Kernel,
     /// `shaders/<name>.wgsl` and the CPU function `cpu::<name>`.
     pub name: &'static str,
-    /// The stage's WGSL, without the prelude and `common.wgsl`.
+    /// The kernel's WGSL, without the prelude and `common.wgsl`.
     pub source: &'static str,
     /// Its bind group layout, binding 0 upwards; the shader tests hold the WGSL to it.
     pub bindings: &'static [Binding],
@@ -41,32 +41,32 @@ pub struct StageDef {
 
 use Binding::{StorageRead as RO, StorageReadWrite as RW, Uniform as UNI, UniformDynamic as DYN};
 
-/// Every stage, indexed by `Stage as usize`.
-pub const STAGES: [StageDef; 4] = [
-    StageDef {
-        stage: Stage::Inject,
+/// Every kernel, indexed by `Kernel as usize`.
+pub const KERNELS: [KernelDef; 4] = [
+    KernelDef {
+        kernel: Kernel::Inject,
         name: "inject",
         source: include_str!("../../shaders/inject.wgsl"),
         // sim, stp, stim_amp, stim_entries, ring
         bindings: &[UNI, DYN, RO, RO, RW],
     },
-    StageDef {
-        stage: Stage::Integrate,
+    KernelDef {
+        kernel: Kernel::Integrate,
         name: "integrate",
         source: include_str!("../../shaders/integrate.wgsl"),
         // sim, stp, neurons, state, ring, counters, spikes, raster, last_spike, decay_table,
         // cultures, gains
         bindings: &[UNI, DYN, RO, RW, RW, RW, RW, RW, RW, RO, RO, RO],
     },
-    StageDef {
-        stage: Stage::Deliver,
+    KernelDef {
+        kernel: Kernel::Deliver,
         name: "deliver",
         source: include_str!("../../shaders/deliver.wgsl"),
         // sim, stp, counters, spikes, row_ptr, row_split, syn, weights, state, ring
         bindings: &[UNI, DYN, RO, RO, RO, RO, RO, RO, RO, RW],
     },
-    StageDef {
-        stage: Stage::Readout,
+    KernelDef {
+        kernel: Kernel::Readout,
         name: "readout",
         source: include_str!("../../shaders/readout.wgsl"),
         // sim, stp, state, readout_ptr, readout_entries, pad_out
@@ -74,18 +74,18 @@ pub const STAGES: [StageDef; 4] = [
     },
 ];
 
-impl Stage {
-    /// The four stages in the order a step runs them.
-    pub const ALL: [Stage; 4] = [
-        Stage::Inject,
-        Stage::Integrate,
-        Stage::Deliver,
-        Stage::Readout,
+impl Kernel {
+    /// The four kernels in the order a step runs them.
+    pub const ALL: [Kernel; 4] = [
+        Kernel::Inject,
+        Kernel::Integrate,
+        Kernel::Deliver,
+        Kernel::Readout,
     ];
 
-    /// This stage's row of [`STAGES`].
-    pub fn def(self) -> &'static StageDef {
-        &STAGES[self as usize]
+    /// This kernel's row of [`KERNELS`].
+    pub fn def(self) -> &'static KernelDef {
+        &KERNELS[self as usize]
     }
 
     pub fn name(self) -> &'static str {
@@ -101,62 +101,62 @@ impl Stage {
     }
 }
 
-impl std::fmt::Display for Stage {
+impl std::fmt::Display for Kernel {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
     }
 }
 
-/// A stage name that is not in the table.
+/// A kernel name that is not in the table.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("no stage `{0}`: the stages are inject, integrate, deliver and readout")]
-pub struct UnknownStage(pub String);
+#[error("no kernel `{0}`: the kernels are inject, integrate, deliver and readout")]
+pub struct UnknownKernel(pub String);
 
-impl std::str::FromStr for Stage {
-    type Err = UnknownStage;
-    fn from_str(s: &str) -> Result<Stage, UnknownStage> {
-        STAGES
+impl std::str::FromStr for Kernel {
+    type Err = UnknownKernel;
+    fn from_str(s: &str) -> Result<Kernel, UnknownKernel> {
+        KERNELS
             .iter()
             .find(|d| d.name == s)
-            .map(|d| d.stage)
-            .ok_or_else(|| UnknownStage(s.to_string()))
+            .map(|d| d.kernel)
+            .ok_or_else(|| UnknownKernel(s.to_string()))
     }
 }
 
-/// Accumulated seconds per stage: the CPU clock around each stage function, or GPU timestamps
+/// Accumulated seconds per kernel: the CPU clock around each kernel function, or GPU timestamps
 /// between dispatches.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
-pub struct StageTimes {
+pub struct KernelTimes {
     pub inject: f64,
     pub integrate: f64,
     pub deliver: f64,
     pub readout: f64,
 }
 
-impl StageTimes {
-    /// The seconds of one stage, to add to.
-    pub fn get_mut(&mut self, stage: Stage) -> &mut f64 {
-        match stage {
-            Stage::Inject => &mut self.inject,
-            Stage::Integrate => &mut self.integrate,
-            Stage::Deliver => &mut self.deliver,
-            Stage::Readout => &mut self.readout,
+impl KernelTimes {
+    /// The seconds of one kernel, to add to.
+    pub fn get_mut(&mut self, kernel: Kernel) -> &mut f64 {
+        match kernel {
+            Kernel::Inject => &mut self.inject,
+            Kernel::Integrate => &mut self.integrate,
+            Kernel::Deliver => &mut self.deliver,
+            Kernel::Readout => &mut self.readout,
         }
     }
 
-    pub fn get(&self, stage: Stage) -> f64 {
-        match stage {
-            Stage::Inject => self.inject,
-            Stage::Integrate => self.integrate,
-            Stage::Deliver => self.deliver,
-            Stage::Readout => self.readout,
+    pub fn get(&self, kernel: Kernel) -> f64 {
+        match kernel {
+            Kernel::Inject => self.inject,
+            Kernel::Integrate => self.integrate,
+            Kernel::Deliver => self.deliver,
+            Kernel::Readout => self.readout,
         }
     }
 
-    /// Each stage's time since `earlier`, divided by `per` (e.g. simulated seconds).
-    pub fn since(&self, earlier: &StageTimes, per: f64) -> StageTimes {
-        let mut out = StageTimes::default();
-        for s in Stage::ALL {
+    /// Each kernel's time since `earlier`, divided by `per` (e.g. simulated seconds).
+    pub fn since(&self, earlier: &KernelTimes, per: f64) -> KernelTimes {
+        let mut out = KernelTimes::default();
+        for s in Kernel::ALL {
             *out.get_mut(s) = (self.get(s) - earlier.get(s)) / per;
         }
         out
@@ -168,11 +168,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_table_is_in_stage_order_and_names_parse_back() {
-        for (k, d) in STAGES.iter().enumerate() {
-            assert_eq!(d.stage as usize, k);
-            assert_eq!(d.name.parse::<Stage>(), Ok(d.stage));
+    fn the_table_is_in_kernel_order_and_names_parse_back() {
+        for (k, d) in KERNELS.iter().enumerate() {
+            assert_eq!(d.kernel as usize, k);
+            assert_eq!(d.name.parse::<Kernel>(), Ok(d.kernel));
         }
-        assert!("intergrate".parse::<Stage>().is_err());
+        assert!("intergrate".parse::<Kernel>().is_err());
     }
 }

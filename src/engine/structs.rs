@@ -7,7 +7,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-/// Threads per workgroup of every stage (WGSL: `WORKGROUP`).
+/// Threads per workgroup of every kernel (WGSL: `WORKGROUP`).
 pub const WORKGROUP: u32 = 64;
 /// Fixed-point scale of input current: 1 unit = 2⁻¹⁶ (WGSL: `CURRENT_SCALE`).
 pub const CURRENT_SCALE: f32 = 65536.0;
