@@ -7,7 +7,7 @@
 //! step (then one every 1/rate s from there, whatever the batching), a recording from its first
 //! sample (looping if the epoch is longer than the recording).
 
-use crate::culture::{Layout, LayoutError};
+use crate::culture::{ArrayError, ElectrodeArray};
 use crate::io::lvm;
 use crate::scene::{LoadedScene, Scene, StimulusSource};
 
@@ -15,7 +15,7 @@ use crate::scene::{LoadedScene, Scene, StimulusSource};
 #[derive(Debug, thiserror::Error)]
 pub enum StimulusError {
     #[error(transparent)]
-    Layout(#[from] LayoutError),
+    Array(#[from] ArrayError),
     #[error("stimulus.lvm_file: {0}")]
     Lvm(#[from] lvm::LvmError),
     #[error("stimulus.lvm_channel: the recording has no channel `{name}` (it has: {have})")]
@@ -83,8 +83,11 @@ pub struct Stimulus {
 }
 
 impl Stimulus {
-    /// The stimulus a scene describes, on a culture's electrode layout.
-    pub fn from_scene(loaded: &LoadedScene, layout: &Layout) -> Result<Stimulus, StimulusError> {
+    /// The stimulus a scene describes, on a culture's electrode array.
+    pub fn from_scene(
+        loaded: &LoadedScene,
+        array: &ElectrodeArray,
+    ) -> Result<Stimulus, StimulusError> {
         let s = &loaded.scene.stimulus;
         let waveform = match s.source {
             StimulusSource::Pulses => {
@@ -163,8 +166,8 @@ impl Stimulus {
         };
         Ok(Stimulus {
             waveform,
-            epochs: schedule(&loaded.scene, layout)?,
-            pads: layout.electrodes.len(),
+            epochs: schedule(&loaded.scene, array)?,
+            pads: array.electrodes.len(),
         })
     }
 
@@ -196,19 +199,19 @@ impl Stimulus {
     }
 }
 
-/// The scene's epochs in steps, pad sets resolved on the layout.
-pub fn schedule(scene: &Scene, layout: &Layout) -> Result<Vec<ScheduledEpoch>, LayoutError> {
+/// The scene's epochs in steps, pad sets resolved on the array.
+pub fn schedule(scene: &Scene, array: &ElectrodeArray) -> Result<Vec<ScheduledEpoch>, ArrayError> {
     let mut t = 0u64;
     let mut out = Vec::new();
     for (i, e) in scene.stimulus.epochs.iter().enumerate() {
         let len = (e.duration_s * 1000.0).round() as u64;
         let key = format!("stimulus.epochs.{i}.pads");
-        let pads = layout.pads(&e.pads, &key)?;
+        let pads = array.pads(&e.pads, &key)?;
         // Named sets leave the reference out; a list naming it would be silently ignored.
-        if let Some(r) = layout.reference.filter(|r| pads.contains(r)) {
-            return Err(LayoutError::ReferenceStimulated {
+        if let Some(r) = array.reference.filter(|r| pads.contains(r)) {
+            return Err(ArrayError::ReferenceStimulated {
                 key,
-                name: layout.electrodes[r].name.clone(),
+                name: array.electrodes[r].name.clone(),
             });
         }
         let label = match &e.pads {

@@ -5,11 +5,11 @@
 use glam::Vec2;
 
 use super::*;
-use crate::culture::{Electrode, Layout};
+use crate::culture::{Electrode, ElectrodeArray};
 
 /// 8 pads on a line 200 µm apart, named a..h; h is the reference.
-fn layout() -> Layout {
-    Layout {
+fn layout() -> ElectrodeArray {
+    ElectrodeArray {
         electrodes: (0..8)
             .map(|i| Electrode {
                 name: ((b'a' + i as u8) as char).to_string(),
@@ -52,7 +52,7 @@ fn run(
 fn synchronous_channel_bursts_are_network_bursts_of_every_recording_channel() {
     let l = layout();
     let mut t = BurstTracker::new(TrackerSetup {
-        layout: &l,
+        array: &l,
         detect_from_step: 1000,
         neurons: None,
         raster: false,
@@ -104,7 +104,7 @@ fn evoked_windows_through_the_stream() {
         Vec2::new(500.0, 0.0),
     ];
     let mut t = BurstTracker::new(TrackerSetup {
-        layout: &l,
+        array: &l,
         detect_from_step: 0,
         neurons: Some(&pos),
         raster: true,
@@ -181,7 +181,7 @@ fn neuron_bursts_are_reported_as_they_end() {
     let l = layout();
     let pos: Vec<Vec2> = (0..200).map(|i| Vec2::new(i as f32 * 10.0, 0.0)).collect();
     let mut t = BurstTracker::new(TrackerSetup {
-        layout: &l,
+        array: &l,
         detect_from_step: 0,
         neurons: Some(&pos),
         raster: false,

@@ -17,7 +17,7 @@ use glam::Vec2;
 use super::evoked::{MAX_PULSE_STEPS, NeuronWindows, PulseFinder, Windows};
 use super::population::{NeuronBurst, PopulationDetector, PopulationRule};
 use super::{Analysis, BurstEvent, FAR_UM, NEAR_UM, NeuronAnalysis, RasterSample};
-use crate::culture::Layout;
+use crate::culture::ElectrodeArray;
 use crate::scene::PadSet;
 
 /// Most distinct stimulated pad sets followed for evoked responses; pulses on further sets are
@@ -27,7 +27,7 @@ pub const MAX_GROUPS: usize = 8;
 /// What the tracker needs to know of a session.
 #[derive(Debug, Clone, Copy)]
 pub struct TrackerSetup<'a> {
-    pub layout: &'a Layout,
+    pub array: &'a ElectrodeArray,
     /// The first step the detector can detect at (`detector.window`): the electrode
     /// statistics start there.
     pub detect_from_step: u64,
@@ -67,14 +67,14 @@ pub struct BurstTracker {
     pulses_ignored: u64,
     neurons: Option<NeuronSide>,
     events: Vec<BurstEvent>,
-    /// The layout's named pad sets, to label pulse groups.
+    /// The array's named pad sets, to label pulse groups.
     named: Vec<(String, Vec<usize>)>,
 }
 
 impl BurstTracker {
     pub fn new(setup: TrackerSetup<'_>) -> BurstTracker {
-        let layout = setup.layout;
-        let pads = layout.electrodes.len();
+        let array = setup.array;
+        let pads = array.electrodes.len();
         let neurons = setup.neurons.map(|pos| NeuronSide {
             pos: pos.to_vec(),
             queue: VecDeque::new(),
@@ -85,9 +85,9 @@ impl BurstTracker {
             raster: setup.raster.then(|| RasterSample::new(pos)),
         });
         BurstTracker {
-            names: layout.electrodes.iter().map(|e| e.name.clone()).collect(),
-            pads: layout.electrodes.iter().map(|e| e.pos_um).collect(),
-            reference: layout.reference,
+            names: array.electrodes.iter().map(|e| e.name.clone()).collect(),
+            pads: array.electrodes.iter().map(|e| e.pos_um).collect(),
+            reference: array.reference,
             detect_from: setup.detect_from_step,
             channel_steps: vec![Vec::new(); pads],
             steps: 0,
@@ -100,7 +100,7 @@ impl BurstTracker {
             named: ["left", "right", "all"]
                 .iter()
                 .filter_map(|&n| {
-                    let set = layout.pads(&PadSet::Named(n.into()), "pads").ok()?;
+                    let set = array.pads(&PadSet::Named(n.into()), "pads").ok()?;
                     Some((n.to_string(), set))
                 })
                 .collect(),

@@ -36,7 +36,7 @@ pub use notch::Notch;
 
 use serde::Serialize;
 
-use crate::culture::{Layout, LayoutError};
+use crate::culture::{ArrayError, ElectrodeArray};
 use crate::scene::{ArmCommand, Scene};
 
 /// Dish states per second.
@@ -46,7 +46,7 @@ pub const RATE_HZ: f64 = 1000.0;
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
     #[error(transparent)]
-    Layout(#[from] LayoutError),
+    Array(#[from] ArrayError),
     #[error("backend.notch_hz: {0}")]
     Notch(String),
     /// Validation refuses it first; a scene built in code may still carry it.
@@ -104,14 +104,14 @@ pub struct Backend {
 }
 
 impl Backend {
-    /// The backend a scene configures, for a culture's electrode layout. The default templates
+    /// The backend a scene configures, for a culture's electrode array. The default templates
     /// are `left` (1 on the pads left of the array's centre, 0 elsewhere) and `right`;
     /// `control.templates` configures others.
-    pub fn new(scene: &Scene, layout: &Layout) -> Result<Backend, BackendError> {
-        let n = layout.electrodes.len();
+    pub fn new(scene: &Scene, array: &ElectrodeArray) -> Result<Backend, BackendError> {
+        let n = array.electrodes.len();
         let mut templates = Vec::new();
         for (i, t) in scene.control.templates.iter().enumerate() {
-            let pads = layout.pads(&t.pads, &format!("control.templates.{i}.pads"))?;
+            let pads = array.pads(&t.pads, &format!("control.templates.{i}.pads"))?;
             let mut v = vec![0.0; n];
             for p in pads {
                 v[p] = t.value;
@@ -125,7 +125,7 @@ impl Backend {
             });
         }
         Ok(Backend {
-            names: layout.electrodes.iter().map(|e| e.name.clone()).collect(),
+            names: array.electrodes.iter().map(|e| e.name.clone()).collect(),
             notch: Notch::new(n, scene.backend.notch_hz, scene.backend.notch_harmonics)?,
             // Blanking is for pulses: a recording is stimulated at every sample.
             artefacts: Artefacts::new(
@@ -177,7 +177,7 @@ impl Backend {
         self.t as f64 / RATE_HZ
     }
 
-    /// Feed one dish state (volts per electrode, the layout's order). Returns the command issued
+    /// Feed one dish state (volts per electrode, the array's order). Returns the command issued
     /// at this instant, if any.
     pub fn push(&mut self, state: &[f64]) -> Option<&Command> {
         self.push_stimulated(state, &[])

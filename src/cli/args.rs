@@ -141,7 +141,7 @@ pub struct RunArgs {
 pub struct ReplayArgs {
     /// The recording (channels named by electrode).
     pub lvm: PathBuf,
-    /// Scene for the backend and the electrode layout (default: the built-in defaults, the
+    /// Scene for the backend and the electrode array (default: the built-in defaults, the
     /// paper's settings).
     #[arg(long, value_name = "SCENE")]
     pub scene: Option<PathBuf>,

@@ -74,7 +74,7 @@ pub fn info(a: InfoArgs) -> Result<ExitCode> {
         file::load(path)?
     } else {
         // Not a culture file: read it as a scene and build it in memory. An empty file would
-        // be the default scene, which is never what `info FILE` means.
+        // be the built-in defaults, which is never what `info FILE` means.
         let text = match crate::io::input::read_text(path, "scene file") {
             Ok(t) => t,
             // Unreadable as text (not UTF-8): a damaged culture file, perhaps; name both.

@@ -210,7 +210,7 @@ pub fn run_loop(
     ));
     // The stimulus waveform only: perception decides where and when.
     let waveform = rig.stimulus.waveform.clone();
-    let layout = &rig.culture.layout;
+    let layout = &rig.culture.array;
     let sides = [
         layout.pads(&PadSet::Named("left".into()), "left")?,
         layout.pads(&PadSet::Named("right".into()), "right")?,

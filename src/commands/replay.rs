@@ -83,8 +83,11 @@ impl Shading {
     const MERGE_MS: u64 = 500;
     const MAX: usize = 10_000;
 
-    fn new(layout: &crate::culture::Layout, names: &[String]) -> Result<Shading, SessionError> {
-        let half = |n: &str| layout.pads(&crate::scene::PadSet::Named(n.into()), "plots");
+    fn new(
+        array: &crate::culture::ElectrodeArray,
+        names: &[String],
+    ) -> Result<Shading, SessionError> {
+        let half = |n: &str| array.pads(&crate::scene::PadSet::Named(n.into()), "plots");
         Ok(Shading {
             done: Vec::new(),
             open: None,
@@ -137,7 +140,7 @@ impl Shading {
 /// was given; else none, with a notice.
 fn stimulation_of(
     loaded: &LoadedScene,
-    layout: &crate::culture::Layout,
+    array: &crate::culture::ElectrodeArray,
     lvm: &Path,
     names: &[String],
     scene_given: bool,
@@ -156,7 +159,7 @@ fn stimulation_of(
             "replay: no stimulation record beside the recording: the scene's schedule says what was stimulated when",
         );
         return Ok(Stimulation::Scene(Box::new(Stimulus::from_scene(
-            loaded, layout,
+            loaded, array,
         )?)));
     }
     notice(&format!(
@@ -195,7 +198,7 @@ pub fn replay(
     notice: &mut dyn FnMut(&str),
 ) -> Result<ReplaySummary, SessionError> {
     let scene = &loaded.scene;
-    let layout = crate::culture::layout_for(loaded)?;
+    let array = crate::culture::array_for(loaded)?;
     let mut reader = LvmReader::open(path)?;
     if (reader.delta_x() - 0.001).abs() > 1e-9 {
         return Err(SessionError::Invalid(format!(
@@ -205,13 +208,13 @@ pub fn replay(
         )));
     }
     let channels = reader.channels().to_vec();
-    let mut index = Vec::with_capacity(layout.electrodes.len());
-    for e in &layout.electrodes {
+    let mut index = Vec::with_capacity(array.electrodes.len());
+    for e in &array.electrodes {
         match channels.iter().position(|c| *c == e.name) {
             Some(i) => index.push(i),
             None => {
                 return Err(SessionError::Invalid(format!(
-                    "{}: the recording has no channel `{}` for electrode {} of the layout (its \
+                    "{}: the recording has no channel `{}` for electrode {} of the array (its \
                      channels: {})",
                     path.display(),
                     e.name,
@@ -223,24 +226,24 @@ pub fn replay(
     }
     if let Some(extra) = channels
         .iter()
-        .find(|c| !layout.electrodes.iter().any(|e| &e.name == *c))
+        .find(|c| !array.electrodes.iter().any(|e| &e.name == *c))
     {
         return Err(SessionError::Invalid(format!(
-            "{}: the recording's channel `{extra}` is not an electrode of the layout",
+            "{}: the recording's channel `{extra}` is not an electrode of the array",
             path.display()
         )));
     }
-    let backend = Backend::new(scene, &layout)?;
-    let names: Vec<String> = layout.electrodes.iter().map(|e| e.name.clone()).collect();
-    let mut source = stimulation_of(loaded, &layout, path, &names, opts.scene_given, notice)?;
-    let mut shading = Shading::new(&layout, &names)?;
+    let backend = Backend::new(scene, &array)?;
+    let names: Vec<String> = array.electrodes.iter().map(|e| e.name.clone()).collect();
+    let mut source = stimulation_of(loaded, &array, path, &names, opts.scene_given, notice)?;
+    let mut shading = Shading::new(&array, &names)?;
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
     if let Some(p) = &opts.record {
         sinks.push(Box::new(Recorder::create(p, &names)?));
     }
     let arm = crate::drivers::open_arm(ArmDriver::Sim, scene, &Default::default())?;
     let tracker = BurstTracker::new(TrackerSetup {
-        layout: &layout,
+        array: &array,
         detect_from_step: scene.detector.window as u64,
         neurons: None,
         raster: false,
@@ -252,7 +255,7 @@ pub fn replay(
         tracker,
     );
     if opts.plots.is_some() {
-        chain = chain.with_plots(PlotData::new(&layout)?);
+        chain = chain.with_plots(PlotData::new(&array)?);
     }
     let mut row = Vec::new();
     let mut state = vec![0f64; index.len()];
@@ -283,7 +286,7 @@ pub fn replay(
                  Inf): the backend cannot replay a missing sample",
                 path.display(),
                 reader.line(),
-                layout.electrodes[j].name,
+                array.electrodes[j].name,
                 state[j]
             )));
             break;

@@ -308,7 +308,7 @@ fn near_sets(net: &Network, culture: &Culture) -> Near {
     let (mut left, mut right) = (vec![false; n], vec![false; n]);
     let set = |name: &str| {
         culture
-            .layout
+            .array
             .pads(&PadSet::Named(name.into()), "pads")
             .unwrap_or_default()
     };

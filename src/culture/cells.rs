@@ -57,7 +57,7 @@ mod tests {
             cells_plated: 2,
             cells: Default::default(),
             synapses: Default::default(),
-            layout: crate::culture::Layout {
+            array: crate::culture::ElectrodeArray {
                 electrodes: Vec::new(),
                 radius_um: 50.0,
                 reference: None,

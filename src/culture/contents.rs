@@ -37,7 +37,7 @@ fn positive(x: f32) -> bool {
 }
 
 /// Is `name` an electrode name the LVM header and the scene keys can carry? (The rule the
-/// layout-file loader applies.)
+/// array-file loader applies.)
 pub fn valid_electrode_name(name: &str) -> bool {
     !name.is_empty() && name.is_ascii() && !name.contains(['\t', ',', '\r', '\n'])
 }
@@ -90,7 +90,7 @@ pub fn check(c: &Culture) -> Result<(), Impossible> {
             format!("({}, {}) µm lies outside the {dish} µm dish", p.x, p.y),
         );
     }
-    let l = &c.layout;
+    let l = &c.array;
     if !positive(l.radius_um) {
         return fail(
             "radius_um",

@@ -1,7 +1,7 @@
 //! The electrode array: pad names, positions (µm, dish coordinates: origin top-left, x right,
 //! y down), diameters and the sensing/stimulation radius.
 //!
-//! Default layout MCS 60MEA200/30: an 8×8 grid without its corners, 200 µm pitch, 30 µm pads,
+//! Default array MCS 60MEA200/30: an 8×8 grid without its corners, 200 µm pitch, 30 µm pads,
 //! named column-then-row (`23` = column 2, row 3), in name order 12–17, 21–28, …, 82–87, centred
 //! on the dish. Electrode 15 is the internal reference of iR arrays. See
 //! `shared/reference/lvm_format.md` §4. Other layouts load from a TOML file of `[[electrode]]`
@@ -12,9 +12,9 @@ use std::path::{Path, PathBuf};
 use glam::{DVec2, Vec2};
 use serde::Deserialize;
 
-use crate::scene::{Dish, Electrodes, LayoutKind, PadSet};
+use crate::scene::{ArrayKind, Dish, Electrodes, PadSet};
 
-/// Most pads a layout file may list: above the largest arrays made (MaxWell's 26 400), and low
+/// Most pads a array file may list: above the largest arrays made (MaxWell's 26 400), and low
 /// enough that the per-pad work of `info` and the backend stays bounded.
 pub const MAX_ELECTRODES: usize = 65_536;
 
@@ -29,7 +29,7 @@ pub struct Electrode {
 
 /// The array as used by a culture.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Layout {
+pub struct ElectrodeArray {
     pub electrodes: Vec<Electrode>,
     /// Sensing and stimulation radius around each pad centre, µm.
     pub radius_um: f32,
@@ -37,19 +37,19 @@ pub struct Layout {
     pub reference: Option<usize>,
 }
 
-/// Why a layout could not be made (bad input: exit code 2).
+/// Why an array could not be made (bad input: exit code 2).
 #[derive(Debug, thiserror::Error)]
-pub enum LayoutError {
-    #[error("electrodes.file: cannot read (none): layout = \"file\" needs electrodes.file")]
+pub enum ArrayError {
+    #[error("electrodes.file: cannot read (none): array = \"file\" needs electrodes.file")]
     NoFile,
     #[error("electrodes.file: cannot read {}: {error}", path.display())]
     File {
         path: PathBuf,
-        error: LayoutFileError,
+        error: ArrayFileError,
     },
-    #[error("electrodes.reference: no electrode named `{0}` in the layout")]
+    #[error("electrodes.reference: no electrode named `{0}` in the array")]
     Reference(String),
-    #[error("{key}: no electrode named `{name}` in the layout")]
+    #[error("{key}: no electrode named `{name}` in the array")]
     UnknownPad { key: String, name: String },
     #[error(
         "{key}: `{name}` is the reference electrode (electrodes.reference), which stimulates \
@@ -58,9 +58,9 @@ pub enum LayoutError {
     ReferenceStimulated { key: String, name: String },
 }
 
-/// What is wrong with a layout file.
+/// What is wrong with a array file.
 #[derive(Debug, thiserror::Error)]
-pub enum LayoutFileError {
+pub enum ArrayFileError {
     #[error(transparent)]
     Read(#[from] crate::io::input::InputError),
     #[error(transparent)]
@@ -81,13 +81,13 @@ pub enum LayoutFileError {
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct LayoutFile {
-    electrode: Vec<LayoutFileEntry>,
+struct ArrayFile {
+    electrode: Vec<ArrayFileEntry>,
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct LayoutFileEntry {
+struct ArrayFileEntry {
     name: String,
     x_um: f64,
     y_um: f64,
@@ -108,17 +108,17 @@ pub fn mcs60_names() -> Vec<String> {
     names
 }
 
-impl Layout {
-    /// The layout a scene describes; `file` is `electrodes.file` resolved against the scene's
+impl ElectrodeArray {
+    /// The array a scene describes; `file` is `electrodes.file` resolved against the scene's
     /// folder.
     pub fn from_scene(
         dish: &Dish,
         e: &Electrodes,
         file: Option<&Path>,
-    ) -> Result<Layout, LayoutError> {
+    ) -> Result<ElectrodeArray, ArrayError> {
         let centre = dish.size_um / 2.0;
-        let electrodes = match (e.layout, file) {
-            (LayoutKind::Mcs60mea200, _) => mcs60_names()
+        let electrodes = match (e.array, file) {
+            (ArrayKind::Mcs60mea200, _) => mcs60_names()
                 .into_iter()
                 .map(|name| {
                     let b = name.as_bytes();
@@ -132,8 +132,8 @@ impl Layout {
                     }
                 })
                 .collect(),
-            (LayoutKind::File, None) => return Err(LayoutError::NoFile),
-            (LayoutKind::File, Some(path)) => load_layout_file(path, dish, e)?,
+            (ArrayKind::File, None) => return Err(ArrayError::NoFile),
+            (ArrayKind::File, Some(path)) => load_array_file(path, dish, e)?,
         };
         let reference = if e.reference.is_empty() {
             None
@@ -142,10 +142,10 @@ impl Layout {
                 electrodes
                     .iter()
                     .position(|el| el.name == e.reference)
-                    .ok_or_else(|| LayoutError::Reference(e.reference.clone()))?,
+                    .ok_or_else(|| ArrayError::Reference(e.reference.clone()))?,
             )
         };
-        Ok(Layout {
+        Ok(ElectrodeArray {
             electrodes,
             radius_um: e.radius_um as f32,
             reference,
@@ -171,7 +171,7 @@ impl Layout {
     /// Indices of the pads in a pad set: `left` = pads left of the array's centre (columns 1–4 of
     /// the MCS grid), `right` likewise, `all`, `none`, or named pads. The reference electrode is
     /// never stimulated. `key` names the scene key in errors.
-    pub fn pads(&self, set: &PadSet, key: &str) -> Result<Vec<usize>, LayoutError> {
+    pub fn pads(&self, set: &PadSet, key: &str) -> Result<Vec<usize>, ArrayError> {
         let cx = self.centre_x();
         let keep = |i: usize| Some(i) != self.reference;
         let idx: Vec<usize> = match set {
@@ -186,7 +186,7 @@ impl Layout {
                 .filter(|&i| keep(i) && self.electrodes[i].pos_um.x > cx)
                 .collect(),
             PadSet::Named(n) => {
-                return Err(LayoutError::UnknownPad {
+                return Err(ArrayError::UnknownPad {
                     key: key.to_string(),
                     name: n.clone(),
                 });
@@ -194,7 +194,7 @@ impl Layout {
             PadSet::List(names) => names
                 .iter()
                 .map(|n| {
-                    self.index_of(n).ok_or_else(|| LayoutError::UnknownPad {
+                    self.index_of(n).ok_or_else(|| ArrayError::UnknownPad {
                         key: key.to_string(),
                         name: n.clone(),
                     })
@@ -205,22 +205,18 @@ impl Layout {
     }
 }
 
-fn load_layout_file(
-    path: &Path,
-    dish: &Dish,
-    e: &Electrodes,
-) -> Result<Vec<Electrode>, LayoutError> {
-    let err = |error: LayoutFileError| LayoutError::File {
+fn load_array_file(path: &Path, dish: &Dish, e: &Electrodes) -> Result<Vec<Electrode>, ArrayError> {
+    let err = |error: ArrayFileError| ArrayError::File {
         path: path.to_path_buf(),
         error,
     };
-    let text = crate::io::input::read_text(path, "layout file").map_err(|x| err(x.into()))?;
-    let file: LayoutFile = toml::from_str(&text).map_err(|x| err(x.into()))?;
+    let text = crate::io::input::read_text(path, "array file").map_err(|x| err(x.into()))?;
+    let file: ArrayFile = toml::from_str(&text).map_err(|x| err(x.into()))?;
     if file.electrode.is_empty() {
-        return Err(err(LayoutFileError::NoElectrodes));
+        return Err(err(ArrayFileError::NoElectrodes));
     }
     if file.electrode.len() > MAX_ELECTRODES {
-        return Err(err(LayoutFileError::TooMany(file.electrode.len())));
+        return Err(err(ArrayFileError::TooMany(file.electrode.len())));
     }
     let centre = dish.size_um / 2.0;
     let mut names = std::collections::HashSet::with_capacity(file.electrode.len());
@@ -228,22 +224,22 @@ fn load_layout_file(
     for (i, el) in file.electrode.into_iter().enumerate() {
         let d = el.diameter_um.unwrap_or(e.diameter_um);
         if !(el.x_um.is_finite() && el.y_um.is_finite() && d.is_finite() && d > 0.0) {
-            return Err(err(LayoutFileError::BadNumbers {
+            return Err(err(ArrayFileError::BadNumbers {
                 index: i,
                 name: el.name,
             }));
         }
         if !super::contents::valid_electrode_name(&el.name) {
-            return Err(err(LayoutFileError::BadName { index: i }));
+            return Err(err(ArrayFileError::BadName { index: i }));
         }
-        // A set, not a scan of `out`: a layout file of many pads must not take quadratic time.
+        // A set, not a scan of `out`: a array file of many pads must not take quadratic time.
         if !names.insert(el.name.clone()) {
-            return Err(err(LayoutFileError::DuplicateName(el.name)));
+            return Err(err(ArrayFileError::DuplicateName(el.name)));
         }
         let pos = centre + DVec2::new(el.x_um, el.y_um);
         let inside = |v: f64| (0.0..=dish.size_um).contains(&v);
         if !inside(pos.x) || !inside(pos.y) {
-            return Err(err(LayoutFileError::OutsideDish {
+            return Err(err(ArrayFileError::OutsideDish {
                 name: el.name,
                 x_um: el.x_um,
                 y_um: el.y_um,
@@ -263,8 +259,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn mcs_layout_matches_the_reference_table() {
-        let l = Layout::from_scene(&Dish::default(), &Electrodes::default(), None).unwrap();
+    fn mcs_array_matches_the_reference_table() {
+        let l = ElectrodeArray::from_scene(&Dish::default(), &Electrodes::default(), None).unwrap();
         assert_eq!(l.electrodes.len(), 60);
         assert_eq!(l.electrodes[0].name, "12");
         assert_eq!(l.electrodes[59].name, "87");

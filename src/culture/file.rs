@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 
-use super::{CellKind, Cells, Csr, Culture, Electrode, Layout};
+use super::{CellKind, Cells, Csr, Culture, Electrode, ElectrodeArray};
 
 pub const MAGIC: [u8; 8] = *b"CULTSIM\x1a";
 pub const VERSION: u32 = 1;
@@ -115,7 +115,7 @@ fn payload_len(c: &Culture) -> u64 {
     let n = c.cells.len() as u64;
     let m = c.synapses.synapses() as u64;
     let electrodes: u64 = c
-        .layout
+        .array
         .electrodes
         .iter()
         .map(|e| 1 + e.name.len() as u64 + 12)
@@ -149,11 +149,11 @@ fn write_payload<W: Write>(w: &mut W, c: &Culture) -> std::io::Result<()> {
     write_f32s(w, c.cells.pos_um.iter().map(|p| p.y))?;
     let kinds: Vec<u8> = c.cells.kind.iter().map(|&k| k as u8).collect();
     w.write_all(&kinds)?;
-    w.write_all(&(c.layout.electrodes.len() as u32).to_le_bytes())?;
-    w.write_all(&c.layout.radius_um.to_le_bytes())?;
-    let reference = c.layout.reference.map(|r| r as i32).unwrap_or(-1);
+    w.write_all(&(c.array.electrodes.len() as u32).to_le_bytes())?;
+    w.write_all(&c.array.radius_um.to_le_bytes())?;
+    let reference = c.array.reference.map(|r| r as i32).unwrap_or(-1);
     w.write_all(&reference.to_le_bytes())?;
-    for e in &c.layout.electrodes {
+    for e in &c.array.electrodes {
         w.write_all(&[e.name.len() as u8])?;
         w.write_all(e.name.as_bytes())?;
         w.write_all(&e.pos_um.x.to_le_bytes())?;
@@ -215,7 +215,7 @@ pub fn save_staged(
         error,
     };
     if let Some(e) = culture
-        .layout
+        .array
         .electrodes
         .iter()
         .find(|e| e.name.len() > u8::MAX as usize)
@@ -538,7 +538,7 @@ impl<'a> Reader<'a> {
                 weight,
                 delay_ms,
             },
-            layout: Layout {
+            array: ElectrodeArray {
                 electrodes,
                 radius_um,
                 reference,

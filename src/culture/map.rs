@@ -184,8 +184,8 @@ fn electrodes<DB: DrawingBackend>(
     px: u32,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let size = if px >= 1500 { LABEL_SIZE } else { SMALL_SIZE };
-    let radius = ((culture.layout.radius_um as f64 * scale) as i32).max(2);
-    for e in &culture.layout.electrodes {
+    let radius = ((culture.array.radius_um as f64 * scale) as i32).max(2);
+    for e in &culture.array.electrodes {
         let c = (
             (e.pos_um.x as f64 * scale).round() as i32,
             (e.pos_um.y as f64 * scale).round() as i32,

@@ -21,7 +21,7 @@ use std::time::Instant;
 
 use glam::Vec2;
 
-pub use electrodes::{Electrode, Layout, LayoutError};
+pub use electrodes::{ArrayError, Electrode, ElectrodeArray};
 pub use growth::{Csr, GrowthError};
 pub use plating::{AdhesionMap, PlatingError};
 
@@ -76,7 +76,8 @@ pub struct Culture {
     pub cells_plated: u64,
     pub cells: Cells,
     pub synapses: Csr,
-    pub layout: Layout,
+    /// The electrode array under it.
+    pub array: ElectrodeArray,
 }
 
 /// Why a culture could not be built.
@@ -87,26 +88,26 @@ pub enum BuildError {
     #[error(transparent)]
     Growth(#[from] GrowthError),
     #[error(transparent)]
-    Layout(#[from] LayoutError),
+    Array(#[from] ArrayError),
     #[error("{key}: {message}")]
     Memory { key: &'static str, message: String },
-    /// A layout error with where the scene writes the key it is about.
+    /// An array error with where the scene writes the key it is about.
     #[error("{location}: {error}")]
     Located {
         location: String,
-        error: Box<LayoutError>,
+        error: Box<ArrayError>,
     },
 }
 
 impl BuildError {
     /// `error`, with the scene file's line of `key` where the scene writes it.
-    fn layout_at(loaded: &LoadedScene, key: &str, error: LayoutError) -> BuildError {
+    fn array_at(loaded: &LoadedScene, key: &str, error: ArrayError) -> BuildError {
         match loaded.locate(key) {
             Some(location) => BuildError::Located {
                 location,
                 error: Box::new(error),
             },
-            None => BuildError::Layout(error),
+            None => BuildError::Array(error),
         }
     }
 }
@@ -120,10 +121,10 @@ pub struct Built {
     pub growth_seconds: f64,
 }
 
-/// The electrode layout a scene describes (a layout file resolved against the scene's folder).
-pub fn layout_for(loaded: &LoadedScene) -> Result<Layout, LayoutError> {
+/// The electrode array a scene describes (a array file resolved against the scene's folder).
+pub fn array_for(loaded: &LoadedScene) -> Result<ElectrodeArray, ArrayError> {
     let e = &loaded.scene.electrodes;
-    Layout::from_scene(
+    ElectrodeArray::from_scene(
         &loaded.scene.dish,
         e,
         e.file.as_deref().map(|f| loaded.resolve(f)).as_deref(),
@@ -163,20 +164,20 @@ pub fn build_until(
     if let Some((key, message)) = memory::check(scene) {
         return Err(BuildError::Memory { key, message });
     }
-    let layout = layout_for(loaded).map_err(|e| {
+    let array = array_for(loaded).map_err(|e| {
         let key = match &e {
-            LayoutError::Reference(_) => "electrodes.reference",
+            ArrayError::Reference(_) => "electrodes.reference",
             _ => "electrodes.file",
         };
-        BuildError::layout_at(loaded, key, e)
+        BuildError::array_at(loaded, key, e)
     })?;
-    // Pad sets must name pads of this layout.
+    // Pad sets must name pads of this array.
     for (i, e) in scene.stimulus.epochs.iter().enumerate() {
         if let PadSet::List(_) = e.pads {
             let key = format!("stimulus.epochs.{i}.pads");
-            layout
+            array
                 .pads(&e.pads, &key)
-                .map_err(|err| BuildError::layout_at(loaded, &key, err))?;
+                .map_err(|err| BuildError::array_at(loaded, &key, err))?;
         }
     }
     let t0 = Instant::now();
@@ -202,7 +203,7 @@ pub fn build_until(
             cells_plated: plated.cells_plated,
             cells: plated.cells,
             synapses,
-            layout,
+            array: array,
         },
         map,
         plating_seconds,

@@ -87,9 +87,9 @@ pub fn stats(c: &Culture) -> CultureStats {
         .enumerate()
         .max_by_key(|&(i, &v)| (v, std::cmp::Reverse(i)))
         .map(|(i, _)| i);
-    let radius = c.layout.radius_um as f64;
+    let radius = c.array.radius_um as f64;
     let near: usize = c
-        .layout
+        .array
         .electrodes
         .iter()
         .map(|e| {
@@ -101,7 +101,7 @@ pub fn stats(c: &Culture) -> CultureStats {
                 .count()
         })
         .sum();
-    let ne = c.layout.electrodes.len();
+    let ne = c.array.electrodes.len();
     CultureStats {
         seed: c.seed,
         dish_um: c.dish_um as f64,
@@ -132,9 +132,9 @@ pub fn stats(c: &Culture) -> CultureStats {
         max_delay_ms: s.max_delay_ms(),
         electrodes: ne,
         reference_electrode: c
-            .layout
+            .array
             .reference
-            .map(|r| c.layout.electrodes[r].name.clone()),
+            .map(|r| c.array.electrodes[r].name.clone()),
         electrode_radius_um: radius,
         mean_cells_per_electrode: if ne > 0 { near as f64 / ne as f64 } else { 0.0 },
     }

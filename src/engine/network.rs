@@ -239,14 +239,14 @@ impl Network {
         let max_delay = s.max_delay_ms().max(1) as u32;
         let ring_slots = (max_delay + 1).next_power_of_two();
 
-        let layout = &culture.layout;
-        let radius = layout.radius_um;
+        let array = &culture.array;
+        let radius = array.radius_um;
         let mut stim_entries = Vec::new();
         let mut readout_ptr = vec![0u32];
         let mut readout_entries = Vec::new();
         let hash = SpatialHash::new(&culture.cells.pos_um, culture.dish_um, radius.max(1.0));
-        for (p, e) in layout.electrodes.iter().enumerate() {
-            if Some(p) != layout.reference {
+        for (p, e) in array.electrodes.iter().enumerate() {
+            if Some(p) != array.reference {
                 let mut near: Vec<(u32, f32)> = Vec::new();
                 hash.for_each_within(e.pos_um, radius, |i, d2| {
                     let w = pad_weight(d2.sqrt(), radius);
@@ -284,7 +284,7 @@ impl Network {
             syn,
             weights,
             ring_slots,
-            pad_names: layout.electrodes.iter().map(|e| e.name.clone()).collect(),
+            pad_names: array.electrodes.iter().map(|e| e.name.clone()).collect(),
             stim_entries,
             readout_ptr,
             readout_entries,

@@ -5,7 +5,7 @@
 //! |---|---|---|
 //! | scene file, sweep file | a regular file or a pipe (`<(…)`) | [`MAX_TEXT_BYTES`] (16 MiB) |
 //! | culture file | a regular file (its size is known before it is read) | `culture::file::MAX_CULTURE_BYTES` (32 GiB), and no more than this machine's memory |
-//! | electrode layout file | a regular file or a pipe | [`MAX_TEXT_BYTES`] |
+//! | electrode array file | a regular file or a pipe | [`MAX_TEXT_BYTES`] |
 //!
 //! A folder, a character or block device (`/dev/zero`) or a socket is refused by name of what
 //! it is; a file over its bound is refused with the bound. Images and LVM recordings are read
@@ -15,7 +15,7 @@ use std::io::Read;
 use std::os::unix::fs::FileTypeExt;
 use std::path::{Path, PathBuf};
 
-/// Most bytes read from a scene, sweep or layout file: a scene with every key and long lists
+/// Most bytes read from a scene, sweep or array file: a scene with every key and long lists
 /// is a few kB; 16 MiB is room for generated ones.
 pub const MAX_TEXT_BYTES: u64 = 16 << 20;
 
@@ -149,7 +149,7 @@ pub fn read_bytes(
     Ok(bytes)
 }
 
-/// Read a text input (scene, sweep, layout file) of at most [`MAX_TEXT_BYTES`], as UTF-8.
+/// Read a text input (scene, sweep, array file) of at most [`MAX_TEXT_BYTES`], as UTF-8.
 pub fn read_text(path: &Path, what: &'static str) -> Result<String, InputError> {
     let bytes = read_bytes(
         path,

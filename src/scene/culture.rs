@@ -333,7 +333,7 @@ impl Default for Neurons {
 /// Electrode layouts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum LayoutKind {
+pub enum ArrayKind {
     /// MCS 60MEA200/30: 8×8 grid without corners, named column-then-row `12`…`87`.
     #[serde(rename = "mcs_60mea200_30")]
     Mcs60mea200,
@@ -346,8 +346,11 @@ pub enum LayoutKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Electrodes {
-    pub layout: LayoutKind,
-    /// Layout file for `layout = "file"`, relative to the scene file.
+    /// Which array (`electrodes.array`; written `electrodes.layout` before 2026-12-22, still
+    /// read).
+    #[serde(alias = "layout")]
+    pub array: ArrayKind,
+    /// Array file for `array = "file"`, relative to the scene file.
     pub file: Option<String>,
     /// Centre-to-centre pitch of the MCS grid, µm (60MEA200/30: 200).
     pub pitch_um: f64,
@@ -363,7 +366,7 @@ pub struct Electrodes {
 impl Default for Electrodes {
     fn default() -> Self {
         Self {
-            layout: LayoutKind::Mcs60mea200,
+            array: ArrayKind::Mcs60mea200,
             file: None,
             pitch_um: 200.0,
             diameter_um: 30.0,

@@ -32,7 +32,7 @@ impl LoadedScene {
         }
     }
 
-    /// A path from the scene (image, layout, recording), resolved against the scene's folder.
+    /// A path from the scene (image, array file, recording), resolved against the scene's folder.
     pub fn resolve(&self, rel: &str) -> PathBuf {
         let p = Path::new(rel);
         if p.is_absolute() {
@@ -43,7 +43,7 @@ impl LoadedScene {
     }
 
     /// `file:line` where the scene file writes the dotted `key`, if it came from a file that
-    /// writes it (for errors found after loading, such as pads missing from a layout file).
+    /// writes it (for errors found after loading, such as pads missing from a array file).
     pub fn locate(&self, key: &str) -> Option<String> {
         let path = self.path.as_ref()?;
         let text = crate::io::input::read_text(path, "scene file").ok()?;
@@ -224,10 +224,11 @@ pub fn parse_scene_text(
             })
         };
         let mut table = as_table(&Scene::for_culture(stage, layout))?;
-        let written: toml::Table = toml::from_str(text).map_err(|e| SceneError::Parse {
+        let mut written: toml::Table = toml::from_str(text).map_err(|e| SceneError::Parse {
             location: location.to_string(),
             message: e.to_string().trim_end().to_string(),
         })?;
+        rename_keys(&mut written);
         let clusters_written = written
             .get("plating")
             .and_then(|p| p.get("clusters"))
@@ -391,6 +392,46 @@ fn lookup<'t>(table: &'t toml::Table, key: &str) -> Option<&'t toml::Value> {
     Some(cur)
 }
 
+/// Scene keys renamed since they were first read, `(old, new)`: the old name is still read,
+/// in a file or in `--set`, as the new one.
+pub const RENAMED_KEYS: [(&str, &str); 1] = [("electrodes.layout", "electrodes.array")];
+
+/// A `--set` key under its current name.
+fn current_key(key: &str) -> String {
+    for (old, new) in RENAMED_KEYS {
+        if key == old {
+            return new.to_string();
+        }
+        if let Some(rest) = key.strip_prefix(old)
+            && rest.starts_with('.')
+        {
+            return format!("{new}{rest}");
+        }
+    }
+    key.to_string()
+}
+
+/// Move each renamed key of a written table to its current name (the file's own spelling wins
+/// over nothing; both spellings at once is the serde error "duplicate field").
+fn rename_keys(table: &mut toml::Table) {
+    for (old, new) in RENAMED_KEYS {
+        let (Some((old_parent, old_leaf)), Some((new_parent, new_leaf))) =
+            (old.rsplit_once('.'), new.rsplit_once('.'))
+        else {
+            continue;
+        };
+        if old_parent != new_parent {
+            continue;
+        }
+        if let Some(toml::Value::Table(t)) = table.get_mut(old_parent)
+            && !t.contains_key(new_leaf)
+            && let Some(v) = t.remove(old_leaf)
+        {
+            t.insert(new_leaf.to_string(), v);
+        }
+    }
+}
+
 /// Write `over`'s keys into `base`: tables merge key by key, anything else replaces.
 fn merge(base: &mut toml::Table, over: toml::Table) {
     for (k, v) in over {
@@ -434,7 +475,7 @@ fn parse_set(arg: &str) -> Result<(String, toml::Value), SceneError> {
         .ok()
         .and_then(|mut t| t.remove("v"))
         .unwrap_or_else(|| toml::Value::String(value.to_string()));
-    Ok((key.to_string(), parsed))
+    Ok((current_key(key), parsed))
 }
 
 /// Put `value` at the dotted `key`, creating tables on the way; a numeric segment indexes an

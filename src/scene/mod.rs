@@ -27,7 +27,10 @@ pub use validate::Invalid;
 
 use serde::{Deserialize, Serialize};
 
-/// The scene every command uses when none is given.
+/// The default scene: the paper's experiment (Figure 3) on the aggregated culture, the one the
+/// README's set-up command runs. Not to be confused with the *built-in defaults*: the paper's
+/// own values ([`Scene::default`], the uniform layout), which every key a scene file does not
+/// write takes, and which `culturesim scene` prints with no file.
 pub const DEFAULT_SCENE_PATH: &str = "scenes/paper_left_right.toml";
 
 /// The scene `bench` scales when none is given: the paper's uniformly plated culture, on which

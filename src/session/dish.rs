@@ -24,7 +24,7 @@ impl DishStates {
             noise: ReadoutNoise::new(loaded, seed),
             gain_v_per_mv: scene.readout.gain_v_per_mv,
             artefact_gain: scene.stimulus.artefact_gain,
-            reference: culture.layout.reference,
+            reference: culture.array.reference,
         }
     }
 

@@ -4,7 +4,7 @@
 //! memory: a bin is 60 pairs per 100 ms.
 
 use crate::backend::Decision;
-use crate::culture::{Layout, LayoutError};
+use crate::culture::{ArrayError, ElectrodeArray};
 use crate::scene::PadSet;
 
 /// Most detected spikes kept for the raster plot.
@@ -29,11 +29,11 @@ pub struct PlotData {
 }
 
 impl PlotData {
-    /// Empty, for the electrodes of `layout`.
-    pub fn new(layout: &Layout) -> Result<PlotData, LayoutError> {
-        let set = |name: &str| layout.pads(&PadSet::Named(name.into()), "plots");
+    /// Empty, for the electrodes of `array`.
+    pub fn new(array: &ElectrodeArray) -> Result<PlotData, ArrayError> {
+        let set = |name: &str| array.pads(&PadSet::Named(name.into()), "plots");
         Ok(PlotData {
-            names: layout.electrodes.iter().map(|e| e.name.clone()).collect(),
+            names: array.electrodes.iter().map(|e| e.name.clone()).collect(),
             left: set("left")?,
             right: set("right")?,
             ..Default::default()

@@ -39,7 +39,7 @@ use crate::analysis::{BurstTracker, TrackerSetup};
 use crate::backend::{Backend, BackendError};
 use crate::camera::CameraError;
 use crate::culture::file::{self, CultureFileError};
-use crate::culture::{self, BuildError, Culture, LayoutError};
+use crate::culture::{self, ArrayError, BuildError, Culture};
 use crate::drivers::ArmOptions;
 use crate::engine::gpu::lanes;
 use crate::engine::{self, BatchOutput, Engine, EngineError, EngineOptions, Network, NetworkError};
@@ -57,7 +57,7 @@ pub enum SessionError {
     #[error(transparent)]
     CultureFile(#[from] CultureFileError),
     #[error(transparent)]
-    Layout(#[from] LayoutError),
+    Array(#[from] ArrayError),
     #[error(transparent)]
     Stimulus(#[from] StimulusError),
     #[error(transparent)]
@@ -151,9 +151,9 @@ pub fn open_engine(
     Ok(engine)
 }
 
-/// The electrode names of the scene's layout (channel names of every output).
+/// The electrode names of the scene's array (channel names of every output).
 pub fn channel_names(loaded: &LoadedScene) -> Result<Vec<String>, SessionError> {
-    Ok(culture::layout_for(loaded)?
+    Ok(culture::array_for(loaded)?
         .electrodes
         .iter()
         .map(|e| e.name.clone())
@@ -225,7 +225,7 @@ impl Rig {
         let scene = &loaded.scene;
         let (culture, build_seconds) =
             open_culture(loaded, opts.culture.as_deref(), opts.stop.as_deref())?;
-        let stimulus = Arc::new(Stimulus::from_scene(loaded, &culture.layout)?);
+        let stimulus = Arc::new(Stimulus::from_scene(loaded, &culture.array)?);
         let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
         let arm = crate::drivers::open_arm(arm_choice, scene, &opts.arm_options)?;
         let mut net = open_network(loaded, &culture)?;
@@ -265,7 +265,7 @@ impl Rig {
         };
         let net = engine.network().clone();
         let dish = DishStates::new(loaded, &culture, seed);
-        let backend = Backend::new(scene, &culture.layout)?;
+        let backend = Backend::new(scene, &culture.array)?;
         let lvm = opts.lvm.map(|path| {
             let (date, time) = lvm_now();
             LvmTarget {
@@ -289,14 +289,14 @@ impl Rig {
             outputs = outputs.with_spikes(w);
         }
         let tracker = BurstTracker::new(TrackerSetup {
-            layout: &culture.layout,
+            array: &culture.array,
             detect_from_step: scene.detector.window as u64,
             neurons: Some(&culture.cells.pos_um),
             raster: opts.plots,
         });
         let mut chain = Chain::new(backend, arm, outputs, tracker);
         if opts.plots {
-            chain = chain.with_plots(PlotData::new(&culture.layout)?);
+            chain = chain.with_plots(PlotData::new(&culture.array)?);
         }
         let pads = net.pads();
         Ok(Rig {

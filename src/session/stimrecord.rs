@@ -93,7 +93,7 @@ impl StimWriter {
     }
 }
 
-/// A stimulation record read back: per electrode of a layout, its changes in step order.
+/// A stimulation record read back: per electrode of an array, its changes in step order.
 pub struct StimRecord {
     /// (step, electrode index, amplitude), in step order.
     changes: Vec<(u64, usize, f32)>,
@@ -118,7 +118,7 @@ pub enum StimRecordError {
 }
 
 impl StimRecord {
-    /// Read the record at `path` for electrodes `names` (the replay's layout).
+    /// Read the record at `path` for electrodes `names` (the replay's array).
     pub fn read(path: &Path, names: &[String]) -> Result<StimRecord, StimRecordError> {
         let mut r = csv::Reader::from_path(path).map_err(|error| StimRecordError::Csv {
             path: path.to_path_buf(),
@@ -151,7 +151,7 @@ impl StimRecord {
             let pad = names
                 .iter()
                 .position(|n| n == &rec[1])
-                .ok_or_else(|| bad(format!("`{}` is not an electrode of the layout", &rec[1])))?;
+                .ok_or_else(|| bad(format!("`{}` is not an electrode of the array", &rec[1])))?;
             let amp: f32 = match rec[2].parse::<f64>() {
                 Ok(a) if a.is_finite() && (a as f32).is_finite() => a as f32,
                 Ok(a) if a.is_finite() => {

@@ -9,7 +9,7 @@
 //! is not a scene key, an empty grid, a `[set]` the scene rejects — naming the key and its line,
 //! before anything runs. A bad *value* at one point is that point's failure, found when it runs.
 //!
-//! Layout of `OUT`: `points/<K>/` per point (`summary.json`, `point.json`, `failed.json`,
+//! Contents of `OUT`: `points/<K>/` per point (`summary.json`, `point.json`, `failed.json`,
 //! `log.txt`, and the outputs asked for), `results.csv`, and for Slurm `sweep.sbatch` and
 //! `slurm/`. [`points`] numbers the points, [`exec`] runs one in this process, [`local`] runs
 //! many as child processes, [`slurm`] submits and waits, [`table`] writes `results.csv`.

@@ -1,5 +1,5 @@
 //! The backend chain end to end: a live run and the replay of its own LVM file issue the same
-//! commands; replay rejects recordings that do not match the layout.
+//! commands; replay rejects recordings that do not match the array.
 
 use crate::common::*;
 
@@ -67,9 +67,9 @@ fn replay_of_a_runs_lvm_issues_the_same_commands() {
 }
 
 #[test]
-fn replay_rejects_recordings_that_do_not_match_the_layout() {
+fn replay_rejects_recordings_that_do_not_match_the_array() {
     let dir = tempfile::tempdir().unwrap();
-    // The reference sample has the 60 MEA channels but is 2 s long; a layout file with other
+    // The reference sample has the 60 MEA channels but is 2 s long; a array file with other
     // names does not match it.
     let sample = root().join("tests/fixtures/lvm/mea60_1kHz_2s.lvm");
     let o = culturesim(&["replay", path_str(&sample)]);
@@ -83,7 +83,7 @@ fn replay_rejects_recordings_that_do_not_match_the_layout() {
     let scene = dir.path().join("s.toml");
     std::fs::write(
         &scene,
-        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
+        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n", // the old name of electrodes.array, still read
     )
     .unwrap();
     assert_bad_input(

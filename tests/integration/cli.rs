@@ -167,7 +167,7 @@ fn bad_input_exits_2_with_the_key() {
     // A scene whose value is out of range names file:line.
     std::fs::write(&bad, "[plating]\n\nsurvival = 1.5\n").unwrap();
     assert_bad_input(&Cli::build(&bad, &out).run(), "bad.toml:3");
-    // Pads that the layout lacks.
+    // Pads that the array lacks.
     assert_bad_input(
         &build().set("stimulus.epochs.1.pads=[\"12\", \"99\"]").run(),
         "no electrode named `99`",
@@ -237,7 +237,7 @@ fn bad_pharmacology_exits_2_naming_the_key() {
 }
 
 #[test]
-fn layout_file_loads_and_its_errors_are_named() {
+fn array_file_loads_and_its_errors_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let layout = dir.path().join("layout.toml");
     std::fs::write(
@@ -248,7 +248,7 @@ fn layout_file_loads_and_its_errors_are_named() {
     let scene = dir.path().join("s.toml");
     std::fs::write(
         &scene,
-        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
+        "[electrodes]\narray = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
     )
     .unwrap();
     let o = Cli::info(&scene).json().run();
@@ -276,11 +276,11 @@ fn layout_file_loads_and_its_errors_are_named() {
         &Cli::info(&scene).set("electrodes.reference=Z").run(),
         "electrodes.reference",
     );
-    // Pads and a reference the layout lacks, written in the scene: the scene's file and line.
+    // Pads and a reference the array lacks, written in the scene: the scene's file and line.
     let written = dir.path().join("w.toml");
     std::fs::write(
         &written,
-        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n\n\
+        "[electrodes]\narray = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n\n\
          [[stimulus.epochs]]\nduration_s = 1.0\npads = [\"A\", \"Z\"]\n",
     )
     .unwrap();
@@ -289,7 +289,7 @@ fn layout_file_loads_and_its_errors_are_named() {
     assert!(stderr(&o).contains("w.toml:8"), "{}", stderr(&o));
     std::fs::write(
         &written,
-        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"Q\"\n",
+        "[electrodes]\narray = \"file\"\nfile = \"layout.toml\"\nreference = \"Q\"\n",
     )
     .unwrap();
     let o = Cli::info(&written).run();
@@ -335,9 +335,9 @@ fn seeds_and_unreadable_info_targets_say_what_is_wrong() {
 }
 
 /// Class 6: `loop --set camera.fps=1e9` is refused at once (it used to never finish), and a
-/// layout file of 300 000 electrodes is refused in linear time; one of 20 000 loads quickly.
+/// array file of 300 000 electrodes is refused in linear time; one of 20 000 loads quickly.
 #[test]
-fn huge_rates_and_layouts_finish_in_bounded_time() {
+fn huge_rates_and_arrays_finish_in_bounded_time() {
     let t = std::time::Instant::now();
     let o = Cli::raw(&["loop", SCENE, "--fast", "--duration", "1"])
         .set("camera.fps=1e9")
@@ -350,7 +350,7 @@ fn huge_rates_and_layouts_finish_in_bounded_time() {
     let scene = dir.path().join("s.toml");
     std::fs::write(
         &scene,
-        "[electrodes]\nlayout = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
+        "[electrodes]\narray = \"file\"\nfile = \"layout.toml\"\nreference = \"\"\n",
     )
     .unwrap();
     let write_layout = |n: usize| {
@@ -368,11 +368,11 @@ fn huge_rates_and_layouts_finish_in_bounded_time() {
     let t = std::time::Instant::now();
     assert_bad_input(&Cli::info(&scene).run(), "65536 supported");
     assert!(t.elapsed().as_secs_f64() < 20.0, "{:?}", t.elapsed());
-    // A layout file larger than a text input may be is refused by its size.
+    // A array file larger than a text input may be is refused by its size.
     write_layout(400_000);
     assert_bad_input(
         &Cli::info(&scene).run(),
-        "is larger than 16 MiB, the most culturesim reads from a layout file",
+        "is larger than 16 MiB, the most culturesim reads from a array file",
     );
     write_layout(20_000);
     let t = std::time::Instant::now();

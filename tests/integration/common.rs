@@ -14,15 +14,15 @@ pub fn root() -> PathBuf {
 /// The paper's uniformly plated culture and run (`scenes/paper_uniform.toml`): the culture the
 /// plating, growth, engine and golden-hash tests are pinned on (the shipped scenes' aggregated
 /// layout has its own tests, in `dynamics` and `backend`).
-pub fn default_scene_path() -> PathBuf {
+pub fn uniform_scene_path() -> PathBuf {
     root().join("scenes/paper_uniform.toml")
 }
 
 /// The paper's uniform scene with overrides, as the CLI would load it.
 pub fn scene_with(sets: &[&str]) -> Scene {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    let path = default_scene_path();
-    let text = std::fs::read_to_string(&path).expect("default scene");
+    let path = uniform_scene_path();
+    let text = std::fs::read_to_string(&path).expect("the uniform scene");
     parse_scene_text(&text, &path.display().to_string(), &sets, None).expect("valid scene")
 }
 

@@ -163,11 +163,11 @@ fn stimulating_the_left_pads_evokes_spikes_near_them() {
     // stimulated pad fires within 10 ms after a pulse, against the same window before it.
     let (c, net) = paper();
     let left: Vec<usize> = c
-        .layout
+        .array
         .pads(&culturesim::scene::PadSet::Named("left".into()), "k")
         .unwrap();
     let right: Vec<usize> = c
-        .layout
+        .array
         .pads(&culturesim::scene::PadSet::Named("right".into()), "k")
         .unwrap();
     let near = |pads: &[usize]| {
@@ -230,8 +230,8 @@ fn stimulating_the_left_pads_evokes_spikes_near_them() {
 #[test]
 fn a_pads_readout_reflects_only_neurons_within_its_radius() {
     let (c, net) = paper();
-    let radius = c.layout.radius_um;
-    for (p, e) in c.layout.electrodes.iter().enumerate() {
+    let radius = c.array.radius_um;
+    for (p, e) in c.array.electrodes.iter().enumerate() {
         let entries =
             &net.readout_entries[net.readout_ptr[p] as usize..net.readout_ptr[p + 1] as usize];
         for r in entries {
@@ -251,7 +251,7 @@ fn a_pads_readout_reflects_only_neurons_within_its_radius() {
                     < radius
             })
             .count();
-        if Some(p) != c.layout.reference {
+        if Some(p) != c.array.reference {
             assert_eq!(entries.len(), inside, "pad {}", e.name);
         } else {
             assert!(entries.is_empty(), "the reference pad senses nothing");
@@ -259,7 +259,7 @@ fn a_pads_readout_reflects_only_neurons_within_its_radius() {
     }
     // Driving one neuron far from pad 0 leaves pad 0's signal unchanged.
     let p0 = 0usize;
-    let e0 = &c.layout.electrodes[p0];
+    let e0 = &c.array.electrodes[p0];
     let far = (0..c.cells.len())
         .find(|&i| {
             ((c.cells.pos_um[i].x - e0.pos_um.x).powi(2)

@@ -238,7 +238,7 @@ fn failed_write_keeps_the_old_file() {
 
 /// A small, valid culture made by hand: 2 cells, 1 synapse, 2 pads on a 100 µm dish.
 fn tiny_culture() -> culturesim::culture::Culture {
-    use culturesim::culture::{CellKind, Cells, Csr, Culture, Electrode, Layout};
+    use culturesim::culture::{CellKind, Cells, Csr, Culture, Electrode, ElectrodeArray};
     use glam::Vec2;
     Culture {
         seed: 1,
@@ -256,7 +256,7 @@ fn tiny_culture() -> culturesim::culture::Culture {
             weight: vec![0.5],
             delay_ms: vec![2],
         },
-        layout: Layout {
+        array: ElectrodeArray {
             electrodes: vec![
                 Electrode {
                     name: "a".into(),
@@ -296,7 +296,7 @@ fn checksum_valid_impossible_cultures_are_refused() {
         ("zero dish", |c| c.dish_um = 0.0, "dish_um"),
         ("zero site", |c| c.site_um = 0.0, "site_um"),
         ("tiny site", |c| c.site_um = 1e-6, "site_um"),
-        ("zero radius", |c| c.layout.radius_um = 0.0, "radius_um"),
+        ("zero radius", |c| c.array.radius_um = 0.0, "radius_um"),
         (
             "absurd plated",
             |c| c.cells_plated = u64::MAX,
@@ -304,27 +304,27 @@ fn checksum_valid_impossible_cultures_are_refused() {
         ),
         (
             "empty name",
-            |c| c.layout.electrodes[0].name.clear(),
+            |c| c.array.electrodes[0].name.clear(),
             "electrode 0 name",
         ),
         (
             "duplicate name",
-            |c| c.layout.electrodes[1].name = "a".into(),
+            |c| c.array.electrodes[1].name = "a".into(),
             "appears twice",
         ),
         (
             "non-ASCII name",
-            |c| c.layout.electrodes[0].name = "é".into(),
+            |c| c.array.electrodes[0].name = "é".into(),
             "electrode 0 name",
         ),
         (
             "tab in name",
-            |c| c.layout.electrodes[1].name = "x\ty".into(),
+            |c| c.array.electrodes[1].name = "x\ty".into(),
             "electrode 1 name",
         ),
         (
             "pad off the dish",
-            |c| c.layout.electrodes[1].pos_um.x = 1e6,
+            |c| c.array.electrodes[1].pos_um.x = 1e6,
             "electrode 1",
         ),
         (

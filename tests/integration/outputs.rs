@@ -69,7 +69,7 @@ fn the_spike_file_has_every_spike_of_the_run_as_the_engine_produced_it() {
     let loaded = LoadedScene::from_scene(scene_with(&[]));
     let culture = build(loaded.scene.clone()).culture;
     let net = Network::from_culture(&culture, &loaded.scene).expect("network");
-    let stimulus = Stimulus::from_scene(&loaded, &culture.layout).expect("stimulus");
+    let stimulus = Stimulus::from_scene(&loaded, &culture.array).expect("stimulus");
     let mut engine = CpuEngine::new(net, 1 << 20);
     let (mut amps, mut out) = (Vec::new(), BatchOutput::default());
     let mut direct = Vec::new();

@@ -44,7 +44,7 @@ fn default_scene_seed_1_is_pinned() {
         st.synapses,
         digest,
     );
-    assert_eq!(got, GOLDEN, "default scene at seed 1 changed: {got:?}");
+    assert_eq!(got, GOLDEN, "the uniform scene at seed 1 changed: {got:?}");
 }
 
 const GOLDEN: (u64, usize, usize, usize, u32) = (6278, 2951, 2328, 65276, 3778426518);
@@ -57,12 +57,12 @@ const STATE_BATCH: usize = 100;
 /// [`STATE_STEPS`] steps (see [`state_hash`]).
 const GOLDEN_STATE: u32 = 0x477e_3d12;
 
-/// The default scene's network and its stimulus, as the `run` command builds them.
+/// The uniform scene's network and its stimulus, as the `run` command builds them.
 fn scene_network_and_stimulus() -> (Network, Stimulus) {
     let loaded = LoadedScene::from_scene(scene_with(&[]));
     let c = build(loaded.scene.clone()).culture;
     let net = Network::from_culture(&c, &loaded.scene).expect("network");
-    let stimulus = Stimulus::from_scene(&loaded, &c.layout).expect("stimulus");
+    let stimulus = Stimulus::from_scene(&loaded, &c.array).expect("stimulus");
     (net, stimulus)
 }
 

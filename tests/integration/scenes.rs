@@ -16,7 +16,7 @@ fn parse(text: &str, sets: &[&str]) -> Result<Scene, SceneError> {
 fn the_default_scene_is_the_paper_run_on_the_aggregated_layout() {
     let path = root().join(culturesim::scene::DEFAULT_SCENE_PATH);
     let s = load_scene(Some(&path), &[], None).unwrap().scene;
-    let uniform = load_scene(Some(&default_scene_path()), &[], None)
+    let uniform = load_scene(Some(&uniform_scene_path()), &[], None)
         .unwrap()
         .scene;
     // The same schedule, array, backend and run as the paper's uniform scene ...
@@ -49,7 +49,7 @@ fn the_default_scene_is_the_paper_run_on_the_aggregated_layout() {
 
 #[test]
 fn the_uniform_scene_file_is_the_paper_run() {
-    let s = load_scene(Some(&default_scene_path()), &[], None)
+    let s = load_scene(Some(&uniform_scene_path()), &[], None)
         .unwrap()
         .scene;
     let epochs: Vec<(f64, String)> = s
@@ -92,7 +92,7 @@ fn set_and_seed_apply_after_the_file() {
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let s = load_scene(Some(&default_scene_path()), &sets, Some(9))
+    let s = load_scene(Some(&uniform_scene_path()), &sets, Some(9))
         .unwrap()
         .scene;
     assert_eq!(s.plating.density_per_mm2, 800.0);
@@ -235,7 +235,7 @@ fn impossible_values_are_rejected() {
             "stimulus.epochs.0.duration_s",
         ),
         ("stimulus.epochs.2.pads=middle", "stimulus.epochs.2.pads"),
-        // Listed pads are checked against the layout when the scene loads, with their line.
+        // Listed pads are checked against the array when the scene loads, with their line.
         (
             "stimulus.epochs.1.pads=[\"12\", \"99\"]",
             "stimulus.epochs.1.pads",
@@ -389,7 +389,7 @@ fn a_pharmacology_table_and_its_schedule_load() {
     assert_eq!(p.applications[1].wash_in_s, 0.0);
     assert_eq!(p.concentrations_at(75.0), [10.0, 5.0, 0.0, 0.0]);
     assert_eq!(p.concentrations_at(100.0), [10.0, 10.0, 0.0, 1000.0]);
-    // The default scene has no drug; --set adds one, or a whole schedule inline.
+    // The uniform scene has no drug; --set adds one, or a whole schedule inline.
     let d = scene_with(&[]).pharmacology;
     assert!(d.is_constant() && d.concentrations_at(30.0) == [0.0; 4]);
     let p = parse(

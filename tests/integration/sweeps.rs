@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::common::{code, culturesim, default_scene_path, path_str, stderr};
+use crate::common::{code, culturesim, path_str, stderr, uniform_scene_path};
 
 /// A sweep file in `dir` with `out = "out"`, the paper scene, a CPU engine and short runs.
 fn sweep_file(dir: &Path, duration_s: f64, points: &str) -> PathBuf {
@@ -19,7 +19,7 @@ fn sweep_file(dir: &Path, duration_s: f64, points: &str) -> PathBuf {
         "scene = {scene:?}\nout = \"out\"\n\
          columns = [\"final_total_motion\", \"spikes_total\", \"mean_rate_hz\", \"seed\"]\n\
          [set]\n\"run.duration_s\" = {duration_s:?}\n\"run.engine\" = \"cpu\"\n{points}",
-        scene = path_str(&default_scene_path()),
+        scene = path_str(&uniform_scene_path()),
     );
     let path = dir.join("sweep.toml");
     std::fs::write(&path, text).expect("write sweep file");

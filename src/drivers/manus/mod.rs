@@ -437,7 +437,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn config_from_the_default_scene_validates_and_maps_commands() {
+    fn config_from_the_built_in_defaults_validates_and_maps_commands() {
         let cfg = ManusConfig::from_scene(&ArmScene::default());
         cfg.validate().unwrap();
         assert_eq!(

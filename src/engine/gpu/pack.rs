@@ -1,7 +1,7 @@
 //! K cultures in one set of buffers (GeNN's "batching"): the GPU engine always runs a batch, and
 //! a single culture is a batch of one.
 //!
-//! **Layout.** Culture c owns neurons `neuron_base[c]..neuron_base[c + 1]` and pads
+//! **Packing.** Culture c owns neurons `neuron_base[c]..neuron_base[c + 1]` and pads
 //! `pad_base[c]..pad_base[c + 1]` of the batch, in culture order. Its synapses, stimulation and
 //! readout entries are its own with neuron and pad indices moved by those bases, so no synapse
 //! crosses cultures. Every state section and ring plane spans the whole batch; the ring has the

@@ -7,7 +7,7 @@ mod pads;
 mod pharmacology;
 mod plating;
 
-use super::{LayoutKind, PadSet, Scene, StimulusSource};
+use super::{ArrayKind, PadSet, Scene, StimulusSource};
 
 /// Longest run, loop, epoch or decoder period, s (115 days of 1 ms steps: `--duration`'s cap).
 pub const MAX_DURATION_S: f64 = 1e7;
@@ -217,8 +217,8 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.positive("electrodes.pitch_um", s.electrodes.pitch_um);
     c.positive("electrodes.diameter_um", s.electrodes.diameter_um);
     c.positive("electrodes.radius_um", s.electrodes.radius_um);
-    match s.electrodes.layout {
-        LayoutKind::Mcs60mea200 => {
+    match s.electrodes.array {
+        ArrayKind::Mcs60mea200 => {
             let span = 7.0 * s.electrodes.pitch_um + s.electrodes.diameter_um;
             if span.is_finite() && dish_ok && span > s.dish.size_um {
                 c.fail(
@@ -230,11 +230,11 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
                 );
             }
         }
-        LayoutKind::File => {
+        ArrayKind::File => {
             if s.electrodes.file.is_none() {
                 c.fail(
                     "electrodes.file",
-                    "layout = \"file\" needs electrodes.file = \"LAYOUT.toml\"".into(),
+                    "array = \"file\" needs electrodes.file = \"ARRAY.toml\"".into(),
                 );
             }
         }
@@ -529,10 +529,10 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
                 .into(),
         );
     }
-    // Pad names, against the built-in layout (a layout file is read, and checked, with the
+    // Pad names, against the built-in array (a array file is read, and checked, with the
     // culture): a name no electrode has, or the reference in a stimulus epoch, named by key and
     // line here rather than when the run starts.
-    if c.errors.is_empty() && s.electrodes.layout == LayoutKind::Mcs60mea200 {
+    if c.errors.is_empty() && s.electrodes.array == ArrayKind::Mcs60mea200 {
         pads::check_pad_names(&mut c, s);
     }
     c.errors

@@ -1,4 +1,4 @@
-//! Validation of listed pad names against the built-in electrode layout (MCS 60MEA200/30): each
+//! Validation of listed pad names against the built-in electrode array (MCS 60MEA200/30): each
 //! stimulus epoch's and template's listed pads name an electrode, the reference electrode exists
 //! and no epoch stimulates it. Checked when the scene loads, so the errors carry key and line.
 
@@ -6,14 +6,14 @@ use super::Checker;
 use crate::scene::{PadSet, Scene};
 
 /// Every listed pad of the stimulus epochs and the templates names an electrode of the built-in
-/// layout; the reference is in it and stimulated by no epoch.
+/// array; the reference is in it and stimulated by no epoch.
 pub(super) fn check_pad_names(c: &mut Checker, s: &Scene) {
-    let layout = match crate::culture::Layout::from_scene(&s.dish, &s.electrodes, None) {
+    let array = match crate::culture::ElectrodeArray::from_scene(&s.dish, &s.electrodes, None) {
         Ok(l) => l,
-        Err(crate::culture::LayoutError::Reference(name)) => {
+        Err(crate::culture::ArrayError::Reference(name)) => {
             c.fail(
                 "electrodes.reference",
-                format!("no electrode named `{name}` in the layout"),
+                format!("no electrode named `{name}` in the array"),
             );
             return;
         }
@@ -35,9 +35,9 @@ pub(super) fn check_pad_names(c: &mut Checker, s: &Scene) {
     for (key, pads, stimulated) in lists {
         let PadSet::List(names) = pads else { continue };
         for name in names {
-            match layout.index_of(name) {
-                None => c.fail(&key, format!("no electrode named `{name}` in the layout")),
-                Some(i) if stimulated && Some(i) == layout.reference => c.fail(
+            match array.index_of(name) {
+                None => c.fail(&key, format!("no electrode named `{name}` in the array")),
+                Some(i) if stimulated && Some(i) == array.reference => c.fail(
                     &key,
                     format!(
                         "`{name}` is the reference electrode (electrodes.reference), which \
