@@ -20,8 +20,26 @@ const BYTES_PER_SYNAPSE: f64 = 26.0;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Estimate {
     pub bytes: f64,
-    /// `dish.site_um` when the site grid dominates, `plating.density_per_mm2` when the cells do.
-    pub key: &'static str,
+    pub key: Dominant,
+}
+
+/// What most of the memory goes to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dominant {
+    /// The site grid: `dish.site_um` (and the dish's size).
+    Sites,
+    /// The cells and their synapses: `plating.density_per_mm2`.
+    Cells,
+}
+
+impl Dominant {
+    /// The scene key to change: the field of `scene` it names.
+    pub fn field(self, scene: &Scene) -> &f64 {
+        match self {
+            Dominant::Sites => &scene.dish.site_um,
+            Dominant::Cells => &scene.plating.density_per_mm2,
+        }
+    }
 }
 
 /// Estimate the memory `scene`'s culture needs (the scene is assumed otherwise valid).
@@ -47,9 +65,9 @@ pub fn estimate(scene: &Scene) -> Estimate {
     Estimate {
         bytes: grid + cells,
         key: if grid >= cells {
-            "dish.site_um"
+            Dominant::Sites
         } else {
-            "plating.density_per_mm2"
+            Dominant::Cells
         },
     }
 }
@@ -68,7 +86,7 @@ const GIB: f64 = (1u64 << 30) as f64;
 
 /// A refusal when `scene`'s culture needs more memory than this machine has: the key and a
 /// message giving the memory needed.
-pub fn check(scene: &Scene) -> Option<(&'static str, String)> {
+pub fn check(scene: &Scene) -> Option<(Dominant, String)> {
     let e = estimate(scene);
     let have = machine_bytes();
     (e.bytes > have).then(|| {

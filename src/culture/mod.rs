@@ -90,7 +90,7 @@ pub enum BuildError {
     #[error(transparent)]
     Array(#[from] ArrayError),
     #[error("{key}: {message}")]
-    Memory { key: &'static str, message: String },
+    Memory { key: String, message: String },
     /// An array error with where the scene writes the key it is about.
     #[error("{location}: {error}")]
     Located {
@@ -162,6 +162,8 @@ pub fn build_until(
     let seed = scene.run.seed;
     // Again here, not only in validation: `bench` enlarges a validated scene's dish.
     if let Some((key, message)) = memory::check(scene) {
+        let keys = crate::scene::validate::Keys::of(scene);
+        let key = keys.key(key.field(scene)).unwrap_or_default().to_string();
         return Err(BuildError::Memory { key, message });
     }
     let array = array_for(loaded).map_err(|e| {
@@ -203,7 +205,7 @@ pub fn build_until(
             cells_plated: plated.cells_plated,
             cells: plated.cells,
             synapses,
-            array: array,
+            array,
         },
         map,
         plating_seconds,

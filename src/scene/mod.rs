@@ -14,7 +14,7 @@ mod load;
 mod pharmacology;
 mod stage;
 mod stimulation;
-mod validate;
+pub mod validate;
 
 pub use closed_loop::*;
 pub use control::*;

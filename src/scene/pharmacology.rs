@@ -142,11 +142,16 @@ impl Pharmacology {
 
     /// The concentration of `drug` from the start of the run, in its unit.
     pub fn initial(&self, drug: Drug) -> f64 {
+        *self.initial_key(drug)
+    }
+
+    /// The key (field) holding the concentration of `drug` from the start of the run.
+    pub fn initial_key(&self, drug: Drug) -> &f64 {
         match drug {
-            Drug::Bicuculline => self.bicuculline_um,
-            Drug::Cnqx => self.cnqx_um,
-            Drug::Apv => self.apv_um,
-            Drug::Ttx => self.ttx_nm,
+            Drug::Bicuculline => &self.bicuculline_um,
+            Drug::Cnqx => &self.cnqx_um,
+            Drug::Apv => &self.apv_um,
+            Drug::Ttx => &self.ttx_nm,
         }
     }
 

@@ -10,14 +10,14 @@ use crate::scene::{NeuronModel, Scene};
 const MAX_CURRENT: f64 = 1000.0;
 
 /// A time constant of the shared decay table: 0 (none) to [`MAX_TAU_MS`].
-fn tau(c: &mut Checker, key: &str, v: f64, zero_ok: bool) {
-    if !c.finite(key, v) {
+fn tau(c: &mut Checker, v: &f64, zero_ok: bool) {
+    if !c.finite(v) {
         return;
     }
-    if v < 0.0 || (!zero_ok && v == 0.0) || v > MAX_TAU_MS {
+    if *v < 0.0 || (!zero_ok && *v == 0.0) || *v > MAX_TAU_MS {
         let lo = if zero_ok { "0" } else { "more than 0" };
         c.fail(
-            key,
+            v,
             format!("must be {lo} to {MAX_TAU_MS} ms (the decay table's range), got {v}"),
         );
     }
@@ -25,40 +25,27 @@ fn tau(c: &mut Checker, key: &str, v: f64, zero_ok: bool) {
 
 pub(super) fn check_dynamics(c: &mut Checker, s: &Scene) {
     let p = &s.plasticity;
-    for (name, tm) in p.classes() {
-        let key = |f: &str| format!("plasticity.{name}.{f}");
-        if c.finite(&key("u"), tm.u) && !(tm.u > 0.0 && tm.u <= 1.0) {
-            c.fail(&key("u"), format!("must be in (0, 1], got {}", tm.u));
+    for tm in [&p.ee, &p.ei, &p.ie, &p.ii] {
+        if c.finite(&tm.u) && !(tm.u > 0.0 && tm.u <= 1.0) {
+            c.fail(&tm.u, format!("must be in (0, 1], got {}", tm.u));
         }
-        tau(c, &key("tau_rec_ms"), tm.tau_rec_ms, true);
-        tau(c, &key("tau_fac_ms"), tm.tau_fac_ms, true);
+        tau(c, &tm.tau_rec_ms, true);
+        tau(c, &tm.tau_fac_ms, true);
     }
     let sy = &s.synapses;
-    if c.finite("synapses.nmda_fraction", sy.nmda_fraction)
-        && !(0.0..1.0).contains(&sy.nmda_fraction)
-    {
+    if c.finite(&sy.nmda_fraction) && !(0.0..1.0).contains(&sy.nmda_fraction) {
         c.fail(
-            "synapses.nmda_fraction",
+            &sy.nmda_fraction,
             format!("must be in [0, 1), got {}", sy.nmda_fraction),
         );
     }
-    tau(c, "synapses.nmda_tau_ms", sy.nmda_tau_ms, false);
+    tau(c, &sy.nmda_tau_ms, false);
     let n = &s.neurons;
-    c.within(
-        "neurons.adaptation_step",
-        n.adaptation_step,
-        0.0,
-        MAX_CURRENT,
-    );
-    tau(c, "neurons.adaptation_tau_ms", n.adaptation_tau_ms, false);
-    c.probability("neurons.adaptation_jitter", n.adaptation_jitter);
-    c.probability("neurons.pacemaker_fraction", n.pacemaker_fraction);
-    c.within(
-        "neurons.pacemaker_bias",
-        n.pacemaker_bias,
-        -MAX_CURRENT,
-        MAX_CURRENT,
-    );
+    c.within(&n.adaptation_step, 0.0, MAX_CURRENT);
+    tau(c, &n.adaptation_tau_ms, false);
+    c.probability(&n.adaptation_jitter);
+    c.probability(&n.pacemaker_fraction);
+    c.within(&n.pacemaker_bias, -MAX_CURRENT, MAX_CURRENT);
     let ph = &s.pharmacology;
     let ttx = ph.ttx_nm > 0.0
         || ph
@@ -66,11 +53,13 @@ pub(super) fn check_dynamics(c: &mut Checker, s: &Scene) {
             .iter()
             .any(|a| a.drug == crate::scene::Drug::Ttx);
     if ttx && n.model == NeuronModel::Lif {
+        let model = c.key(&n.model);
         c.fail(
-            "pharmacology.ttx_nm",
-            "TTX acts on the Izhikevich model's sodium (regenerative) term; the LIF model has \
-             none: use neurons.model = \"izhikevich\""
-                .into(),
+            &ph.ttx_nm,
+            format!(
+                "TTX acts on the Izhikevich model's sodium (regenerative) term; the LIF model \
+                 has none: use {model} = \"izhikevich\""
+            ),
         );
     }
 }

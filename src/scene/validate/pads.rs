@@ -12,36 +12,30 @@ pub(super) fn check_pad_names(c: &mut Checker, s: &Scene) {
         Ok(l) => l,
         Err(crate::culture::ArrayError::Reference(name)) => {
             c.fail(
-                "electrodes.reference",
+                &s.electrodes.reference,
                 format!("no electrode named `{name}` in the array"),
             );
             return;
         }
         Err(_) => return,
     };
+    let reference = c.key(&s.electrodes.reference);
     let lists = s
         .stimulus
         .epochs
         .iter()
-        .enumerate()
-        .map(|(i, e)| (format!("stimulus.epochs.{i}.pads"), &e.pads, true))
-        .chain(
-            s.control
-                .templates
-                .iter()
-                .enumerate()
-                .map(|(i, t)| (format!("control.templates.{i}.pads"), &t.pads, false)),
-        );
-    for (key, pads, stimulated) in lists {
+        .map(|e| (&e.pads, true))
+        .chain(s.control.templates.iter().map(|t| (&t.pads, false)));
+    for (pads, stimulated) in lists {
         let PadSet::List(names) = pads else { continue };
         for name in names {
             match array.index_of(name) {
-                None => c.fail(&key, format!("no electrode named `{name}` in the array")),
+                None => c.fail(pads, format!("no electrode named `{name}` in the array")),
                 Some(i) if stimulated && Some(i) == array.reference => c.fail(
-                    &key,
+                    pads,
                     format!(
-                        "`{name}` is the reference electrode (electrodes.reference), which \
-                         stimulates nothing: leave it out"
+                        "`{name}` is the reference electrode ({reference}), which stimulates \
+                         nothing: leave it out"
                     ),
                 ),
                 Some(_) => {}

@@ -10,43 +10,35 @@ use crate::scene::{Drug, Pharmacology};
 /// Every problem of the drugs in the bath, by key.
 pub(super) fn check_pharmacology(c: &mut Checker, p: &Pharmacology) {
     for drug in Drug::ALL {
-        concentration(
-            c,
-            &format!("pharmacology.{}", drug.key()),
-            drug,
-            p.initial(drug),
-        );
+        concentration(c, drug, p.initial_key(drug));
     }
     let mut times_ok = vec![true; p.applications.len()];
     for (i, a) in p.applications.iter().enumerate() {
-        let key = |field: &str| format!("pharmacology.applications.{i}.{field}");
-        concentration(c, &key("concentration"), a.drug, a.concentration);
-        let start = key("start_s");
-        if !c.finite(&start, a.start_s) {
+        concentration(c, a.drug, &a.concentration);
+        if !c.finite(&a.start_s) {
             times_ok[i] = false;
         } else if a.start_s < 0.0 {
+            let from_start = c.key(p.initial_key(a.drug));
             c.fail(
-                &start,
+                &a.start_s,
                 format!(
                     "{} s is in the past: a run starts at 0 s, and a drug there from the start \
-                     is `pharmacology.{}`",
+                     is `{from_start}`",
                     a.start_s,
-                    a.drug.key()
                 ),
             );
             times_ok[i] = false;
         } else if a.start_s > MAX_DURATION_S {
             c.fail(
-                &start,
+                &a.start_s,
                 format!("must be at most {MAX_DURATION_S} s, got {}", a.start_s),
             );
             times_ok[i] = false;
         }
-        let wash = key("wash_in_s");
-        if !(c.finite(&wash, a.wash_in_s) && (0.0..=MAX_DURATION_S).contains(&a.wash_in_s)) {
+        if !(c.finite(&a.wash_in_s) && (0.0..=MAX_DURATION_S).contains(&a.wash_in_s)) {
             if a.wash_in_s.is_finite() {
                 c.fail(
-                    &wash,
+                    &a.wash_in_s,
                     format!(
                         "must be within [0, {MAX_DURATION_S}] s, got {}",
                         a.wash_in_s
@@ -64,11 +56,11 @@ pub(super) fn check_pharmacology(c: &mut Checker, p: &Pharmacology) {
             .filter(|&(i, _)| times_ok[i])
             .collect();
         for pair in apps.windows(2) {
-            let ((j, prev), (i, cur)) = (pair[0], pair[1]);
+            let ((j, prev), (_, cur)) = (pair[0], pair[1]);
             let end = prev.start_s + prev.wash_in_s;
             if cur.start_s == prev.start_s {
                 c.fail(
-                    &format!("pharmacology.applications.{i}.start_s"),
+                    &cur.start_s,
                     format!(
                         "this {drug} application starts at {} s, as application {j} does: one \
                          drug takes one application at a time (give the concentration it should \
@@ -78,7 +70,7 @@ pub(super) fn check_pharmacology(c: &mut Checker, p: &Pharmacology) {
                 );
             } else if cur.start_s < end {
                 c.fail(
-                    &format!("pharmacology.applications.{i}.start_s"),
+                    &cur.start_s,
                     format!(
                         "this {drug} application at {} s overlaps application {j}, whose \
                          wash-in runs from {} s to {end} s: the applications of one drug must not \
@@ -91,21 +83,21 @@ pub(super) fn check_pharmacology(c: &mut Checker, p: &Pharmacology) {
     }
 }
 
-/// A concentration of `drug`, in its unit, at `key`.
-fn concentration(c: &mut Checker, key: &str, drug: Drug, v: f64) {
+/// A concentration of `drug`, in its unit.
+fn concentration(c: &mut Checker, drug: Drug, v: &f64) {
     let max = drug.max_concentration();
     let unit = drug.unit();
-    if !c.finite(key, v) {
+    if !c.finite(v) {
         return;
     }
-    if v < 0.0 {
+    if *v < 0.0 {
         c.fail(
-            key,
+            v,
             format!("a concentration must not be negative, got {v} {unit}"),
         );
-    } else if v > max {
+    } else if *v > max {
         c.fail(
-            key,
+            v,
             format!("{v} {unit} of {drug} is more than the {max} {unit} a scene may give"),
         );
     }

@@ -6,77 +6,79 @@ use crate::scene::{AdhesionSource, Scene};
 
 pub(super) fn check_plating(c: &mut Checker, s: &Scene) {
     let p = &s.plating;
-    c.probability("plating.survival", p.survival);
+    c.probability(&p.survival);
     if p.survival == 0.0 {
         c.fail(
-            "plating.survival",
+            &p.survival,
             "0 kills every plated cell, so no culture is left to simulate: give the share that \
              survives, in (0, 1] (the paper's 0.475)"
                 .into(),
         );
     }
-    if c.finite("plating.roughness", p.roughness) && !(p.roughness > 0.0 && p.roughness <= 1.0) {
+    if c.finite(&p.roughness) && !(p.roughness > 0.0 && p.roughness <= 1.0) {
         c.fail(
-            "plating.roughness",
+            &p.roughness,
             format!("must be within (0, 1], got {}", p.roughness),
         );
     }
+    let (adhesion, image, clusters) = (c.key(&p.adhesion), c.key(&p.image), c.key(&p.clusters));
     if p.adhesion == AdhesionSource::Image && p.image.is_none() {
         c.fail(
-            "plating.image",
-            "adhesion = \"image\" needs plating.image = \"FILE.png\"".into(),
+            &p.image,
+            format!("{adhesion} = \"image\" needs {image} = \"FILE.png\""),
         );
     }
     // A key the map never reads would be silently ignored: say which key is missing.
     if p.adhesion != AdhesionSource::Image && p.image.is_some() {
         c.fail(
-            "plating.image",
-            "is set but plating.adhesion is not \"image\": set plating.adhesion = \"image\" to \
-             plate on it, or remove plating.image"
-                .into(),
+            &p.image,
+            format!(
+                "is set but {adhesion} is not \"image\": set {adhesion} = \"image\" to plate on \
+                 it, or remove {image}"
+            ),
         );
     }
     if let Some(k) = &p.clusters {
         if p.adhesion != AdhesionSource::Clusters {
             c.fail(
-                "plating.clusters",
-                "is set but plating.adhesion is not \"clusters\": set plating.adhesion = \
-                 \"clusters\" to plate on it, or remove [plating.clusters]"
-                    .into(),
+                &p.clusters,
+                format!(
+                    "is set but {adhesion} is not \"clusters\": set {adhesion} = \"clusters\" to \
+                     plate on it, or remove [{clusters}]"
+                ),
             );
         }
-        let site = s.dish.site_um;
-        if c.finite("plating.clusters.spacing_um", k.spacing_um)
-            && !(k.spacing_um >= site && k.spacing_um <= s.dish.size_um.max(site))
+        let (site, size, spacing) = (
+            c.key(&s.dish.site_um),
+            c.key(&s.dish.size_um),
+            c.key(&k.spacing_um),
+        );
+        let site_um = s.dish.site_um;
+        if c.finite(&k.spacing_um)
+            && !(k.spacing_um >= site_um && k.spacing_um <= s.dish.size_um.max(site_um))
         {
             c.fail(
-                "plating.clusters.spacing_um",
+                &k.spacing_um,
                 format!(
-                    "must be within [{site}, {}] µm (dish.site_um to dish.size_um), got {}",
+                    "must be within [{site_um}, {}] µm ({site} to {size}), got {}",
                     s.dish.size_um, k.spacing_um
                 ),
             );
         }
-        if c.finite("plating.clusters.radius_um", k.radius_um)
-            && !(k.radius_um > 0.0 && k.radius_um <= k.spacing_um)
-        {
+        if c.finite(&k.radius_um) && !(k.radius_um > 0.0 && k.radius_um <= k.spacing_um) {
             c.fail(
-                "plating.clusters.radius_um",
+                &k.radius_um,
                 format!(
-                    "must be greater than 0 and at most plating.clusters.spacing_um ({}) µm, \
-                     got {}",
+                    "must be greater than 0 and at most {spacing} ({}) µm, got {}",
                     k.spacing_um, k.radius_um
                 ),
             );
         }
-        if c.finite("plating.clusters.jitter_um", k.jitter_um)
-            && !(k.jitter_um >= 0.0 && k.jitter_um < k.spacing_um / 2.0)
-        {
+        if c.finite(&k.jitter_um) && !(k.jitter_um >= 0.0 && k.jitter_um < k.spacing_um / 2.0) {
             c.fail(
-                "plating.clusters.jitter_um",
+                &k.jitter_um,
                 format!(
-                    "must be at least 0 and less than half plating.clusters.spacing_um ({} µm), \
-                     got {}",
+                    "must be at least 0 and less than half {spacing} ({} µm), got {}",
                     k.spacing_um / 2.0,
                     k.jitter_um
                 ),
