@@ -8,8 +8,9 @@
 //! → [`drivers`] (the simulated arm, the Manus ARM over CAN), with a [`camera`] closing the
 //! loop; [`analysis`] finds bursts and evoked responses in the spike trains. [`session`] builds
 //! that chain once and steps it for every command; [`commands`] are
-//! the thin drivers (`run`, `replay`, `loop`, `bench`); [`io`] holds the file formats and
-//! streams (LVM, MCAP, the live view, plots); [`cli`] is the command line.
+//! the thin drivers (`run`, `replay`, `loop`, `bench`, `arm`); [`io`] holds the file formats and
+//! streams (LVM, MCAP, the live view) and draws every figure; [`files`], under everything,
+//! writes outputs safely and reads inputs within bounds; [`cli`] is the command line.
 
 pub mod analysis;
 pub mod backend;
@@ -19,7 +20,9 @@ pub mod commands;
 pub mod culture;
 pub mod drivers;
 pub mod engine;
+pub mod files;
 pub mod io;
+pub mod limits;
 pub mod pharmacology;
 pub mod scene;
 pub mod session;

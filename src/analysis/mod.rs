@@ -26,7 +26,6 @@
 
 pub mod bursts;
 pub mod evoked;
-pub mod figures;
 pub mod population;
 pub mod report;
 pub mod tracker;

@@ -26,7 +26,6 @@ mod artefacts;
 mod decoder;
 mod detector;
 mod notch;
-pub mod plots;
 
 pub use activation::Activation;
 pub use artefacts::Artefacts;

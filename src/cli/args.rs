@@ -4,9 +4,8 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{ArgGroup, Args, Parser, Subcommand};
 
-use super::arm;
 use crate::engine::EngineKind;
 use crate::scene::{ArmDriver, EngineChoice};
 
@@ -68,7 +67,7 @@ pub enum Command {
     /// paced by the wall clock (or as fast as possible with --fast).
     Loop(LoopArgs),
     /// Bring-up commands for a Manus ARM on a CAN bus: status, fold-out, fold-in, jog.
-    Arm(arm::ArmArgs),
+    Arm(ArmArgs),
     /// Print a scene with every key and default written out, after --set and --seed.
     Scene(PrintSceneArgs),
     /// Run a sweep file's points (a grid or a list of scene keys) here in parallel or as a
@@ -328,4 +327,64 @@ pub struct SweepArgs {
     /// several, comma-separated, run as one GPU batch (what `gpu_batch` packs).
     #[arg(long, value_name = "K[,K…]", value_delimiter = ',')]
     pub point: Option<Vec<usize>>,
+}
+
+/// Arguments of `culturesim arm`.
+#[derive(Debug, Args)]
+#[command(group(ArgGroup::new("bus").required(true).args(["can", "emulate"])))]
+pub struct ArmArgs {
+    /// SocketCAN interface, e.g. can0 (at 250 kbit/s: ip link set can0 type can bitrate 250000).
+    #[arg(long, value_name = "IFACE")]
+    pub can: Option<String>,
+    /// Run against the Manus emulator on an in-memory bus instead of a CAN interface.
+    #[arg(long)]
+    pub emulate: bool,
+    /// With --emulate: pace the emulator by the wall clock (default: simulated time).
+    #[arg(long, requires = "emulate")]
+    pub realtime: bool,
+    /// With --emulate: the emulated arm starts folded.
+    #[arg(long, requires = "emulate")]
+    pub folded: bool,
+    /// With --emulate: the emulated arm shows status CODE (e.g. 0xC4) from SECONDS on
+    /// (CODE or CODE@SECONDS).
+    #[arg(long, requires = "emulate", value_name = "CODE[@SECONDS]")]
+    pub emulate_status: Option<String>,
+    /// With --emulate: the emulated arm sends nothing.
+    #[arg(long, requires = "emulate")]
+    pub silent: bool,
+    /// Log every CAN frame sent and received to FILE in candump's log format.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub can_log: Option<PathBuf>,
+    /// Scene whose [arm] section sets the yaw speed and limits (default: built-in defaults).
+    #[arg(long, global = true, value_name = "SCENE")]
+    pub scene: Option<PathBuf>,
+    /// How long to wait for the arm (first 0x37F, ready status), s.
+    #[arg(long, global = true, value_name = "SECONDS", default_value_t = 2.0)]
+    pub timeout: f64,
+    #[command(flatten)]
+    pub scene_args: SceneArgs,
+    #[command(subcommand)]
+    pub action: ArmAction,
+}
+
+/// What `culturesim arm` does.
+#[derive(Debug, Clone, Subcommand)]
+pub enum ArmAction {
+    /// Print the decoded status, positions and bus counters (replies 0x370: no motion).
+    Status,
+    /// Unfold the arm: hold 0x375 until it reports 0x81 (keep the arm clear of obstacles).
+    FoldOut,
+    /// Fold the arm: hold 0x376 until it reports 0x80 (bring it near TU's pre-fold pose first:
+    /// J1..J6 = -59, 61, -55, -155, 104, -115.5 deg).
+    FoldIn,
+    /// Move one axis at SPEED for SECONDS, then stop.
+    Jog {
+        /// j1..j6 (joint box, deg/s) or x, y, z (mm/s), yaw, pitch, roll (deg/s) (cartesian box).
+        axis: String,
+        /// Signed speed, deg/s or mm/s; clamped to the protocol maxima and the ceilings.
+        #[arg(allow_negative_numbers = true)]
+        speed: f64,
+        /// Duration, s (0 to 60).
+        seconds: f64,
+    },
 }

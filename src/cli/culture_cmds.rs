@@ -6,8 +6,9 @@ use anyhow::{Context, Result, bail};
 
 use super::args::{BuildArgs, InfoArgs, PrintSceneArgs};
 use super::{load, note, stdout};
-use crate::culture::{self, file, map, stats};
-use crate::io::claim::Claims;
+use crate::culture::{self, file, stats};
+use crate::files::claim::Claims;
+use crate::io::plot::map;
 
 /// `culturesim build`: plate and grow, write the culture file (and its map).
 pub fn build(a: BuildArgs) -> Result<ExitCode> {
@@ -27,7 +28,7 @@ pub fn build(a: BuildArgs) -> Result<ExitCode> {
     let built = culture::build_until(&loaded, Some(&stop))?;
     // Both outputs are made first and put into place together: a failed map leaves an existing
     // culture file as it was.
-    let mut staged = crate::io::files::Staged::default();
+    let mut staged = crate::files::Staged::default();
     file::save_staged(&built.culture, &a.output, &mut staged)?;
     if let Some(m) = &a.map {
         let bytes = map::render(&built.culture, &built.map, m)?;
@@ -75,10 +76,10 @@ pub fn info(a: InfoArgs) -> Result<ExitCode> {
     } else {
         // Not a culture file: read it as a scene and build it in memory. An empty file would
         // be the built-in defaults, which is never what `info FILE` means.
-        let text = match crate::io::input::read_text(path, "scene file") {
+        let text = match crate::files::input::read_text(path, "scene file") {
             Ok(t) => t,
             // Unreadable as text (not UTF-8): a damaged culture file, perhaps; name both.
-            Err(e @ crate::io::input::InputError::Io { .. }) => bail!(
+            Err(e @ crate::files::input::InputError::Io { .. }) => bail!(
                 "{} is neither a culture file (it does not start with the culturesim magic \
                  number) nor a scene: {e}",
                 path.display()

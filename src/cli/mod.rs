@@ -67,7 +67,7 @@ fn write_summary(summary: &impl serde::Serialize, path: Option<&Path>) -> Result
     let json = serde_json::to_string_pretty(summary)? + "\n";
     match path {
         Some(p) => {
-            crate::io::files::write_atomically(p, |w| std::io::Write::write_all(w, json.as_bytes()))
+            crate::files::write_atomically(p, |w| std::io::Write::write_all(w, json.as_bytes()))
                 .with_context(|| format!("--summary: cannot write {}", p.display()))
         }
         None => stdout(&json),

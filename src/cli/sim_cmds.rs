@@ -11,7 +11,7 @@ use super::{load, note, stop_on_signal, write_summary};
 use crate::commands::closed_loop::{LoopOptions, run_loop};
 use crate::commands::replay::{ReplayOptions, replay as replay_lvm};
 use crate::commands::run::{RunOptions, run as run_scene};
-use crate::io::claim::Claims;
+use crate::files::claim::Claims;
 use crate::io::record::{Recorder, Sink};
 use crate::scene::EngineChoice;
 use crate::session::Stats;

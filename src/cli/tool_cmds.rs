@@ -22,7 +22,7 @@ pub fn neuron(a: NeuronArgs) -> Result<ExitCode> {
     if let Some(p) = &a.plot {
         crate::io::plot::Format::of(p).map_err(anyhow::Error::msg)?;
     }
-    let _outputs = crate::io::claim::Claims::new()
+    let _outputs = crate::files::claim::Claims::new()
         .file("--plot", a.plot.as_deref())
         .acquire()?;
     let r = single::run_single(t, a.current, a.duration_ms, a.engine)?;

@@ -337,7 +337,7 @@ pub fn run_loop(
     let stats = end.stats(wall);
     if let (Some(dir), Some(data)) = (&opts.plots, &end.chain.plot) {
         let secs = done as f64 / 1000.0;
-        crate::backend::plots::write_plots(
+        crate::io::plot::session::write_plots(
             dir,
             data,
             &end.chain.summary,
@@ -345,17 +345,7 @@ pub fn run_loop(
             &intervals,
             secs,
         )?;
-        let mut p = crate::io::plot::LinePlot::new(
-            "Closed-loop tracking: where the gripper camera looks, and the target",
-            "time (s)",
-            "azimuth (deg)",
-        );
-        let mut az = vec![(0.0, camera_az.first().map_or(0.0, |&(_, a)| a))];
-        az.extend(camera_az.iter().copied());
-        p.add("camera", az);
-        p.add("target", vec![(0.0, target), (secs, target)]);
-        p.bands = crate::backend::plots::bands(&intervals);
-        p.save_both(dir, "tracking")?;
+        crate::io::plot::session::tracking(dir, &camera_az, target, secs, &intervals)?;
     }
     Ok(LoopSummary {
         engine: end.engine.kind().to_string(),

@@ -304,7 +304,7 @@ pub fn replay(
     result?;
     finished?;
     if let (Some(dir), Some(data)) = (&opts.plots, &end.plot) {
-        crate::backend::plots::write_plots(
+        crate::io::plot::session::write_plots(
             dir,
             data,
             &end.summary,

@@ -211,7 +211,7 @@ pub fn run(
     finished?;
     let stats = end.stats(wall);
     if let (Some(dir), Some(data)) = (&opts.plots, &end.chain.plot) {
-        crate::backend::plots::write_plots(
+        crate::io::plot::session::write_plots(
             dir,
             data,
             &end.chain.summary,

@@ -38,9 +38,9 @@ pub fn write_cells(culture: &Culture, out: &mut impl Write) -> std::io::Result<(
 }
 
 /// Write the cell table of `culture` to the file `path`, atomically (a device or FIFO is
-/// written through; see [`crate::io::files`]).
+/// written through; see [`crate::files`]).
 pub fn save_cells(culture: &Culture, path: &Path) -> std::io::Result<()> {
-    crate::io::files::write_atomically(path, |w| write_cells(culture, w))
+    crate::files::write_atomically(path, |w| write_cells(culture, w))
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 use std::collections::HashSet;
 
 use super::Culture;
-use crate::engine::structs::MAX_DELAY_MS;
+use crate::limits::MAX_DELAY_MS;
 
 /// Most sites per side a scene may ask for (`dish.size_um / dish.site_um`, see
 /// `scene::validate`).

@@ -62,7 +62,7 @@ pub enum ArrayError {
 #[derive(Debug, thiserror::Error)]
 pub enum ArrayFileError {
     #[error(transparent)]
-    Read(#[from] crate::io::input::InputError),
+    Read(#[from] crate::files::input::InputError),
     #[error(transparent)]
     Toml(#[from] toml::de::Error),
     #[error("{0} [[electrode]] entries, more than the {MAX_ELECTRODES} supported")]
@@ -94,19 +94,7 @@ struct ArrayFileEntry {
     diameter_um: Option<f64>,
 }
 
-/// Names of the MCS 60MEA200/30 pads in name order.
-pub fn mcs60_names() -> Vec<String> {
-    let mut names = Vec::with_capacity(60);
-    for col in 1..=8 {
-        for row in 1..=8 {
-            let corner = (col == 1 || col == 8) && (row == 1 || row == 8);
-            if !corner {
-                names.push(format!("{col}{row}"));
-            }
-        }
-    }
-    names
-}
+pub use crate::scene::mcs60_names;
 
 impl ElectrodeArray {
     /// The array a scene describes; `file` is `electrodes.file` resolved against the scene's
@@ -210,7 +198,7 @@ fn load_array_file(path: &Path, dish: &Dish, e: &Electrodes) -> Result<Vec<Elect
         path: path.to_path_buf(),
         error,
     };
-    let text = crate::io::input::read_text(path, "array file").map_err(|x| err(x.into()))?;
+    let text = crate::files::input::read_text(path, "array file").map_err(|x| err(x.into()))?;
     let file: ArrayFile = toml::from_str(&text).map_err(|x| err(x.into()))?;
     if file.electrode.is_empty() {
         return Err(err(ArrayFileError::NoElectrodes));

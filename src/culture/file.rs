@@ -45,7 +45,7 @@ pub enum CultureFileError {
         error: std::io::Error,
     },
     #[error(transparent)]
-    Input(#[from] crate::io::input::InputError),
+    Input(#[from] crate::files::input::InputError),
     #[error("{path}: not a culture file (no culturesim magic number at the start)")]
     NotACulture { path: PathBuf },
     #[error(
@@ -195,7 +195,7 @@ fn write_u32s<W: Write>(w: &mut W, v: &[u32]) -> std::io::Result<()> {
 
 /// Write `culture` to `path` (atomically: a temporary file renamed into place).
 pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
-    let mut staged = crate::io::files::Staged::default();
+    let mut staged = crate::files::Staged::default();
     save_staged(culture, path, &mut staged)?;
     staged.commit().map_err(|error| CultureFileError::Io {
         path: path.to_path_buf(),
@@ -208,7 +208,7 @@ pub fn save(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
 pub fn save_staged(
     culture: &Culture,
     path: &Path,
-    staged: &mut crate::io::files::Staged,
+    staged: &mut crate::files::Staged,
 ) -> Result<(), CultureFileError> {
     let io = |error| CultureFileError::Io {
         path: path.to_path_buf(),
@@ -255,8 +255,8 @@ pub const MAX_CULTURE_BYTES: u64 = 32 << 30;
 /// Read a culture file: a regular file (a device or a pipe is refused by name: its size is not
 /// known before it is read), of at most [`MAX_CULTURE_BYTES`] and this machine's memory.
 pub fn load(path: &Path) -> Result<Culture, CultureFileError> {
-    use crate::io::input::{Accept, read_bytes};
-    let memory = super::memory::machine_bytes() as u64;
+    use crate::files::input::{Accept, read_bytes};
+    let memory = crate::scene::memory::machine_bytes() as u64;
     let (limit, note) = match memory < MAX_CULTURE_BYTES {
         true => (memory, " on this machine (its memory)"),
         false => (MAX_CULTURE_BYTES, ""),

@@ -10,8 +10,6 @@ pub mod contents;
 pub mod electrodes;
 pub mod file;
 pub mod growth;
-pub mod map;
-pub mod memory;
 pub mod plating;
 pub mod spatial;
 pub mod stats;
@@ -161,7 +159,7 @@ pub fn build_until(
     let scene = &loaded.scene;
     let seed = scene.run.seed;
     // Again here, not only in validation: `bench` enlarges a validated scene's dish.
-    if let Some((key, message)) = memory::check(scene) {
+    if let Some((key, message)) = crate::scene::memory::check(scene) {
         let keys = crate::scene::validate::Keys::of(scene);
         let key = keys.key(key.field(scene)).unwrap_or_default().to_string();
         return Err(BuildError::Memory { key, message });

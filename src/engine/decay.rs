@@ -20,7 +20,7 @@ pub const DECAY_SLOT_LEN: u32 = DECAY_LO + DECAY_HI;
 pub const DECAY_SPAN: u32 = DECAY_LO * DECAY_HI;
 /// The longest time constant a slot may hold, ms (longer ones would not have decayed by
 /// [`DECAY_SPAN`]).
-pub const MAX_TAU_MS: f64 = 20_000.0;
+pub use crate::limits::MAX_TAU_MS;
 
 /// Time constants (ms per step: steps) and their values, slot by slot.
 #[derive(Debug, Clone, PartialEq)]

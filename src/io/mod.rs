@@ -1,10 +1,7 @@
-//! Files and streams in and out: LVM text files ([`lvm`]), MCAP recordings ([`record`]), the
-//! Foxglove live view ([`live`]), atomic writes ([`files`]), one writer per output ([`claim`]),
-//! bounded reading of inputs ([`input`]) and plots ([`plot`]).
+//! Formats and streams out (and in): LVM text files ([`lvm`]), MCAP recordings ([`record`]),
+//! the Foxglove live view ([`live`]) and every figure ([`plot`]). How files are written and read
+//! safely is [`crate::files`], below.
 
-pub mod claim;
-pub mod files;
-pub mod input;
 pub mod live;
 pub mod lvm;
 pub mod plot;

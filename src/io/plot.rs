@@ -5,8 +5,11 @@
 //! colours and text sizes, shaded [`Band`]s — and [`LinePlot`], a time series with shaded bands
 //! and marks (`culturesim neuron --plot`, total motion, activation, tracking); [`panels`] holds
 //! the spike [`Raster`] and the [`TraceGrid`] of small panels, [`bursts`] the burst figures'
-//! [`PositionRaster`] and [`PsthGrid`]. Axes are in the data's units;
-//! figure sizes are in pixels (PNG) or SVG user units, the same numbers.
+//! [`PositionRaster`] and [`PsthGrid`]. The figures themselves, each drawn here and nowhere else
+//! from data the other layers produce: [`session`] (`--plots DIR` of `run`, `replay` and
+//! `loop`, from the [`PlotData`] a session collects, [`data`]), [`analysis`] (the burst
+//! figures, from an [`crate::analysis::Analysis`]) and [`map`] (`build --map`). Axes are in
+//! the data's units; figure sizes are in pixels (PNG) or SVG user units, the same numbers.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -18,12 +21,17 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::io::files::write_atomically;
+use crate::files::write_atomically;
 
+pub mod analysis;
 pub mod bursts;
+pub mod data;
+pub mod map;
 pub mod panels;
+pub mod session;
 pub mod text;
 pub use bursts::{PositionRaster, PsthGrid};
+pub use data::PlotData;
 pub use panels::{Raster, TraceGrid};
 
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`): free, and it has

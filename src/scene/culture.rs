@@ -342,6 +342,20 @@ pub enum ArrayKind {
     File,
 }
 
+/// Names of the MCS 60MEA200/30 pads in name order.
+pub fn mcs60_names() -> Vec<String> {
+    let mut names = Vec::with_capacity(60);
+    for col in 1..=8 {
+        for row in 1..=8 {
+            let corner = (col == 1 || col == 8) && (row == 1 || row == 8);
+            if !corner {
+                names.push(format!("{col}{row}"));
+            }
+        }
+    }
+    names
+}
+
 /// The multi-electrode array.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

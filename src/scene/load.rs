@@ -46,7 +46,7 @@ impl LoadedScene {
     /// writes it (for errors found after loading, such as pads missing from a array file).
     pub fn locate(&self, key: &str) -> Option<String> {
         let path = self.path.as_ref()?;
-        let text = crate::io::input::read_text(path, "scene file").ok()?;
+        let text = crate::files::input::read_text(path, "scene file").ok()?;
         let doc = toml_edit::Document::parse(text.as_str()).ok()?;
         let line = key_line(&doc, &text, key)?;
         Some(format!("{}:{line}", path.display()))
@@ -62,9 +62,9 @@ impl LoadedScene {
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     /// The file could not be read (missing, a device, larger than a scene can be: see
-    /// [`crate::io::input`]).
+    /// [`crate::files::input`]).
     #[error(transparent)]
-    Io(#[from] crate::io::input::InputError),
+    Io(#[from] crate::files::input::InputError),
     #[error("{location}: {message}")]
     Parse { location: String, message: String },
     #[error("--set {arg}: {message}")]
@@ -118,7 +118,7 @@ pub fn load_scene(
     seed: Option<u64>,
 ) -> Result<LoadedScene, SceneError> {
     let text = match path {
-        Some(p) => crate::io::input::read_text(p, "scene file")?,
+        Some(p) => crate::files::input::read_text(p, "scene file")?,
         None => String::new(),
     };
     load_scene_text(path, &text, sets, seed)

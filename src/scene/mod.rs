@@ -11,6 +11,7 @@ mod control;
 mod culture;
 mod dynamics;
 mod load;
+pub mod memory;
 mod pharmacology;
 mod stage;
 mod stimulation;

@@ -11,10 +11,10 @@ use serde::Serialize;
 
 use super::SessionError;
 use super::emit::Outputs;
-use super::figures::PlotData;
 use crate::analysis::{Analysis, BurstTracker};
 use crate::backend::{Backend, BackendSummary, Decision};
 use crate::drivers::arm::{Arm, ArmState};
+use crate::io::plot::PlotData;
 
 /// Backend, arm and outputs.
 pub struct Chain {

@@ -111,8 +111,8 @@ impl Outputs {
             Some(t) => {
                 // A device or FIFO (`--lvm /dev/null`) has no folder to put a record beside.
                 let regular = matches!(
-                    crate::io::files::target(&t.path),
-                    crate::io::files::Target::Regular(_)
+                    crate::files::target(&t.path),
+                    crate::files::Target::Regular(_)
                 );
                 let stim = match regular {
                     true => Some(StimWriter::create(&t.path, &t.channels)?),
@@ -236,7 +236,7 @@ pub struct LvmTarget {
 }
 
 /// Pad-voltage rows spooled to disk as little-endian f64, then written as an LVM file. The
-/// spool has no name ([`crate::io::files::spool`]): nothing is left of it however the process
+/// spool has no name ([`crate::files::spool`]): nothing is left of it however the process
 /// ends; `path` is the LVM's, for messages.
 struct Spool {
     path: PathBuf,
@@ -249,7 +249,7 @@ struct Spool {
 impl Spool {
     fn create(target: LvmTarget, width: usize) -> Result<Spool, SessionError> {
         let path = target.path.clone();
-        let f = crate::io::files::spool(&path).map_err(|source| SessionError::Io {
+        let f = crate::files::spool(&path).map_err(|source| SessionError::Io {
             what: "cannot create the spool of",
             path: path.clone(),
             source,
@@ -292,7 +292,7 @@ impl Spool {
         let written = std::io::Seek::rewind(&mut spool)
             .map_err(LvmWriteError::from)
             .and_then(|()| {
-                crate::io::files::write_atomically(lvm, |out| -> Result<(), LvmWriteError> {
+                crate::files::write_atomically(lvm, |out| -> Result<(), LvmWriteError> {
                     let t = &self.target;
                     let mut w = LvmWriter::new(out, &t.channels, 0.001, rows, &t.options)?;
                     let mut r = BufReader::with_capacity(1 << 20, &spool);

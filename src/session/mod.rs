@@ -19,7 +19,6 @@
 pub mod chain;
 pub mod dish;
 pub mod emit;
-pub mod figures;
 pub mod pacing;
 pub mod spikes;
 pub mod stimrecord;
@@ -29,10 +28,10 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
+pub use crate::io::plot::PlotData;
 pub use chain::{ArmRecord, Chain, ChainEnd, StepEvent};
 pub use dish::{DishStates, ReadoutNoise};
 pub use emit::{LvmTarget, Outputs, RunStats, Stats};
-pub use figures::PlotData;
 pub use pacing::{Histogram, Latency, Pacer, Realtime};
 
 use crate::analysis::{BurstTracker, TrackerSetup};

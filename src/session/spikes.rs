@@ -14,14 +14,14 @@
 //! hidden temporary file put into place when the session ends — at its length, on Ctrl-C or on
 //! an error — so the file is always valid and complete up to the last step that reached the
 //! outputs; a device or FIFO (`--spikes /dev/null`) is written through at the end and never
-//! replaced (see [`crate::io::files::Staged`]). A batch whose spikes did not all fit the engine's
+//! replaced (see [`crate::files::Staged`]). A batch whose spikes did not all fit the engine's
 //! raster is an error ([`SessionError::SpikesDropped`]): the file is never silently incomplete.
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use super::SessionError;
-use crate::io::files::Staged;
+use crate::files::Staged;
 
 /// The header line of a spike file.
 pub const SPIKES_HEADER: &str = "t_ms,neuron";

@@ -32,7 +32,7 @@ pub struct StimWriter {
     /// Before `staged`: a writer dropped unfinished closes its file before the temporary is
     /// removed.
     out: BufWriter<std::fs::File>,
-    staged: crate::io::files::Staged,
+    staged: crate::files::Staged,
     names: Vec<String>,
     last: Vec<f32>,
 }
@@ -46,7 +46,7 @@ impl StimWriter {
             path: path.clone(),
             source,
         };
-        let mut staged = crate::io::files::Staged::default();
+        let mut staged = crate::files::Staged::default();
         let (f, tmp) = staged.create(&path).map_err(io)?;
         let mut out = BufWriter::new(f);
         writeln!(out, "step,electrode,amplitude_mv").map_err(io)?;

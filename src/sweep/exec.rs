@@ -10,7 +10,7 @@
 //! complete) and is run again by the next sweep.
 //!
 //! **One process per point**: a point is run only under its lock (`OUT/points/<K>/.point.lock`,
-//! see [`crate::io::claim::Lock`]), taken before any of its files is touched and held until its
+//! see [`crate::files::claim::Lock`]), taken before any of its files is touched and held until its
 //! summary is written, so two sweeps of one file into one `out` never write one point's files
 //! at once. A point whose lock another process holds is refused ([`SweepError::Busy`]; `sweep
 //! --point` exits [`BUSY_EXIT`]); the local runner leaves it to that process and waits for it
@@ -27,8 +27,8 @@ use serde_json::json;
 use super::{Output, Point, Sweep, SweepCommand, SweepError};
 use crate::commands::closed_loop::{LoopOptions, run_loop};
 use crate::commands::run::{RunOptions, run};
-use crate::io::claim::Lock;
-use crate::io::files::write_atomically;
+use crate::files::claim::Lock;
+use crate::files::write_atomically;
 use crate::io::record::{Recorder, Sink};
 
 /// Exit code of `sweep --point` when another process holds a point (sysexits' `EX_TEMPFAIL`:

@@ -231,7 +231,7 @@ fn run_child(sweep: &Sweep, unit: &[usize], opts: &LocalOptions) -> Child {
             let how = stop_child(&mut child);
             // What it could not finish: its temporary files, by its process id.
             for &k in unit {
-                crate::io::files::remove_temporaries(&sweep.point_dir(k), child.id());
+                crate::files::remove_temporaries(&sweep.point_dir(k), child.id());
             }
             return all(format!("timed out after {limit} s (timeout_s), {how}"));
         }

@@ -33,7 +33,7 @@ use crate::scene::SceneError;
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
     #[error(transparent)]
-    Read(#[from] crate::io::input::InputError),
+    Read(#[from] crate::files::input::InputError),
     #[error("{location}: {message}")]
     Parse { location: String, message: String },
     /// A key of the sweep file that cannot be valid; `line` is where it is written.
@@ -151,9 +151,9 @@ pub struct Sweep {
 impl Sweep {
     /// Read and validate a sweep file (module doc: what is refused here).
     pub fn load(path: &Path) -> Result<Sweep, SweepError> {
-        let text = crate::io::input::read_text(path, "sweep file")?;
+        let text = crate::files::input::read_text(path, "sweep file")?;
         let file = std::path::absolute(path).map_err(|error| {
-            SweepError::Read(crate::io::input::InputError::Io {
+            SweepError::Read(crate::files::input::InputError::Io {
                 what: "sweep file",
                 path: path.to_path_buf(),
                 error,
@@ -208,7 +208,7 @@ impl Sweep {
             ));
         }
         let scene = resolve(&raw.scene);
-        let scene_text = crate::io::input::read_text(&scene, "scene file")
+        let scene_text = crate::files::input::read_text(&scene, "scene file")
             .map_err(|e| invalid("scene", e.to_string()))?;
         if let Some(t) = raw.timeout_s
             && !(t > 0.0 && t.is_finite())

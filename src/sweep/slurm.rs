@@ -100,7 +100,7 @@ pub fn write_script(sweep: &Sweep, pending: &[usize], exe: &Path) -> Result<Path
         error,
     })?;
     let path = sweep.out.join("sweep.sbatch");
-    crate::io::files::write_atomically(&path, |w| std::io::Write::write_all(w, text.as_bytes()))
+    crate::files::write_atomically(&path, |w| std::io::Write::write_all(w, text.as_bytes()))
         .map_err(|error| SweepError::Io {
             what: "cannot write",
             path: path.clone(),

@@ -115,7 +115,7 @@ pub fn write_table(sweep: &Sweep) -> Result<TableReport, SweepError> {
         path: path.clone(),
         error,
     };
-    crate::io::files::write_atomically(&path, |w| {
+    crate::files::write_atomically(&path, |w| {
         let mut out = csv::Writer::from_writer(w);
         let mut header = vec!["point".to_string()];
         header.extend(sweep.keys.iter().cloned());

@@ -494,7 +494,7 @@ fn two_sweeps_of_one_file_into_one_out_at_once_give_the_sequential_files() {
 
 #[test]
 fn a_point_another_process_holds_is_waited_for_and_refused_to_a_single_point_run() {
-    use culturesim::io::claim::Lock;
+    use culturesim::files::claim::Lock;
     let dir = tempfile::tempdir().unwrap();
     let f = sweep_file(
         dir.path(),

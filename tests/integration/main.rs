@@ -1,4 +1,5 @@
-//! The one integration-test binary, with modules by concern: `cli` (the binary's commands and
+//! The one integration-test binary, with modules by concern: `architecture` (no import cycle
+//! between files or folders of `src/`), `cli` (the binary's commands and
 //! exit codes), `scenes` (loading, overrides, validation), `culture` (plating and growth
 //! statistics against what the model promises), `formats` (the culture file, LVM), `fuzz`
 //! (property-based: every parser of untrusted input), `regression` (the golden hash of a seeded
@@ -10,6 +11,7 @@
 //! `batching` (GPU batches of cultures), `hardening` (bad input with real processes: two
 //! writers of one output, spellings of one file, endless inputs, concurrent sweeps).
 
+mod architecture;
 mod backend;
 mod batching;
 mod bursts;

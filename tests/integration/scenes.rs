@@ -319,8 +319,8 @@ fn sizes_that_need_more_memory_than_the_machine_are_refused_early() {
     let mut fine = Scene::default();
     fine.dish.size_um = 1.9e6;
     fine.plating.density_per_mm2 = 0.001;
-    let e = culturesim::culture::memory::estimate(&fine);
-    assert_eq!(e.key, culturesim::culture::memory::Dominant::Sites);
+    let e = culturesim::scene::memory::estimate(&fine);
+    assert_eq!(e.key, culturesim::scene::memory::Dominant::Sites);
     assert!(e.bytes > 40.0 * (1u64 << 30) as f64, "{e:?}");
     // bench's enlarged dish goes through the same check at build.
     let big = Scene::default().scaled_to_neurons(1 << 40);

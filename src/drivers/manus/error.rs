@@ -7,9 +7,28 @@
 use std::io;
 use std::path::PathBuf;
 
-use super::driver::Fault;
 use super::protocol::{ControlBox, IdsError, Status};
 use super::transport;
+
+/// A latched fault: motion is refused until [`Core::rearm`](super::driver::Core::rearm).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fault {
+    /// The arm reported an error status.
+    ArmError(Status),
+    /// The reply slots stopped for `after_s`.
+    LinkLost { after_s: f64 },
+}
+
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Fault::ArmError(s) => write!(f, "the arm reported {}", s.describe()),
+            Fault::LinkLost { after_s } => {
+                write!(f, "link lost: no 0x37F reply slot for {after_s:.3} s")
+            }
+        }
+    }
+}
 
 /// A [`ManusConfig`](super::ManusConfig) value that cannot be used, with its key named.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -2,7 +2,7 @@
 //! pacemakers, and what the sodium block needs.
 
 use super::Checker;
-use crate::engine::decay::MAX_TAU_MS;
+use crate::limits::MAX_TAU_MS;
 use crate::scene::{NeuronModel, Scene};
 
 /// Largest adaptation step or pacemaker drive, in input-current units per ms (a cell's

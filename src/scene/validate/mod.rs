@@ -158,7 +158,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
 
     // Memory: sizes within every cap can still need more than the machine has.
     if c.errors.is_empty()
-        && let Some((key, message)) = crate::culture::memory::check(s)
+        && let Some((key, message)) = crate::scene::memory::check(s)
     {
         c.fail(key.field(s), message);
     }
@@ -193,7 +193,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
         };
         let longest = reach.min(s.dish.size_um * std::f64::consts::SQRT_2);
         let v = s.synapses.conduction_velocity_um_per_ms;
-        let max = crate::engine::structs::MAX_DELAY_MS as f64;
+        let max = crate::limits::MAX_DELAY_MS as f64;
         if (longest / v).round() > max {
             c.fail(
                 &s.synapses.conduction_velocity_um_per_ms,

@@ -8,18 +8,23 @@ use crate::scene::{PadSet, Scene};
 /// Every listed pad of the stimulus epochs and the templates names an electrode of the built-in
 /// array; the reference is in it and stimulated by no epoch.
 pub(super) fn check_pad_names(c: &mut Checker, s: &Scene) {
-    let array = match crate::culture::ElectrodeArray::from_scene(&s.dish, &s.electrodes, None) {
-        Ok(l) => l,
-        Err(crate::culture::ArrayError::Reference(name)) => {
-            c.fail(
-                &s.electrodes.reference,
-                format!("no electrode named `{name}` in the array"),
-            );
-            return;
-        }
-        Err(_) => return,
+    let names = crate::scene::mcs60_names();
+    let index_of = |name: &str| names.iter().position(|n| n == name);
+    let reference_name = &s.electrodes.reference;
+    let reference = match reference_name.is_empty() {
+        true => None,
+        false => match index_of(reference_name) {
+            Some(i) => Some(i),
+            None => {
+                c.fail(
+                    reference_name,
+                    format!("no electrode named `{reference_name}` in the array"),
+                );
+                return;
+            }
+        },
     };
-    let reference = c.key(&s.electrodes.reference);
+    let reference_key = c.key(reference_name);
     let lists = s
         .stimulus
         .epochs
@@ -29,12 +34,12 @@ pub(super) fn check_pad_names(c: &mut Checker, s: &Scene) {
     for (pads, stimulated) in lists {
         let PadSet::List(names) = pads else { continue };
         for name in names {
-            match array.index_of(name) {
+            match index_of(name) {
                 None => c.fail(pads, format!("no electrode named `{name}` in the array")),
-                Some(i) if stimulated && Some(i) == array.reference => c.fail(
+                Some(i) if stimulated && Some(i) == reference => c.fail(
                     pads,
                     format!(
-                        "`{name}` is the reference electrode ({reference}), which stimulates \
+                        "`{name}` is the reference electrode ({reference_key}), which stimulates \
                          nothing: leave it out"
                     ),
                 ),

@@ -30,6 +30,7 @@ use std::time::Duration;
 use self::runtime::{Inner, lock};
 use super::ManusConfig;
 use super::emulator::Emulator;
+pub use super::error::Fault;
 use super::error::{ConnectError, RearmError};
 use super::protocol::{CartesianPose, ControlBox, MotionBox, PcFrame, Status};
 use crate::drivers::arm::{Arm, ArmState};
@@ -42,26 +43,6 @@ pub enum LinkState {
     Up,
     /// No 0x37F for `link_timeout_s`.
     Lost,
-}
-
-/// A latched fault: motion is refused until [`Core::rearm`].
-#[derive(Debug, Clone, PartialEq)]
-pub enum Fault {
-    /// The arm reported an error status.
-    ArmError(Status),
-    /// The reply slots stopped for `after_s`.
-    LinkLost { after_s: f64 },
-}
-
-impl std::fmt::Display for Fault {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Fault::ArmError(s) => write!(f, "the arm reported {}", s.describe()),
-            Fault::LinkLost { after_s } => {
-                write!(f, "link lost: no 0x37F reply slot for {after_s:.3} s")
-            }
-        }
-    }
 }
 
 /// Something the driver reports.

@@ -1,7 +1,7 @@
 //! Claiming a command's outputs before it does any work, so that what it writes at the end is
 //! its own and complete:
 //!
-//! - **Every output is checked first** ([`super::files::resolve`]): a folder given as a file, a
+//! - **Every output is checked first** ([`super::write::resolve`]): a folder given as a file, a
 //!   folder that does not exist, a symbolic link into one, a file given as a folder — each is an
 //!   error naming the flag, before a culture is built or a step is run.
 //! - **No two outputs are one file**, however they are spelled (`x.csv`, `./x.csv`, an absolute
@@ -24,7 +24,7 @@ use std::io::{Read, Seek, Write};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 
-use super::files::{Target, Unwritable, resolve};
+use super::write::{Target, Unwritable, resolve};
 
 /// Why a command's outputs cannot be claimed. All of them are bad input (exit code 2).
 #[derive(Debug, thiserror::Error)]

@@ -1,17 +1,16 @@
 //! `--plots DIR`: the figures people would rather look at than read — total motion over time in
 //! the style of the paper's Figure 3, a spike raster of all channels, the grid of pad traces,
 //! and the activation over time — with the stimulation epochs shaded — and the burst figures
-//! (`asdr`, `raster_bursts`, `psth`: [`crate::analysis::figures`]). Each is written twice,
+//! (`asdr`, `raster_bursts`, `psth`: [`crate::io::plot::analysis`]). Each is written twice,
 //! `NAME.png` to look at and `NAME.svg` for papers. Times in seconds.
 
 use std::path::{Path, PathBuf};
 
 use image::Rgb;
 
-use super::BackendSummary;
+use super::{Band, LinePlot, PlotData, PlotError, Raster, TraceGrid, save_both};
 use crate::analysis::Analysis;
-use crate::io::plot::{Band, LinePlot, PlotError, Raster, TraceGrid, save_both};
-use crate::session::PlotData;
+use crate::backend::BackendSummary;
 use crate::stimulus::ScheduledEpoch;
 
 /// Shaded bands for stimulation epochs: left pink, right blue, others (both) grey.
@@ -33,6 +32,28 @@ pub fn bands(epochs: &[ScheduledEpoch]) -> Vec<Band> {
             )
         })
         .collect()
+}
+
+/// `tracking.png`/`.svg` of `loop --plots`: the camera's azimuth over time (`camera_az`,
+/// `(t_s, degrees)`) against the target's, the stimulation epochs shaded.
+pub fn tracking(
+    dir: &Path,
+    camera_az: &[(f64, f64)],
+    target_deg: f64,
+    seconds: f64,
+    epochs: &[ScheduledEpoch],
+) -> Result<Vec<PathBuf>, PlotError> {
+    let mut p = LinePlot::new(
+        "Closed-loop tracking: where the gripper camera looks, and the target",
+        "time (s)",
+        "azimuth (deg)",
+    );
+    let mut az = vec![(0.0, camera_az.first().map_or(0.0, |&(_, a)| a))];
+    az.extend(camera_az.iter().copied());
+    p.add("camera", az);
+    p.add("target", vec![(0.0, target_deg), (seconds, target_deg)]);
+    p.bands = bands(epochs);
+    p.save_both(dir, "tracking")
 }
 
 /// Write the four figures and the burst figures of `analysis` into `dir` (created if needed),
@@ -105,7 +126,7 @@ pub fn write_plots(
     );
     act.bands = b.clone();
     out.extend(act.save_both(dir, "activation")?);
-    out.extend(crate::analysis::figures::write(
+    out.extend(crate::io::plot::analysis::write(
         dir,
         analysis,
         &b,

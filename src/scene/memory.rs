@@ -8,7 +8,7 @@
 //! simulation state; per expected synapse the growth rows, the CSR (target, weight, delay) and
 //! the engine's packed copy.
 
-use crate::scene::{AdhesionSource, Scene};
+use super::{AdhesionSource, Scene};
 
 /// Bytes per plated cell: position, type, spatial-hash entries and the engines' per-neuron
 /// state (v, u, parameters, input ring) — an underestimate, so the refusal is never wrong.

@@ -2,7 +2,7 @@
 //! detection rate in 100 ms bins, electrode-level network bursts shaded, neuron-level burst
 //! starts ticked along the top), `raster_bursts` (neuron spikes at their soma's x position, so
 //! the rows are the neurons sorted by x; neuron-level bursts shaded; an even sample of at most
-//! [`RASTER_NEURONS`](super::RASTER_NEURONS) neurons) where a culture ran, and `psth` (each
+//! [`RASTER_NEURONS`](crate::analysis::RASTER_NEURONS) neurons) where a culture ran, and `psth` (each
 //! electrode's post-stimulus time histogram, −100 to +300 ms in 10 ms bins, on the array's grid,
 //! one line per stimulated pad set) where the stimulus had pulses.
 
@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use image::Rgb;
 
-use super::{Analysis, evoked};
-use crate::io::plot::{Band, LinePlot, PlotError, PositionRaster, PsthGrid, save_both};
+use super::{Band, LinePlot, PlotError, PositionRaster, PsthGrid, save_both};
+use crate::analysis::{Analysis, evoked};
 
 /// Shading of network bursts.
 const BURST: Rgb<u8> = Rgb([255, 196, 120]);

@@ -10,8 +10,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
-use super::{AdhesionMap, CellKind, Culture};
-use crate::io::plot::{self, Figure, Format, LABEL_SIZE, PlotError, SMALL_SIZE, anchored, rgb};
+use super::{Figure, Format, LABEL_SIZE, PlotError, SMALL_SIZE, anchored, rgb};
+use crate::culture::{AdhesionMap, CellKind, Culture};
+use crate::io::plot;
 
 /// Most connections drawn (a uniform sample beyond that).
 pub const MAX_CONNECTIONS_DRAWN: usize = 3000;
