@@ -36,7 +36,7 @@ use crate::scene::{ArmDriver, LoadedScene, PadSet};
 use crate::session::{
     ArmRecord, Histogram, Latency, Pacer, Realtime, Rig, RigOptions, SessionError, Stats,
 };
-use crate::stimulus::ScheduledEpoch;
+use crate::stimulus::{ScheduledEpoch, Waveform};
 
 /// How to run the loop.
 #[derive(Default)]
@@ -66,44 +66,6 @@ pub struct LoopOptions {
 
 /// Most stimulation intervals kept for the plots' shading (bounded memory).
 const MAX_INTERVALS: usize = 10_000;
-
-/// The pads of the sides that are on.
-fn stimulated_pads(on: [bool; 2], sides: &[Vec<usize>; 2]) -> Vec<usize> {
-    let mut pads = Vec::new();
-    for s in 0..2 {
-        if on[s] {
-            pads.extend_from_slice(&sides[s]);
-        }
-    }
-    pads
-}
-
-/// Close the stimulation interval in force (if any) at step `end`.
-fn close_interval(
-    intervals: &mut Vec<ScheduledEpoch>,
-    open: &mut Option<(u64, [bool; 2])>,
-    end: u64,
-    sides: &[Vec<usize>; 2],
-) {
-    if let Some((start, on)) = open.take()
-        && end > start
-        && (on[0] || on[1])
-        && intervals.len() < MAX_INTERVALS
-    {
-        let pads = stimulated_pads(on, sides);
-        let label = match on {
-            [true, true] => "both",
-            [true, false] => "left",
-            _ => "right",
-        };
-        intervals.push(ScheduledEpoch {
-            start,
-            end,
-            pads,
-            label: label.to_string(),
-        });
-    }
-}
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Latencies {
@@ -157,6 +119,220 @@ pub struct LoopSummary {
     pub evoked: Vec<EvokedGroup>,
 }
 
+/// What perception has switched on, and since when: the sides of the array (left, right
+/// pads), which are on, each one's onset (its waveform starts afresh), the pads stimulated now,
+/// and the intervals of stimulation so far (for the plots' shading).
+struct Stimulation {
+    sides: [Vec<usize>; 2],
+    on: [bool; 2],
+    onset: [u64; 2],
+    /// The pads stimulated now (changes only with a frame's decision).
+    pads: Vec<usize>,
+    intervals: Vec<ScheduledEpoch>,
+    /// The interval in force: its start step and the sides on.
+    open: Option<(u64, [bool; 2])>,
+}
+
+impl Stimulation {
+    fn new(sides: [Vec<usize>; 2]) -> Stimulation {
+        Stimulation {
+            sides,
+            on: [false; 2],
+            onset: [0; 2],
+            pads: Vec::new(),
+            intervals: Vec::new(),
+            open: None,
+        }
+    }
+
+    /// The pads of the sides `on`.
+    fn pads_of(&self, on: [bool; 2]) -> Vec<usize> {
+        (0..2)
+            .filter(|&s| on[s])
+            .flat_map(|s| self.sides[s].iter().copied())
+            .collect()
+    }
+
+    /// A frame wants the sides `want` on from step `at`; whether that changes the stimulation.
+    fn decide(&mut self, want: [bool; 2], at: u64) -> bool {
+        for ((onset, &w), &was) in self.onset.iter_mut().zip(&want).zip(&self.on) {
+            if w && !was {
+                *onset = at;
+            }
+        }
+        let changed = want != self.on;
+        if changed {
+            self.pads = self.pads_of(want);
+            self.close(at);
+            self.open = Some((at, want));
+        }
+        self.on = want;
+        changed
+    }
+
+    /// Close the interval in force (if any) at step `end`.
+    fn close(&mut self, end: u64) {
+        if let Some((start, on)) = self.open.take()
+            && end > start
+            && (on[0] || on[1])
+            && self.intervals.len() < MAX_INTERVALS
+        {
+            let label = match on {
+                [true, true] => "both",
+                [true, false] => "left",
+                _ => "right",
+            };
+            self.intervals.push(ScheduledEpoch {
+                start,
+                end,
+                pads: self.pads_of(on),
+                label: label.to_string(),
+            });
+        }
+    }
+
+    /// Each pad's stimulus over steps `b0 .. b0 + n` into `amps` (`n × pads`).
+    fn fill(&self, waveform: &Waveform, b0: u64, n: u64, pads: usize, amps: &mut Vec<f32>) {
+        amps.clear();
+        amps.resize(n as usize * pads, 0.0);
+        for s in (0..2).filter(|&s| self.on[s]) {
+            for k in 0..n {
+                let a = waveform.at(b0 + k - self.onset[s]);
+                if a != 0.0 {
+                    for &p in &self.sides[s] {
+                        amps[k as usize * pads + p] = a;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The camera's frames: when the next is due, how many were taken and how many asked for each
+/// side.
+struct Frames {
+    camera: Box<dyn camera::Camera>,
+    perception: Perception,
+    period_s: f64,
+    next: u64,
+    taken: u64,
+    stimulating: [u64; 2],
+}
+
+/// The loop's clocks: its latencies, and the camera's azimuth at each decoder instant.
+#[derive(Default)]
+struct Timing {
+    /// A frame whose decision changed the stimulation, waiting for its onset: capture time, ms.
+    pending_change: Option<f64>,
+    frame_to_stimulation: Histogram,
+    spike_to_command: Histogram,
+    /// Detected spikes since the last decoder instant, by the loop-clock time they happened.
+    spikes_since: Vec<(f64, u64)>,
+    camera_az: Vec<(f64, f64)>,
+}
+
+impl Timing {
+    /// Record one step's detected spikes and, at a decoder instant, the command's latency.
+    fn step(&mut self, ev: &crate::session::StepEvent, pacer: &Pacer) {
+        let n_sp = ev.detected.len() as u64;
+        if n_sp > 0 {
+            // The spike happened at the end of step t, on the loop's clock.
+            self.spikes_since.push(((ev.t + 1) as f64, n_sp));
+        }
+        if let Some((d, arm)) = &ev.decision {
+            self.camera_az.push((d.t_s, arm.camera_azimuth_deg()));
+            if d.command.is_some() {
+                let sent = pacer.clock_ms((ev.t + 1) as f64);
+                for &(at, c) in &self.spikes_since {
+                    // In real time a spike "happened" when its step was due on the wall clock:
+                    // the loop's start plus its simulated time.
+                    self.spike_to_command.add(sent - at, c);
+                }
+            }
+            self.spikes_since.clear();
+        }
+    }
+}
+
+/// The loop's length in steps, from `--duration` or `loop.duration_s`.
+fn total_steps(duration_s: f64) -> Result<u64, SessionError> {
+    if !(duration_s > 0.0 && duration_s.is_finite()) {
+        return Err(SessionError::Invalid(format!(
+            "--duration {duration_s}: must be a positive number of seconds"
+        )));
+    }
+    match (duration_s * 1000.0).round() as u64 {
+        0 => Err(SessionError::Invalid(format!(
+            "--duration {duration_s}: shorter than one 1 ms step: give 0.001 s or more"
+        ))),
+        n => Ok(n),
+    }
+}
+
+/// The frames due by the start of the batch at `b0` (simulated time): each is captured,
+/// perceived and recorded, and the latest one decides the stimulation. The stop flag is
+/// honoured per frame: a batch may have many frames due.
+fn take_frames(
+    f: &mut Frames,
+    b0: u64,
+    rig: &mut Rig,
+    stim: &mut Stimulation,
+    timing: &mut Timing,
+    pacer: &Pacer,
+) -> Result<(), SessionError> {
+    while !pacer.stopped() && f.next as f64 * f.period_s * 1000.0 <= b0 as f64 {
+        let t_frame = f.next as f64 * f.period_s;
+        f.next += 1;
+        let frame = f.camera.capture(t_frame, &rig.chain.arm_state())?;
+        let captured = pacer.clock_ms(t_frame * 1000.0);
+        let p: Perceived = f.perception.perceive(&frame.image);
+        f.taken += 1;
+        f.stimulating[0] += p.left as u64;
+        f.stimulating[1] += p.right as u64;
+        rig.chain.outputs().frame(&frame, t_frame, &p)?;
+        if stim.decide([p.left, p.right], b0) {
+            timing.pending_change = Some(captured);
+        }
+    }
+    Ok(())
+}
+
+/// Run the batches until `total` steps or a stop: frames, the wait for the wall clock, the
+/// stimulus, the engine and the chain. The steps done.
+fn run_batches(
+    rig: &mut Rig,
+    frames: &mut Frames,
+    stim: &mut Stimulation,
+    timing: &mut Timing,
+    pacer: &mut Pacer,
+    total: u64,
+    batch: u64,
+) -> Result<u64, SessionError> {
+    let waveform = rig.stimulus.waveform.clone();
+    let pads = rig.pads();
+    let mut amps: Vec<f32> = Vec::new();
+    let mut done = 0u64;
+    while done < total && !pacer.stopped() {
+        let (b0, n) = (done, batch.min(total - done));
+        take_frames(frames, b0, rig, stim, timing, pacer)?;
+        // Real time: wait until this batch's last step has happened on the wall clock.
+        pacer.wait_until_step(b0 + n);
+        if let Some(captured) = timing.pending_change.take() {
+            timing
+                .frame_to_stimulation
+                .add(pacer.clock_ms(b0 as f64) - captured, 1);
+        }
+        stim.fill(&waveform, b0, n, pads, &mut amps);
+        let pads_now = stim.pads.as_slice();
+        rig.advance(&amps, n as usize, &|_| pads_now, &mut |ev| {
+            timing.step(ev, pacer)
+        })?;
+        done += n;
+        pacer.batch_done(b0, n);
+    }
+    Ok(done)
+}
+
 /// Run the closed loop.
 pub fn run_loop(
     loaded: &LoadedScene,
@@ -165,22 +341,11 @@ pub fn run_loop(
 ) -> Result<LoopSummary, SessionError> {
     let scene = &loaded.scene;
     let duration_s = opts.duration_s.unwrap_or(scene.closed_loop.duration_s);
-    if !(duration_s > 0.0 && duration_s.is_finite()) {
-        return Err(SessionError::Invalid(format!(
-            "--duration {duration_s}: must be a positive number of seconds"
-        )));
-    }
-    let total_steps = (duration_s * 1000.0).round() as u64;
-    if total_steps == 0 {
-        return Err(SessionError::Invalid(format!(
-            "--duration {duration_s}: shorter than one 1 ms step: give 0.001 s or more"
-        )));
-    }
+    let total = total_steps(duration_s)?;
     for late in scene.pharmacology.late_applications(duration_s) {
         notice(&late);
     }
-    let mut cam = camera::open(&scene.camera, opts.camera.as_deref())?;
-    let perception = Perception::new(&scene.perception);
+    let camera = camera::open(&scene.camera, opts.camera.as_deref())?;
     let mut arm_options = opts.arm_options.clone();
     arm_options.realtime = !opts.fast;
     let mut rig = Rig::open(
@@ -200,7 +365,7 @@ pub fn run_loop(
     )?;
     notice(&format!(
         "loop: {}, {} arm, {}",
-        cam.describe(),
+        camera.describe(),
         rig.arm.name(),
         if opts.fast {
             "as fast as possible"
@@ -209,129 +374,38 @@ pub fn run_loop(
         }
     ));
     // The stimulus waveform only: perception decides where and when.
-    let waveform = rig.stimulus.waveform.clone();
-    let layout = &rig.culture.array;
-    let sides = [
-        layout.pads(&PadSet::Named("left".into()), "left")?,
-        layout.pads(&PadSet::Named("right".into()), "right")?,
-    ];
-    let pads = rig.pads();
-    let mut intervals: Vec<ScheduledEpoch> = Vec::new();
-    let mut open_interval: Option<(u64, [bool; 2])> = None;
-    // The pads stimulated now (changes only with a frame's decision).
-    let mut stim_pads: Vec<usize> = Vec::new();
-
-    let batch = scene.closed_loop.batch_ms as u64;
-    let frame_period_s = 1.0 / scene.camera.fps;
-    let mut next_frame = 0u64; // index of the next frame due
-    let mut on = [false; 2];
-    let mut onset = [0u64; 2];
-    let mut frames = 0u64;
-    let mut frames_stim = [0u64; 2];
-    // A frame whose decision changed the stimulation, waiting for its onset: capture time, ms.
-    let mut pending_change: Option<f64> = None;
-    let mut frame_lat = Histogram::new();
-    let mut spike_lat = Histogram::new();
-    // Detected spikes since the last decoder instant, by the loop-clock time they happened.
-    let mut spikes_since: Vec<(f64, u64)> = Vec::new();
-    let mut camera_az = Vec::new();
-    let mut amps: Vec<f32> = Vec::new();
+    let array = &rig.culture.array;
+    let mut stim = Stimulation::new([
+        array.pads(&PadSet::Named("left".into()), "left")?,
+        array.pads(&PadSet::Named("right".into()), "right")?,
+    ]);
+    let mut frames = Frames {
+        camera,
+        perception: Perception::new(&scene.perception),
+        period_s: 1.0 / scene.camera.fps,
+        next: 0,
+        taken: 0,
+        stimulating: [0; 2],
+    };
+    let mut timing = Timing::default();
     let mut pacer = Pacer::start(!opts.fast, opts.stop.clone());
-    let mut done = 0u64;
-    let mut result: Result<(), SessionError> = Ok(());
-    'run: while done < total_steps && !pacer.stopped() {
-        let b0 = done;
-        let n = batch.min(total_steps - done);
-        // Camera frames due by the start of this batch (sim time); the latest one decides.
-        // The stop flag is honoured per frame too: a batch may have many frames due.
-        while !pacer.stopped() && next_frame as f64 * frame_period_s * 1000.0 <= b0 as f64 {
-            let t_frame = next_frame as f64 * frame_period_s;
-            next_frame += 1;
-            let frame = match cam.capture(t_frame, &rig.chain.arm_state()) {
-                Ok(f) => f,
-                Err(e) => {
-                    result = Err(e.into());
-                    break 'run;
-                }
-            };
-            let captured = pacer.clock_ms(t_frame * 1000.0);
-            let p: Perceived = perception.perceive(&frame.image);
-            frames += 1;
-            frames_stim[0] += p.left as u64;
-            frames_stim[1] += p.right as u64;
-            if let Err(e) = rig.chain.outputs().frame(&frame, t_frame, &p) {
-                result = Err(e);
-                break 'run;
-            }
-            let want = [p.left, p.right];
-            for s in 0..2 {
-                if want[s] && !on[s] {
-                    onset[s] = b0;
-                }
-            }
-            if want != on {
-                pending_change = Some(captured);
-                stim_pads = stimulated_pads(want, &sides);
-                close_interval(&mut intervals, &mut open_interval, b0, &sides);
-                open_interval = Some((b0, want));
-            }
-            on = want;
-        }
-        // Real time: wait until this batch's last step has happened on the wall clock.
-        pacer.wait_until_step(b0 + n);
-        if let Some(captured) = pending_change.take() {
-            frame_lat.add(pacer.clock_ms(b0 as f64) - captured, 1);
-        }
-        // This batch's stimulus per pad.
-        amps.clear();
-        amps.resize(n as usize * pads, 0.0);
-        for s in 0..2 {
-            if !on[s] {
-                continue;
-            }
-            for k in 0..n {
-                let a = waveform.at(b0 + k - onset[s]);
-                if a != 0.0 {
-                    for &p in &sides[s] {
-                        amps[k as usize * pads + p] = a;
-                    }
-                }
-            }
-        }
-        let pads_now = stim_pads.as_slice();
-        let stepped = rig.advance(&amps, n as usize, &|_| pads_now, &mut |ev| {
-            let n_sp = ev.detected.len() as u64;
-            if n_sp > 0 {
-                // The spike happened at the end of step t, on the loop's clock.
-                spikes_since.push(((ev.t + 1) as f64, n_sp));
-            }
-            if let Some((d, arm)) = &ev.decision {
-                camera_az.push((d.t_s, arm.camera_azimuth_deg()));
-                if d.command.is_some() {
-                    let sent = pacer.clock_ms((ev.t + 1) as f64);
-                    for &(at, c) in &spikes_since {
-                        // In real time a spike "happened" when its step was due on the wall
-                        // clock: the loop's start plus its simulated time.
-                        spike_lat.add(sent - at, c);
-                    }
-                }
-                spikes_since.clear();
-            }
-        });
-        if let Err(e) = stepped {
-            result = Err(e);
-            break;
-        }
-        done += n;
-        pacer.batch_done(b0, n);
-    }
+    let batch = scene.closed_loop.batch_ms as u64;
+    let result = run_batches(
+        &mut rig,
+        &mut frames,
+        &mut stim,
+        &mut timing,
+        &mut pacer,
+        total,
+        batch,
+    );
     let wall = pacer.wall_seconds();
     // Whatever happened, the arm stops and the outputs are finished.
     let (end, finished) = rig.finish();
-    result?;
+    let done = result?;
     finished?;
-    close_interval(&mut intervals, &mut open_interval, done, &sides);
-    let interrupted = done < total_steps;
+    stim.close(done);
+    let interrupted = done < total;
     let final_az = end.chain.final_arm.camera_azimuth_deg();
     let target = scene.camera.target_azimuth_deg;
     let stats = end.stats(wall);
@@ -342,34 +416,34 @@ pub fn run_loop(
             data,
             &end.chain.summary,
             &end.chain.analysis,
-            &intervals,
+            &stim.intervals,
             secs,
         )?;
-        crate::io::plot::session::tracking(dir, &camera_az, target, secs, &intervals)?;
+        crate::io::plot::session::tracking(dir, &timing.camera_az, target, secs, &stim.intervals)?;
     }
     Ok(LoopSummary {
         engine: end.engine.kind().to_string(),
         adapter: end.engine.adapter(),
         arm: end.arm.name().to_string(),
-        camera: cam.describe(),
+        camera: frames.camera.describe(),
         neurons: end.net.neurons(),
         synapses: end.net.synapses(),
         seed: end.net.seed,
         culture_seed: end.culture.seed,
         mode: if opts.fast { "fast" } else { "realtime" }.to_string(),
         stats,
-        frames,
-        stimulated_left_fraction: frames_stim[0] as f64 / frames.max(1) as f64,
-        stimulated_right_fraction: frames_stim[1] as f64 / frames.max(1) as f64,
+        frames: frames.taken,
+        stimulated_left_fraction: frames.stimulating[0] as f64 / frames.taken.max(1) as f64,
+        stimulated_right_fraction: frames.stimulating[1] as f64 / frames.taken.max(1) as f64,
         realtime: pacer.report(done),
         latency_ms: Latencies {
-            frame_to_stimulation: frame_lat.latency(),
-            spike_to_command: spike_lat.latency(),
+            frame_to_stimulation: timing.frame_to_stimulation.latency(),
+            spike_to_command: timing.spike_to_command.latency(),
         },
         target_azimuth_deg: target,
         final_camera_azimuth_deg: final_az,
         tracking_error_deg: camera::wrap_deg(target - final_az),
-        camera_azimuth_deg: camera_az,
+        camera_azimuth_deg: timing.camera_az,
         arm_fault: end.chain.arm_fault,
         interrupted,
         bursts: end.chain.analysis.summary(),
