@@ -138,9 +138,7 @@ impl SimState {
             || self.last_spike.len() != n
             || self.ring.len() != net.ring_len()
         {
-            return Err(EngineError::Invalid(
-                "the saved state belongs to another network".into(),
-            ));
+            return Err(EngineError::ForeignState);
         }
         let mut packed = Vec::with_capacity(STATE_SECTIONS * n);
         packed.extend_from_slice(&self.v);
@@ -154,21 +152,103 @@ impl SimState {
 /// Why an engine could not start or step.
 #[derive(Debug, thiserror::Error)]
 pub enum EngineError {
-    #[error("no GPU adapter: {0}")]
-    NoAdapter(String),
-    #[error("GPU: {0}")]
-    Gpu(String),
+    /// wgpu sees no adapter at all.
     #[error(
-        "the culture needs a {what} of {needed} bytes, more than this adapter's limit of {limit} \
-         bytes"
+        "no GPU adapter: wgpu found no Vulkan, Metal or DX12 adapter (on Linux without a GPU, \
+         install mesa-vulkan-drivers for the llvmpipe software adapter)"
+    )]
+    NoAdapter,
+    /// `run.gpu_float = "strict"` on an adapter without SPIR-V passthrough.
+    #[error(
+        "GPU: float mode `strict` needs SPIR-V passthrough shaders on Vulkan, which {adapter} \
+         ({backend:?}) does not offer; use --set run.gpu_float=relaxed (not bit-identical to the \
+         CPU engine)"
+    )]
+    NoStrictFloat {
+        adapter: String,
+        backend: wgpu::Backend,
+    },
+    #[error("GPU: cannot open {adapter}: {error}")]
+    Device {
+        adapter: String,
+        error: wgpu::RequestDeviceError,
+    },
+    /// Errors the device reported outside any call (wgpu's uncaptured errors), in order.
+    #[error("GPU: {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    Reported(Vec<wgpu::Error>),
+    #[error("GPU: pipeline creation failed: {0}")]
+    Pipeline(wgpu::Error),
+    #[error(transparent)]
+    Shader(#[from] shader::ShaderError),
+    #[error("GPU: kernel {kernel} declares {declared} bindings but is given {given} buffers")]
+    Bindings {
+        kernel: Kernel,
+        declared: usize,
+        given: usize,
+    },
+    #[error("GPU: device lost while waiting: {0}")]
+    Poll(wgpu::PollError),
+    #[error("GPU: buffer map never completed")]
+    MapLost,
+    #[error("GPU: cannot map results: {0}")]
+    Map(wgpu::BufferAsyncError),
+    #[error("GPU: cannot read results: {0}")]
+    Read(wgpu::MapRangeError),
+    /// A buffer larger than the adapter allows; `cultures` share it (a GPU batch).
+    #[error(
+        "{} needs a {what} of {needed} bytes, more than this adapter's limit of {limit} \
+         bytes{}",
+        if *cultures > 1 { format!("a GPU batch of {cultures} cultures") } else { "the culture".into() },
+        if *cultures > 1 { ": use a smaller gpu_batch" } else { "" }
     )]
     TooLarge {
         what: String,
         needed: u64,
         limit: u64,
+        cultures: usize,
     },
-    #[error("{0}")]
-    Invalid(String),
+    #[error("the saved state belongs to another network")]
+    ForeignState,
+    #[error(
+        "the saved state is at step {state_step}, but this GPU batch of {cultures} cultures is at \
+         step {step}"
+    )]
+    StateStep {
+        state_step: u64,
+        cultures: usize,
+        step: u64,
+    },
+    #[error("stimulation for {steps} steps × {pads} pads needs {} values, got {got}", steps * pads)]
+    StimulusLength {
+        steps: usize,
+        pads: usize,
+        got: usize,
+    },
+    #[error(
+        "a batch of {cultures} cultures needs {cultures} stimulus arrays and outputs, got {stims} \
+         and {outs}"
+    )]
+    BatchInputs {
+        cultures: usize,
+        stims: usize,
+        outs: usize,
+    },
+    #[error("a batch of {steps} steps is larger than the {max} this engine was built for")]
+    BatchTooLong { steps: usize, max: usize },
+    #[error("a GPU batch needs a culture")]
+    EmptyBatch,
+    #[error(
+        "a GPU batch of {cultures} cultures has {neurons} neurons; the engines address at most \
+         {MAX_NEURONS}"
+    )]
+    BatchNeurons { cultures: usize, neurons: usize },
+    #[error("{cultures} cultures are more than one GPU batch can hold")]
+    BatchCultures { cultures: usize },
+    #[error("culture {index} of a GPU batch of {of}")]
+    NoSuchCulture { index: usize, of: usize },
+    /// A session's place in a GPU batch shared by sessions (a sweep's `gpu_batch`).
+    #[error(transparent)]
+    Lane(#[from] gpu::lanes::LaneError),
 }
 
 /// An engine: a network uploaded once, stepped in batches.
@@ -200,11 +280,11 @@ pub trait Engine {
 /// `stim` must hold `steps × pads` amplitudes.
 pub(crate) fn check_stim(stim: &[f32], steps: usize, pads: usize) -> Result<(), EngineError> {
     if stim.len() < steps * pads {
-        return Err(EngineError::Invalid(format!(
-            "stimulation for {steps} steps × {pads} pads needs {} values, got {}",
-            steps * pads,
-            stim.len()
-        )));
+        return Err(EngineError::StimulusLength {
+            steps,
+            pads,
+            got: stim.len(),
+        });
     }
     Ok(())
 }

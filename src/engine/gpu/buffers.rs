@@ -86,6 +86,7 @@ impl Sizes {
                     what: what.into(),
                     needed: bytes,
                     limit,
+                    cultures: 1,
                 });
             }
         }

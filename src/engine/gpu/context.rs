@@ -81,11 +81,7 @@ fn pick_adapter() -> Result<wgpu::Adapter, EngineError> {
     let inst = instance();
     let mut adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::PRIMARY));
     if adapters.is_empty() {
-        return Err(EngineError::NoAdapter(
-            "wgpu found no Vulkan, Metal or DX12 adapter (on Linux without a GPU, install \
-             mesa-vulkan-drivers for the llvmpipe software adapter)"
-                .into(),
-        ));
+        return Err(EngineError::NoAdapter);
     }
     let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
         wgpu::DeviceType::DiscreteGpu => 0,
@@ -107,7 +103,7 @@ pub(super) struct Context {
     /// Whether the kernels are timed (asked for, and the adapter can).
     pub timing: bool,
     /// Errors the device reported since the last batch.
-    pub errors: Arc<Mutex<Vec<String>>>,
+    pub errors: Arc<Mutex<Vec<wgpu::Error>>>,
 }
 
 impl Context {
@@ -126,12 +122,10 @@ impl Context {
             && !(features.contains(wgpu::Features::PASSTHROUGH_SHADERS)
                 && info.backend == wgpu::Backend::Vulkan)
         {
-            return Err(EngineError::Gpu(format!(
-                "float mode `strict` needs SPIR-V passthrough shaders on Vulkan, which {} ({:?}) \
-                 does not offer; use --set run.gpu_float=relaxed (not bit-identical to the CPU \
-                 engine)",
-                info.name, info.backend
-            )));
+            return Err(EngineError::NoStrictFloat {
+                adapter: info.name.clone(),
+                backend: info.backend,
+            });
         }
         let mut required_features = wgpu::Features::empty();
         if float_mode == GpuFloat::Strict {
@@ -151,14 +145,17 @@ impl Context {
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,
         }))
-        .map_err(|e| EngineError::Gpu(format!("cannot open {}: {e}", info.name)))?;
+        .map_err(|error| EngineError::Device {
+            adapter: info.name.clone(),
+            error,
+        })?;
         // wgpu's default handler panics; collect instead.
-        let errors: Arc<Mutex<Vec<String>>> = Arc::default();
+        let errors: Arc<Mutex<Vec<wgpu::Error>>> = Arc::default();
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
-            if let Ok(mut v) = sink.lock() {
-                v.push(e.to_string());
-            }
+            // A poisoned log is still a log: the errors are what matter.
+            let mut v = sink.lock().unwrap_or_else(|p| p.into_inner());
+            v.push(e);
         }));
         Ok(Context {
             device,
@@ -172,16 +169,10 @@ impl Context {
 
     /// Errors the device reported since the last call.
     pub fn take_errors(&self) -> Result<(), EngineError> {
-        let mut v = self
-            .errors
-            .lock()
-            .map_err(|_| EngineError::Gpu("error log poisoned".into()))?;
-        if v.is_empty() {
-            Ok(())
-        } else {
-            let all = v.join("; ");
-            v.clear();
-            Err(EngineError::Gpu(all))
+        let mut v = self.errors.lock().unwrap_or_else(|p| p.into_inner());
+        match v.is_empty() {
+            true => Ok(()),
+            false => Err(EngineError::Reported(std::mem::take(&mut *v))),
         }
     }
 }

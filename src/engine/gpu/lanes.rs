@@ -97,6 +97,29 @@ struct State {
     phase: Phase,
 }
 
+/// Why a session could not take or use its place in a shared GPU batch. The batch's own
+/// failures are shared by every lane (`Arc`).
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum LaneError {
+    #[error("this place in the GPU batch was already taken")]
+    Taken,
+    #[error("gpu_batch: this point's run.gpu_float ({point:?}) is not its batch's ({batch:?})")]
+    FloatMode { point: GpuFloat, batch: GpuFloat },
+    #[error("no session joined the GPU batch")]
+    NoneJoined,
+    #[error("gpu_batch: {0}")]
+    Build(Arc<EngineError>),
+    #[error("this session left the GPU batch")]
+    Left,
+    #[error("the GPU batch is not built yet")]
+    NotBuilt,
+    #[error("the GPU batch is not running")]
+    NotRunning,
+    /// A step of the whole batch failed.
+    #[error("{0}")]
+    Step(Arc<EngineError>),
+}
+
 /// A joined network and the options its session asked for.
 struct Joined {
     net: Network,
@@ -111,7 +134,8 @@ enum Phase {
         open: usize,
     },
     Running(Box<Running>),
-    Failed(String),
+    /// The batch could not be built (every lane gets this).
+    Failed(LaneError),
 }
 
 struct Running {
@@ -126,7 +150,7 @@ struct Running {
 struct Slot {
     live: bool,
     request: Option<Request>,
-    result: Option<Result<BatchOutput, String>>,
+    result: Option<Result<BatchOutput, Arc<EngineError>>>,
 }
 
 struct Request {
@@ -172,7 +196,7 @@ fn build(all: Vec<Option<Joined>>, float_mode: GpuFloat) -> Phase {
         }
     }
     if nets.is_empty() {
-        return Phase::Failed("no session joined the GPU batch".into());
+        return Phase::Failed(LaneError::NoneJoined);
     }
     let k = nets.len();
     match GpuBatch::new(nets, float_mode, max_batch, raster, false) {
@@ -186,7 +210,7 @@ fn build(all: Vec<Option<Joined>>, float_mode: GpuFloat) -> Phase {
                 })
                 .collect(),
         })),
-        Err(e) => Phase::Failed(format!("gpu_batch: {e}")),
+        Err(e) => Phase::Failed(LaneError::Build(Arc::new(e))),
     }
 }
 
@@ -200,9 +224,7 @@ impl Ticket {
         {
             let mut used = inner.used.lock().unwrap_or_else(|e| e.into_inner());
             if *used {
-                return Err(EngineError::Invalid(
-                    "this place in the GPU batch was already taken".into(),
-                ));
+                return Err(LaneError::Taken.into());
             }
             *used = true;
         }
@@ -216,19 +238,18 @@ impl Ticket {
         st.resolve(inner.index, joined, shared.float_mode);
         shared.changed.notify_all();
         if !mode_ok {
-            return Err(EngineError::Invalid(format!(
-                "gpu_batch: this point's run.gpu_float ({:?}) is not its batch's ({:?})",
-                opts.gpu_float, shared.float_mode
-            )));
+            return Err(LaneError::FloatMode {
+                point: opts.gpu_float,
+                batch: shared.float_mode,
+            }
+            .into());
         }
         loop {
             match &st.phase {
                 Phase::Gathering { .. } => st = shared.wait(st),
-                Phase::Failed(why) => return Err(EngineError::Invalid(why.clone())),
+                Phase::Failed(why) => return Err(why.clone().into()),
                 Phase::Running(r) => {
-                    let culture = r.culture_of[inner.index].ok_or_else(|| {
-                        EngineError::Invalid("this session left the GPU batch".into())
-                    })?;
+                    let culture = r.culture_of[inner.index].ok_or(LaneError::Left)?;
                     return Ok(Lane {
                         shared: shared.clone(),
                         culture,
@@ -286,7 +307,10 @@ fn run_rounds(r: &mut Running) {
             })
             .collect();
         let mut outs = vec![BatchOutput::default(); r.lanes.len()];
-        let result = r.batch.step_cultures(&refs, steps, &mut outs);
+        let result = r
+            .batch
+            .step_cultures(&refs, steps, &mut outs)
+            .map_err(Arc::new);
         for (c, out) in outs.into_iter().enumerate() {
             let slot = &mut r.lanes[c];
             let Some(q) = slot.request.as_mut() else {
@@ -294,7 +318,7 @@ fn run_rounds(r: &mut Running) {
             };
             match &result {
                 Err(e) => {
-                    slot.result = Some(Err(e.to_string()));
+                    slot.result = Some(Err(e.clone()));
                     slot.request = None;
                 }
                 Ok(()) => {
@@ -338,10 +362,8 @@ impl Lane {
         let mut st = self.shared.lock();
         match &mut st.phase {
             Phase::Running(r) => f(r),
-            Phase::Failed(why) => Err(EngineError::Invalid(why.clone())),
-            Phase::Gathering { .. } => Err(EngineError::Invalid(
-                "the GPU batch is not built yet".into(),
-            )),
+            Phase::Failed(why) => Err(why.clone().into()),
+            Phase::Gathering { .. } => Err(LaneError::NotBuilt.into()),
         }
     }
 }
@@ -375,7 +397,7 @@ impl Engine for Lane {
         let mut st = self.shared.lock();
         {
             let Phase::Running(r) = &mut st.phase else {
-                return Err(EngineError::Invalid("the GPU batch is not running".into()));
+                return Err(LaneError::NotRunning.into());
             };
             if steps == 0 {
                 *out = BatchOutput {
@@ -403,7 +425,7 @@ impl Engine for Lane {
                         *out = o;
                         Ok(())
                     }
-                    Err(e) => Err(EngineError::Gpu(e)),
+                    Err(e) => Err(LaneError::Step(e).into()),
                 };
             }
             st = self.shared.wait(st);

@@ -79,7 +79,7 @@ impl GpuBatch {
     ) -> Result<GpuBatch, EngineError> {
         let k = nets.len();
         if k == 0 {
-            return Err(EngineError::Invalid("a GPU batch needs a culture".into()));
+            return Err(EngineError::EmptyBatch);
         }
         let max_batch = max_batch.max(1);
         let place = Placement::new(&nets, max_batch);
@@ -93,10 +93,13 @@ impl GpuBatch {
                     what,
                     needed,
                     limit,
-                } if k > 1 => EngineError::Invalid(format!(
-                    "a GPU batch of {k} cultures needs a {what} of {needed} bytes, more than \
-                     this adapter's limit of {limit} bytes: use a smaller gpu_batch"
-                )),
+                    ..
+                } => EngineError::TooLarge {
+                    what,
+                    needed,
+                    limit,
+                    cultures: k,
+                },
                 e => e,
             })?;
         let packed = pack::pack(&nets, &place, raster_capacity)?;
@@ -236,14 +239,12 @@ impl GpuBatch {
                 submission_index: None,
                 timeout: None,
             })
-            .map_err(|e| EngineError::Gpu(format!("device lost while waiting: {e}")))?;
+            .map_err(EngineError::Poll)?;
         rx.recv()
-            .map_err(|_| EngineError::Gpu("buffer map never completed".into()))?
-            .map_err(|e| EngineError::Gpu(format!("cannot map results: {e}")))?;
+            .map_err(|_| EngineError::MapLost)?
+            .map_err(EngineError::Map)?;
         let out = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| EngineError::Gpu(format!("cannot read results: {e}")))?;
+            let view = slice.get_mapped_range().map_err(EngineError::Read)?;
             ranges
                 .iter()
                 .map(|&(o, l)| view[o as usize..(o + l) as usize].to_vec())
@@ -297,17 +298,17 @@ impl GpuBatch {
     ) -> Result<(), EngineError> {
         let k = self.cultures();
         if stims.len() != k || outs.len() != k {
-            return Err(EngineError::Invalid(format!(
-                "a batch of {k} cultures needs {k} stimulus arrays and outputs, got {} and {}",
-                stims.len(),
-                outs.len()
-            )));
+            return Err(EngineError::BatchInputs {
+                cultures: k,
+                stims: stims.len(),
+                outs: outs.len(),
+            });
         }
         if steps > self.place.max_batch {
-            return Err(EngineError::Invalid(format!(
-                "a batch of {steps} steps is larger than the {} this engine was built for",
-                self.place.max_batch
-            )));
+            return Err(EngineError::BatchTooLong {
+                steps,
+                max: self.place.max_batch,
+            });
         }
         for (net, stim) in self.nets.iter().zip(stims) {
             super::check_stim(stim, steps, net.pads())?;
@@ -475,12 +476,11 @@ impl GpuBatch {
         let net = self.culture(c)?;
         let packed = state.packed_for(net)?;
         if self.cultures() > 1 && state.step != self.step {
-            return Err(EngineError::Invalid(format!(
-                "the saved state is at step {}, but this GPU batch of {} cultures is at step {}",
-                state.step,
-                self.cultures(),
-                self.step
-            )));
+            return Err(EngineError::StateStep {
+                state_step: state.step,
+                cultures: self.cultures(),
+                step: self.step,
+            });
         }
         let slots = net.ring_slots;
         let (place, queue) = (&self.place, &self.ctx.queue);
@@ -515,8 +515,9 @@ impl GpuBatch {
     }
 
     fn culture(&self, c: usize) -> Result<&Network, EngineError> {
-        self.nets.get(c).ok_or_else(|| {
-            EngineError::Invalid(format!("culture {c} of a GPU batch of {}", self.nets.len()))
+        self.nets.get(c).ok_or(EngineError::NoSuchCulture {
+            index: c,
+            of: self.nets.len(),
         })
     }
 }

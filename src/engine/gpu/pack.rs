@@ -125,19 +125,17 @@ pub(super) fn pack<'a>(
 ) -> Result<Packed<'a>, EngineError> {
     let k = nets.len();
     if k == 0 {
-        return Err(EngineError::Invalid("a GPU batch needs a culture".into()));
+        return Err(EngineError::EmptyBatch);
     }
     let n = place.neurons();
     if n > MAX_NEURONS {
-        return Err(EngineError::Invalid(format!(
-            "a GPU batch of {k} cultures has {n} neurons; the engines address at most \
-             {MAX_NEURONS}"
-        )));
+        return Err(EngineError::BatchNeurons {
+            cultures: k,
+            neurons: n,
+        });
     }
     if (k as u64) << KIND_CULTURE_SHIFT > u32::MAX as u64 {
-        return Err(EngineError::Invalid(format!(
-            "{k} cultures are more than one GPU batch can hold"
-        )));
+        return Err(EngineError::BatchCultures { cultures: k });
     }
     let mut cultures = Vec::with_capacity(k);
     let mut slot_base = 0u32;

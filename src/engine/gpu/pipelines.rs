@@ -32,7 +32,7 @@ impl Pipelines {
             .map(|d| make(device, float_mode, d.kernel, buffers))
             .collect::<Result<Vec<_>, _>>();
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(EngineError::Gpu(format!("pipeline creation failed: {e}")));
+            return Err(EngineError::Pipeline(e));
         }
         Ok(Pipelines(kernels?))
     }
@@ -99,8 +99,7 @@ fn module(
 ) -> Result<wgpu::ShaderModule, EngineError> {
     Ok(match float_mode {
         GpuFloat::Strict => {
-            let (words, _) =
-                shader::strict_spirv(kernel).map_err(|e| EngineError::Gpu(e.to_string()))?;
+            let (words, _) = shader::strict_spirv(kernel)?;
             // SAFETY: the SPIR-V is naga's translation of WGSL that naga validated; the only
             // change is NoContraction decorations, which restrict the driver and change no
             // interface. The bind group layout matches its bindings (checked by the shader
@@ -134,11 +133,11 @@ fn make(
     let bindings = kernel.bindings();
     let bound = kernel_buffers(kernel, buffers);
     if bound.len() + 2 != bindings.len() {
-        return Err(EngineError::Gpu(format!(
-            "kernel {name} declares {} bindings but is given {} buffers",
-            bindings.len(),
-            bound.len() + 2
-        )));
+        return Err(EngineError::Bindings {
+            kernel,
+            declared: bindings.len(),
+            given: bound.len() + 2,
+        });
     }
     let layout: Vec<_> = bindings
         .iter()
