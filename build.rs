@@ -1,8 +1,10 @@
-//! Build script: decides whether the GPU tests run. With a Vulkan driver installed (an ICD
-//! manifest, `*.json`, in a standard folder, or `VK_ICD_FILENAMES` / `VK_DRIVER_FILES` set) or
-//! with `CULTURESIM_REQUIRE_GPU` set, it turns on `cfg(gpu_tests)`: the GPU tests then run and a
-//! GPU engine that fails to open fails them. Without either, the test runner reports them
-//! ignored, saying why, instead of passing them silently.
+//! Build script: decides whether the GPU and Slurm tests run. With a Vulkan driver installed (an
+//! ICD manifest, `*.json`, in a standard folder, or `VK_ICD_FILENAMES` / `VK_DRIVER_FILES` set)
+//! or with `CULTURESIM_REQUIRE_GPU` set, it turns on `cfg(gpu_tests)`: the GPU tests then run
+//! and a GPU engine that fails to open fails them. With Slurm's `sinfo` on the `PATH` or
+//! `CULTURESIM_REQUIRE_SLURM` set, `cfg(slurm_tests)`: the Slurm sweep test runs, and a cluster
+//! that does not answer fails it. Without them, the test runner reports the tests ignored,
+//! saying why, instead of passing them silently.
 
 use std::path::Path;
 
@@ -28,8 +30,28 @@ fn has_manifest(dir: &Path) -> bool {
     })
 }
 
+/// `name` is an executable file in a folder of `PATH`.
+fn on_path(name: &str) -> bool {
+    std::env::var_os("PATH").is_some_and(|path| {
+        std::env::split_paths(&path).any(|dir| {
+            std::fs::metadata(dir.join(name)).is_ok_and(|m| {
+                use std::os::unix::fs::PermissionsExt;
+                m.is_file() && m.permissions().mode() & 0o111 != 0
+            })
+        })
+    })
+}
+
 fn main() {
     println!("cargo::rustc-check-cfg=cfg(gpu_tests)");
+    println!("cargo::rustc-check-cfg=cfg(slurm_tests)");
+    println!("cargo::rerun-if-env-changed=CULTURESIM_REQUIRE_SLURM");
+    println!("cargo::rerun-if-env-changed=PATH");
+    if on_path("sinfo")
+        || std::env::var_os("CULTURESIM_REQUIRE_SLURM").is_some_and(|x| !x.is_empty())
+    {
+        println!("cargo::rustc-cfg=slurm_tests");
+    }
     println!("cargo::rerun-if-changed=build.rs");
     for var in ENV {
         println!("cargo::rerun-if-env-changed={var}");

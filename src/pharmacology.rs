@@ -12,8 +12,7 @@
 //! | D-AP5 (APV) | NMDA (slow excitatory) | 3.7 µM | 1 | Lodge et al. 1988, Br J Pharmacol 95:957, as quoted \[S\]; Hill 1 [from memory, not re-checked] |
 //! | TTX | TTX-sensitive Na⁺ channels (Nav1.2) | 7.8 nM | 1 | Rosker et al. 2007, Am J Physiol Cell Physiol 293:C783 \[V\]; Hill 1: one toxin molecule blocks one channel (Hille 1968, J Gen Physiol 51:199 \[V, abstract\]) |
 //!
-//! Tags as in `shared/reference/culture_dynamics.md`: \[V\] read in the source's abstract, \[S\] a
-//! secondary summary citing it. Each curve is fitted under its own conditions (agonist
+//! Tags: \[V\] read in the source's abstract, \[S\] a secondary summary citing it. Each curve is fitted under its own conditions (agonist
 //! concentration, preparation): bicuculline, CNQX and D-AP5 are competitive, so their apparent
 //! IC50 rises with the transmitter concentration. This module states the curves; how a blocked
 //! fraction enters the neuron model is the engines' business.

@@ -2,8 +2,12 @@
 //! binned counts: Wagenaar's per-channel bursts ([`channel_bursts`]), network bursts as chains
 //! of overlapping channel bursts ([`network_bursts`]), and the statistics every summary
 //! reports ([`summarize`]: rate, median duration, fraction of spikes in bursts, recruitment,
-//! inter-burst intervals, the burstiness index, the Fano factor). Sources of every rule are in
-//! `shared/reference/culture_dynamics.md` §1b and §2 and in the README.
+//! inter-burst intervals, the burstiness index, the Fano factor). The rules are Wagenaar's:
+//! per-channel bursts and their chaining into network bursts from the `simplex`/`multix`
+//! detector of the Potter lab (D. Wagenaar's "Multixburst" note, 2003, in the
+//! octave-wagenaarlab code, as used by Wagenaar, Pine & Potter 2006, BMC Neurosci 7:11), and
+//! the burstiness index of Wagenaar, Madhavan, Pine & Potter 2005 (J Neurosci 25:680); the
+//! book's "Burst analysis" page gives each rule and its parameters.
 //!
 //! Conventions: an inter-spike interval (ISI) is "under" a limit when it is strictly less; an
 //! interval [start, end] is closed, so two bursts that share a millisecond overlap. Binned

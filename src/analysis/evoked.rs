@@ -25,7 +25,7 @@ pub struct Windows {
 }
 
 impl Default for Windows {
-    /// 500 ms before; 0–25 ms and 25–300 ms after (Jimbo et al. 2000, culture_dynamics §1d).
+    /// 500 ms before; 0–25 ms and 25–300 ms after (Jimbo et al. 2000, Biol Cybern 83:1).
     fn default() -> Self {
         Windows {
             pre_ms: 500,

@@ -1,6 +1,8 @@
 //! Network bursts of the neuron-level spike trains, found as the spikes stream by
-//! ([`PopulationDetector`]): the rule of the project's numpy prototype
-//! (`shared/peers/BURSTS.md`), made causal so that each burst is known when it ends.
+//! ([`PopulationDetector`]): the rule the project's numpy prototype of this culture scored
+//! bursts with (pooled 10 ms bins against a baseline, in the spirit of MEABench's
+//! `burstdet_timeclust`, Wagenaar's MEABench), made causal so that each burst is known when it
+//! ends.
 //!
 //! Pooled spikes of all neurons in 10 ms bins ([`BIN_MS`]). A bin is **active** when its count
 //! is at least [`PopulationRule::factor`] (5) × the baseline and at least

@@ -3,9 +3,9 @@
 //!
 //! Default array MCS 60MEA200/30: an 8×8 grid without its corners, 200 µm pitch, 30 µm pads,
 //! named column-then-row (`23` = column 2, row 3), in name order 12–17, 21–28, …, 82–87, centred
-//! on the dish. Electrode 15 is the internal reference of iR arrays. See
-//! `shared/reference/lvm_format.md` §4. Other layouts load from a TOML file of `[[electrode]]`
-//! tables (`name`, `x_um`, `y_um` relative to the dish centre).
+//! on the dish. Electrode 15 is the internal reference of iR arrays (Multi Channel Systems,
+//! *60MEA200/30iR-Ti* data sheet and the MEA manual). Other arrays load from a TOML file of
+//! `[[electrode]]` tables (`name`, `x_um`, `y_um` relative to the dish centre).
 
 use std::path::{Path, PathBuf};
 

@@ -5,7 +5,7 @@
 //! 0.5 ms half-steps with the same u and I, then u from the *new* v. On the order of reset and
 //! update: the published MATLAB code finds `v >= 30` at the top of a step and resets before
 //! integrating; culturesim integrates, updates u, then tests and resets at the end of the same
-//! step (as the Brian2 and numpy peers in `shared/peers/` do). The arithmetic is identical — the
+//! step (as the Brian2 and numpy versions of this network used for the speed comparison do). The arithmetic is identical — the
 //! u update of the spiking step still sees the overshooting v, as in the published code — and a
 //! spike produced by step n (0-based) is stamped (n + 1) ms, its synaptic input reaching the
 //! target in the step that starts `delay` ms later.

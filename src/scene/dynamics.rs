@@ -32,8 +32,8 @@ impl Tm {
 /// Short-term plasticity per class. Defaults: the class values of Markram et al. 1998 and
 /// Gupta et al. 2000 as used by Maass, Natschläger & Markram 2002 (E→E U 0.5, τ_rec 1.1 s,
 /// τ_facil 0.05 s; E→I 0.05, 0.125 s, 1.2 s; I→E 0.25, 0.7 s, 0.02 s; I→I 0.32, 0.144 s,
-/// 0.06 s; read from UWB-Biocomputing/Graphitti's AllDSSynapses, see
-/// `shared/reference/culture_dynamics.md` §3), except where the stage sets E→E's recovery.
+/// 0.06 s; as implemented in the Graphitti culture simulator's dynamic synapses,
+/// Kawasaki & Stiber 2014, Biol Cybern 108:423), except where the stage sets E→E's recovery.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Plasticity {

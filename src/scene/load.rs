@@ -47,8 +47,7 @@ impl LoadedScene {
     pub fn locate(&self, key: &str) -> Option<String> {
         let path = self.path.as_ref()?;
         let text = crate::files::input::read_text(path, "scene file").ok()?;
-        let doc = toml_edit::Document::parse(text.as_str()).ok()?;
-        let line = key_line(&doc, &text, key)?;
+        let line = written_line(&text, key)?;
         Some(format!("{}:{line}", path.display()))
     }
 
@@ -306,7 +305,6 @@ pub fn parse_scene_text(
     if errors.is_empty() {
         return Ok(scene);
     }
-    let doc = toml_edit::Document::parse(text).ok();
     let errors = errors
         .into_iter()
         .map(|invalid| {
@@ -316,9 +314,7 @@ pub fn parse_scene_text(
                 .find(|(k, _)| *k == invalid.key)
                 .map(|(_, o)| o.clone())
                 .or_else(|| {
-                    doc.as_ref()
-                        .and_then(|d| key_line(d, text, &invalid.key))
-                        .map(|line| format!("{location}:{line}"))
+                    written_line(text, &invalid.key).map(|line| format!("{location}:{line}"))
                 });
             LocatedInvalid { invalid, origin }
         })
@@ -517,21 +513,40 @@ fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()
     Ok(())
 }
 
-/// 1-based line where the dotted key is written in the file, if it is.
-fn key_line(doc: &toml_edit::Document<&str>, text: &str, key: &str) -> Option<usize> {
-    let mut item = doc.as_item();
+/// [`key_line`] of `key`, or of its old name where the file writes that (see [`RENAMED_KEYS`]).
+fn written_line(text: &str, key: &str) -> Option<usize> {
+    key_line(text, key).or_else(|| {
+        RENAMED_KEYS.iter().find_map(|(old, new)| {
+            let rest = key.strip_prefix(new)?;
+            key_line(text, &format!("{old}{rest}"))
+        })
+    })
+}
+
+/// 1-based line where the dotted key is written in the file, if it is. Read with the parser
+/// that read the scene (`toml`'s spanned tables), so any text that loaded is located.
+fn key_line(text: &str, key: &str) -> Option<usize> {
+    use toml::de::{DeTable, DeValue};
+    let root = DeTable::parse(text).ok()?;
+    let mut table = root.get_ref();
+    let mut value: Option<&toml::Spanned<DeValue>> = None;
     for seg in key.split('.') {
-        item = match seg.parse::<usize>() {
-            Ok(i) if item.as_array_of_tables().is_some() || item.as_array().is_some() => {
-                item.get(i)?
-            }
-            _ => item.get(seg)?,
-        };
+        let next = match value.map(|v| v.get_ref()) {
+            None => table
+                .iter()
+                .find(|(k, _)| k.get_ref() == seg)
+                .map(|(_, v)| v),
+            Some(DeValue::Table(t)) => t.iter().find(|(k, _)| k.get_ref() == seg).map(|(_, v)| v),
+            Some(DeValue::Array(a)) => a.get(seg.parse::<usize>().ok()?),
+            Some(_) => None,
+        }?;
+        if let DeValue::Table(t) = next.get_ref() {
+            table = t;
+        }
+        value = Some(next);
     }
-    let span = item
-        .span()
-        .or_else(|| item.as_table().and_then(|t| t.span()))?;
-    Some(text[..span.start.min(text.len())].matches('\n').count() + 1)
+    let start = value?.span().start;
+    Some(text[..start.min(text.len())].matches('\n').count() + 1)
 }
 
 /// Remove `plating.clusters` where `plating.adhesion` is not `"clusters"`.
@@ -563,12 +578,13 @@ mod tests {
     #[test]
     fn key_line_finds_tables_and_arrays() {
         let text = "[plating]\nsurvival = 2.0\n\n[[stimulus.epochs]]\nduration_s = 1\npads = \"none\"\n[[stimulus.epochs]]\nduration_s = -1\npads = \"left\"\n";
-        let doc = toml_edit::Document::parse(text).unwrap();
-        assert_eq!(key_line(&doc, text, "plating.survival"), Some(2));
+        assert_eq!(key_line(text, "plating.survival"), Some(2));
+        assert_eq!(key_line(text, "stimulus.epochs.1.duration_s"), Some(8));
+        assert_eq!(key_line(text, "dish.size_um"), None);
+        // An integer past i64, which a float key reads, is located too.
         assert_eq!(
-            key_line(&doc, text, "stimulus.epochs.1.duration_s"),
-            Some(8)
+            key_line("[dish]\nsize_um = 18446744073709551615\n", "dish.size_um"),
+            Some(2)
         );
-        assert_eq!(key_line(&doc, text, "dish.size_um"), None);
     }
 }

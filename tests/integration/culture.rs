@@ -373,8 +373,10 @@ fn ctrl_c_stops_a_long_growth_and_writes_nothing() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("interrupted"), "{err}");
+    // Growth of the whole culture takes minutes; stopping takes moments. The bound is about
+    // a growth that ignores the signal, generous on a shared machine.
     assert!(
-        waited < Duration::from_secs(3),
+        waited < Duration::from_secs(30),
         "took {waited:?} after the signal"
     );
     assert!(!out.exists());

@@ -1,6 +1,8 @@
 //! Property-based fuzzing (proptest) of the four parsers of untrusted input: the scene loader,
 //! the culture-file reader, the LVM reader and the Manus CAN frame decoder. Each target must
-//! never panic, and every error must be a message (non-empty text). The suite runs a few
+//! never panic, and every error must say where: the scene's file (and, for a bad value, its
+//! dotted key, with its line where the file writes it), the culture file, the LVM text and its
+//! line, the CAN id. The suite runs a few
 //! thousand cases in all; `CULTURESIM_FUZZ_CASES=N` raises each target's count for a longer
 //! run (README, Hardening).
 
@@ -95,7 +97,26 @@ proptest! {
     fn scene_loader_never_panics(text in scene_text(), noise in ".{0,40}") {
         for t in [text.clone(), format!("{text}{noise}")] {
             if let Err(e) = parse_scene_text(&t, "fuzz.toml", &[], None) {
-                prop_assert!(!e.to_string().is_empty());
+                let m = e.to_string();
+                prop_assert!(m.contains("fuzz.toml"), "names no file: {m}");
+                if let culturesim::scene::SceneError::Invalid { errors, .. } = &e {
+                    prop_assert!(!errors.is_empty());
+                    for inv in errors {
+                        // A dotted key of the scene, in the message; its line where the file
+                        // writes it.
+                        let key = &inv.invalid.key;
+                        prop_assert!(key.contains('.') && m.contains(key.as_str()), "{m}");
+                        let table = key.split('.').next().unwrap_or("");
+                        let written = t.contains(&format!("[{table}]"))
+                            && t.contains(&format!("{} =", key.rsplit('.').next().unwrap_or("")));
+                        if written {
+                            prop_assert!(
+                                inv.origin.as_deref().is_some_and(|o| o.starts_with("fuzz.toml:")),
+                                "{key} is written in the file but its line is not named: {m}"
+                            );
+                        }
+                    }
+                }
             }
         }
     }
@@ -146,7 +167,12 @@ proptest! {
         bytes.truncate(cut.index(bytes.len() + 1));
         let text = String::from_utf8_lossy(&bytes);
         if let Err(e) = parse_lvm(&text) {
-            prop_assert!(!e.to_string().is_empty());
+            // The text's name and, for a parse error, its line.
+            let m = e.to_string();
+            prop_assert!(m.starts_with("<text>"), "{m}");
+            if let culturesim::io::lvm::LvmError::Parse { line, .. } = &e {
+                prop_assert!(*line >= 1 && m.starts_with(&format!("<text>:{line}: ")), "{m}");
+            }
         }
     }
 }
@@ -161,11 +187,10 @@ proptest! {
     ) {
         let ids = Ids::default();
         let f = Frame::new(id, &data).unwrap();
-        if let Err(e) = decode_arm(&f, &ids) {
-            prop_assert!(!e.to_string().is_empty());
-        }
-        if let Err(e) = decode_pc(&f, &ids) {
-            prop_assert!(!e.to_string().is_empty());
+        // The frame's CAN id, as the message writes it.
+        for e in [decode_arm(&f, &ids).err(), decode_pc(&f, &ids).err()].into_iter().flatten() {
+            let m = e.to_string();
+            prop_assert!(m.contains("CAN id") && m.contains(&format!("{id:#x}").trim_start_matches("0x").to_string()), "{m}");
         }
     }
 }

@@ -5,7 +5,9 @@
 //! killed mid-way resumes to the same table. Runs are 2–6 s of the paper culture on the CPU.
 //!
 //! The Slurm test needs a cluster answering `sinfo` (`scripts/slurm-local.sh` starts one on this
-//! machine): it fails where `CULTURESIM_REQUIRE_SLURM=1` (CI) and skips, saying why, elsewhere.
+//! machine). The build script turns it on (`cfg(slurm_tests)`) where `sinfo` is installed or
+//! `CULTURESIM_REQUIRE_SLURM` is set (CI): it then fails if no cluster answers. Elsewhere the
+//! test runner reports it ignored, with the reason.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -44,8 +46,10 @@ fn point_json(dir: &Path, k: usize) -> serde_json::Value {
     serde_json::from_str(&text).expect("point.json is JSON")
 }
 
-/// A cluster that answers `sinfo` with a usable node; panics where CI promises one.
-fn slurm_ready() -> bool {
+/// A cluster that answers `sinfo` with a usable node: the Slurm tests run only where `sinfo`
+/// is installed (or `CULTURESIM_REQUIRE_SLURM` is set), so a cluster that does not answer
+/// there fails them, saying how to start one.
+fn assert_slurm_up() {
     let up = Command::new("sinfo")
         .args(["-h", "-o", "%T"])
         .output()
@@ -54,23 +58,25 @@ fn slurm_ready() -> bool {
             o.status.success() && s.lines().any(|l| l.contains("idle") || l.contains("mix"))
         })
         .unwrap_or(false);
-    if !up {
-        let why = "no Slurm cluster answers `sinfo` (start one with scripts/slurm-local.sh)";
-        if std::env::var("CULTURESIM_REQUIRE_SLURM").is_ok_and(|v| v == "1") {
-            panic!("CULTURESIM_REQUIRE_SLURM=1 but {why}");
-        }
-        eprintln!("skipping the Slurm sweep test: {why}");
-    }
-    up
+    assert!(
+        up,
+        "Slurm is installed (or CULTURESIM_REQUIRE_SLURM is set) but no cluster answers \
+         `sinfo` with an idle node: start one with scripts/slurm-local.sh"
+    );
 }
 
-#[test]
-fn a_grid_gives_the_same_table_locally_and_as_a_slurm_array_job() {
+/// The 2×2 grid's table, run here.
+fn local_table() -> String {
     let local = tempfile::tempdir().unwrap();
     let file = sweep_file(local.path(), 6.0, GRID_2X2);
     let out = sweep(&file, &["--jobs", "2"]);
     assert_eq!(code(&out), 0, "{}", stderr(&out));
-    let expected = table(local.path());
+    table(local.path())
+}
+
+#[test]
+fn a_grid_gives_one_row_per_point_in_order() {
+    let expected = local_table();
     let lines: Vec<&str> = expected.lines().collect();
     assert_eq!(
         lines[0],
@@ -81,10 +87,17 @@ fn a_grid_gives_the_same_table_locally_and_as_a_slurm_array_job() {
     assert!(lines[2].starts_with("1,20,2,ok,,"), "{expected}");
     assert!(lines[3].starts_with("2,40.0,1,ok,,"), "{expected}");
     assert!(!expected.contains("failed"), "{expected}");
+}
 
-    if !slurm_ready() {
-        return;
-    }
+#[test]
+#[cfg_attr(
+    not(slurm_tests),
+    ignore = "no Slurm here: sinfo is not installed (apt-get install slurm-wlm munge, then \
+              scripts/slurm-local.sh); CI sets CULTURESIM_REQUIRE_SLURM=1"
+)]
+fn a_grid_gives_the_same_table_locally_and_as_a_slurm_array_job() {
+    assert_slurm_up();
+    let expected = local_table();
     let cluster = tempfile::tempdir().unwrap();
     let file = sweep_file(cluster.path(), 6.0, GRID_2X2);
     let out = sweep(

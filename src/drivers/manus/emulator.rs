@@ -1,4 +1,4 @@
-//! The Manus emulator: the arm's side of the bus, as §13 of the protocol reference models it.
+//! The Manus emulator: the arm's side of the bus, as the public drivers and their comments describe it.
 //! Each cycle (`cycle_s`, 60 ms by default) it integrates the velocities of the last reply it
 //! accepted over the elapsed time, then emits 0x350 (status, axes 1-3), 0x360 (axes 4-6,
 //! gripper) and 0x37F (the reply slot). Like the real arm it latches the last command: a missed

@@ -1,6 +1,9 @@
 //! The Manus ARM (Exact Dynamics MANUS / ARM) over CAN in "transparent mode", and its emulator.
-//! The protocol and the confidence of every fact are in `shared/reference/manus_arm_protocol.md`;
-//! what is uncertain there is configurable here ([`ManusConfig`], [`EmulatorConfig`]).
+//! The vendor's *Transparent Mode Manual* is not public: every fact below comes from public driver
+//! code — Exact Dynamics' own 1993 example program (*MANUS II PC CAN PROGRAM*, A.H.A. Blom),
+//! T. Ueshiba's `TUCan++` (AIST), the UMass Lowell ROS driver `uml-robotics/manus_arm` (the
+//! one Shultz et al. 2014 drove) and the `control-codez` controller — and what they leave
+//! uncertain is configurable here ([`ManusConfig`], [`EmulatorConfig`]).
 //!
 //! # Bus
 //! 250 kbit/s (set on the interface by the user: `ip link set can0 type can bitrate 250000`),

@@ -1,15 +1,16 @@
 //! LabVIEW Measurement (.lvm) text files: a streaming writer and a streaming reader.
 //!
 //! The layout is the one LabVIEW's "Write To Measurement File" (writer version 2) puts on disk,
-//! as pinned in `shared/reference/lvm_format.md` §1: CR LF line ends, tab (or comma) between
+//! (National Instruments, *LabVIEW Measurement File (.lvm)* format description, and files
+//! LabVIEW writes): CR LF line ends, tab (or comma) between
 //! cells, a two-cell-per-line file header closed by `***End_of_Header***` and a separator-only
-//! line, a segment header whose lines are padded to the column-line width (§1.5), the column line
-//! `X_Value … Comment`, then one row per sample and a blank line after the rows (§1.6). Numbers
-//! are written as LabVIEW writes them (§1.7, [`format_number`]): 6 decimals in fixed notation,
+//! line, a segment header whose lines are padded to the column-line width, the column line
+//! `X_Value … Comment`, then one row per sample and a blank line after the rows. Numbers
+//! are written as LabVIEW writes them ([`format_number`]): 6 decimals in fixed notation,
 //! a 6-decimal mantissa with a signed exponent outside 1e-4 ≤ |x| < 1e7, exact binary ties in
 //! fixed notation rounded toward zero. Units: x and `Delta_X` in seconds; values in the file's Y
 //! unit (`Volts` by default — store DAQ-input volts, since fixed notation resolves only 1e-6 of
-//! the unit). Text is ASCII only (§1.8): LabVIEW reads cp1252, so the writer refuses anything
+//! the unit). Text is ASCII only: LabVIEW reads cp1252, so the writer refuses anything
 //! else rather than garble it.
 //!
 //! Both directions stream with bounded memory: [`LvmWriter`] formats one row at a time into a
@@ -18,7 +19,7 @@
 //! repeated file headers, `***Start_Special***` blocks, comma or tab, decimal comma, LF or CR LF)
 //! and turns anything else into an [`LvmError`] naming the line; it never panics on input.
 //!
-//! Files: `number` (the §1.7 number text), `writer` ([`LvmWriter`], [`LvmWriteOptions`],
+//! Files: `number` (the number text), `writer` ([`LvmWriter`], [`LvmWriteOptions`],
 //! [`LvmWriteError`]), `reader` ([`LvmReader`], [`LvmError`]) with `header` (the file and
 //! segment headers and the column line), `data` (whole files in memory: [`LvmData`],
 //! [`read_lvm`], [`parse_lvm`]). Everything is reached at `crate::io::lvm::*`. This file holds
@@ -71,7 +72,7 @@ impl Separator {
     }
 }
 
-/// X column layout (§1.4).
+/// X column layout.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum XColumns {
     /// No x stored; row cell 0 is empty, x = X0 + i·Delta_X.
@@ -92,7 +93,7 @@ impl XColumns {
         }
     }
 
-    /// Column-line width W for `n` channels, the Comment column included (§1.5).
+    /// Column-line width W for `n` channels, the Comment column included.
     fn width(self, n: usize) -> usize {
         match self {
             XColumns::No | XColumns::One => n + 2,

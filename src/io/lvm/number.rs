@@ -1,16 +1,16 @@
-//! Number text of LVM files (lvm_format.md §1.7): what LabVIEW writes for a double, what that
+//! Number text of LVM files: what LabVIEW writes for a double, what that
 //! text reads back as ([`recorded_value`]), and the `X0` cells. Pure functions on `f64`; the
 //! unit is whatever the column holds (seconds for x, the Y unit for values). The decimal comma
 //! is a parameter (`point`) so the writer formats straight into its row buffer.
 
 use std::fmt::Write as _;
 
-/// Format a number as LabVIEW writes it (§1.7).
+/// Format a number as LabVIEW writes it.
 ///
 /// x = 0 or -4 ≤ floor(log10|x|) ≤ 6 → fixed with 6 decimals, exact binary ties rounded toward
 /// zero (0.0234375 → "0.023437"); otherwise a mantissa with 6 decimals, `E`, explicit sign and
 /// unpadded exponent ("1.953125E-5", "1.000000E+7"), ties there rounded half away from zero as
-/// the reference generator does (LabVIEW's behaviour is unconfirmed, §1.7). NaN → "NaN",
+/// the reference generator does (LabVIEW's behaviour is unconfirmed). NaN → "NaN",
 /// ±inf → "Inf"/"-Inf", -0.0 → "-0.000000". The fixed/exponent choice uses the exact value of
 /// the f64, not a rounded logarithm. The decimal comma is applied by the writer.
 pub fn format_number(x: f64) -> String {
@@ -25,7 +25,7 @@ const FIXED_MIN: f64 = 1e-4;
 /// Fixed notation up to (excluding) this |x|; 1e7 is exact in binary.
 const FIXED_END: f64 = 1e7;
 
-/// Append the §1.7 text of `x` with `point` as the decimal separator.
+/// Append the LVM text of `x` with `point` as the decimal separator.
 pub(super) fn push_number(out: &mut Vec<u8>, x: f64, point: u8) {
     if x.is_nan() {
         out.extend_from_slice(b"NaN");
@@ -46,7 +46,7 @@ pub(super) fn push_number(out: &mut Vec<u8>, x: f64, point: u8) {
     }
 }
 
-/// The value a number reads back as from its §1.7 text (what [`format_number`] writes, parsed):
+/// The value a number reads back as from its LVM text (what [`format_number`] writes, parsed):
 /// without formatting in the fixed range, where the text is N millionths and the nearest f64
 /// to N·10⁻⁶ is N / 10⁶ in IEEE division (N < 2⁵³ and 10⁶ are exact).
 pub fn recorded_value(x: f64) -> f64 {
@@ -197,7 +197,7 @@ fn push_padded(out: &mut Vec<u8>, v: u64, width: usize) {
 
 #[cfg(test)]
 mod tests {
-    //! Pins: number text against every §1.7 example and, value for value, against the reference
+    //! Pins: number text against every example of LabVIEW's number text and, value for value, against the reference
     //! generator's `lv_number`; `recorded_value` against the text read back.
 
     use std::io::Write as _;

@@ -1,6 +1,6 @@
-//! Test fixtures shared by the LVM unit tests: the reference sample and its generator
-//! (`shared/reference/lvm`, copied to `tests/fixtures/lvm`), the sample's lines for edits, a
-//! parse that reports the line of an error, and a seeded xorshift for values.
+//! Test fixtures shared by the LVM unit tests: the sample recording and its generator
+//! (`tests/fixtures/lvm`), the sample's lines for edits, a parse that reports the line of an
+//! error, and a seeded xorshift for values.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -10,27 +10,17 @@ use super::{LvmData, LvmError, LvmReader, data::collect};
 pub(super) const SAMPLE: &str = "lvm/mea60_1kHz_2s.lvm";
 pub(super) const GENERATOR: &str = "lvm/make_mea_lvm.py";
 
-/// `shared/reference`, beside or inside the crate (`CULTURESIM_REFERENCE` overrides).
+/// The fixtures folder, `tests/fixtures` (`CULTURESIM_FIXTURES` overrides).
 pub(super) fn reference_dir() -> PathBuf {
-    let base = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut candidates = Vec::new();
-    if let Some(dir) = std::env::var_os("CULTURESIM_REFERENCE") {
-        candidates.push(PathBuf::from(dir));
-    }
-    // The sample and its generator are copied into the repository (tests/fixtures/lvm, from
-    // shared/reference/lvm) so the tests run on a bare clone.
-    candidates.push(base.join("tests/fixtures"));
-    candidates.push(base.join("shared/reference"));
-    candidates.push(base.join("../shared/reference"));
-    for c in &candidates {
-        if c.join(SAMPLE).is_file() {
-            return c.clone();
-        }
-    }
-    panic!(
-        "the LVM reference files are missing: looked for {SAMPLE} under {candidates:?} \
-         (set CULTURESIM_REFERENCE to the shared/reference folder)"
+    let dir = std::env::var_os("CULTURESIM_FIXTURES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures"));
+    assert!(
+        dir.join(SAMPLE).is_file(),
+        "the LVM fixture {SAMPLE} is missing under {}",
+        dir.display()
     );
+    dir
 }
 
 pub(super) fn sample_bytes() -> Vec<u8> {

@@ -23,12 +23,12 @@ pub struct LvmWriteOptions {
     pub time: String,
     /// `Operator` header value; default "culturesim".
     pub operator: String,
-    /// `Description` header line (after `Operator`), escaped like a comment (§1.4).
+    /// `Description` header line (after `Operator`), escaped like a comment.
     pub description: Option<String>,
     /// Written, escaped, in the first data row's Comment cell.
     pub comment: Option<String>,
     /// `Y_Unit_Label` of every channel; default "Volts". Empty: the line is left out, as
-    /// LabVIEW 2026 does for channels without a unit (§1.3).
+    /// LabVIEW 2026 does for channels without a unit.
     pub y_unit: String,
 }
 
@@ -54,7 +54,9 @@ impl Default for LvmWriteOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum LvmWriteError {
     /// `decimal_comma` with [`Separator::Comma`](super::Separator::Comma).
-    #[error("LVM: a decimal comma needs the tab separator (lvm_format.md §1.7)")]
+    #[error(
+        "LVM: a decimal comma needs the tab separator (with a comma separator every number would split in two)"
+    )]
     DecimalCommaNeedsTab,
     /// An empty channel list.
     #[error("LVM: at least one channel is needed")]
@@ -63,8 +65,8 @@ pub enum LvmWriteError {
     #[error("LVM channel name is empty")]
     EmptyChannelName { channel: usize },
     /// `what` (a channel name, the operator, the Y unit, the description or comment) holds a
-    /// character outside ASCII (§1.8).
-    #[error("LVM {what} {text:?} is not ASCII (LabVIEW reads cp1252; lvm_format.md §1.8)")]
+    /// character outside ASCII.
+    #[error("LVM {what} {text:?} is not ASCII (LabVIEW reads cp1252)")]
     NotAscii { what: &'static str, text: String },
     /// A header or column-line cell holds a control character or the separator.
     #[error(
@@ -137,7 +139,7 @@ fn check_ascii(what: &'static str, text: &str) -> Result<(), LvmWriteError> {
     }
 }
 
-/// Comment/Description escaping (§1.4): `\` → `\\`, control characters → `\XX` hex. The
+/// Comment/Description escaping: `\` → `\\`, control characters → `\XX` hex. The
 /// separator is escaped too (`\2C` for a comma), so the row keeps its cell count; LabVIEW's
 /// handling of a comma in a comma-separated comment is not known.
 fn escape_text(what: &'static str, text: &str, sep: u8) -> Result<Vec<u8>, LvmWriteError> {
@@ -200,7 +202,7 @@ fn check_time(time: &str) -> Result<(), LvmWriteError> {
 ///
 /// One segment (`Multi_Headings No`), `Samples` = the `samples` given up front, X0 = 0,
 /// `Delta_X` = `delta_x_s`. The x of row i is i·`delta_x_s`. Lines end CR LF; cell counts follow
-/// §1.5 and the skeleton §1.9; [`LvmWriter::finish`] writes the blank line after the rows.
+/// the segment header and the skeleton of a LabVIEW file; [`LvmWriter::finish`] writes the blank line after the rows.
 pub struct LvmWriter<W: Write> {
     out: BufWriter<W>,
     sep: u8,
@@ -278,7 +280,7 @@ impl<W: Write> LvmWriter<W> {
             h.extend_from_slice(value);
             h.extend_from_slice(b"\r\n");
         };
-        // The file header: exactly two cells per line (§1.5, lvm_read pitfall 2).
+        // The file header: exactly two cells per line (readers such as `lvm_read` count them).
         tag_line(&mut h, MAGIC, b"");
         tag_line(&mut h, b"Writer_Version", b"2");
         tag_line(&mut h, b"Reader_Version", b"2");
@@ -450,7 +452,7 @@ impl<W: Write> LvmWriter<W> {
 
 #[cfg(test)]
 mod tests {
-    //! Pins: the writer against the sample file byte for byte and against the §1.9 skeleton in
+    //! Pins: the writer against the sample file byte for byte and against the skeleton of a LabVIEW file in
     //! every layout, round trips through the reader within 5e-7, and bad input refused.
 
     use super::*;

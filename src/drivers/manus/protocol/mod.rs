@@ -1,7 +1,7 @@
 //! Manus ARM transparent-mode frames as pure data: identifiers, encode and decode of every
 //! frame, status and message codes, scaling to SI units (mm, deg, mm/s, deg/s) and the speed
 //! maxima. No I/O and no clock: everything here is a function of its arguments. The layouts are
-//! documented in the parent module and in `shared/reference/manus_arm_protocol.md` (§3-§6).
+//! documented in the parent module (from the public driver code it names).
 //!
 //! Input frames never panic a decoder: a frame with an unknown identifier, the wrong length, an
 //! extended identifier or the remote flag is a [`DecodeError`], which the driver counts and

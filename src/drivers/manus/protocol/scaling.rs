@@ -1,4 +1,4 @@
-//! Units of the protocol (reference §4, §6): position LSBs (0.022 mm, 0.1 deg), velocity units
+//! Units of the protocol (from the public drivers the parent module names): position LSBs (0.022 mm, 0.1 deg), velocity units
 //! (1.1 mm/s, 5 deg/s, the joint unit a guess), the speed maxima of the velocity bytes, the
 //! arm's joint and cartesian limits, and the pure conversions between raw values and SI
 //! (mm, deg, mm/s, deg/s), rounded and saturated, never wrapped.

@@ -1,4 +1,4 @@
-//! Status and message codes of 0x350 bytes 0-1 (reference §5): the class in bits 7-6 of
+//! Status and message codes of 0x350 bytes 0-1 (from the public drivers the parent module names): the class in bits 7-6 of
 //! byte 0, the active control box in bits 3-0, the message code in byte 1, TU's combined code
 //! `(byte0 & 0xC0) | byte1` and the sources' names for each code.
 
