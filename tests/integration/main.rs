@@ -1,6 +1,6 @@
 //! The one integration-test binary, with modules by concern: `architecture` (no import cycle
 //! between files or folders of `src/`), `cli` (the binary's commands and
-//! exit codes), `scenes` (loading, overrides, validation), `culture` (plating and growth
+//! exit codes), `docs` (the book's scene-key reference against the loader), `scenes` (loading, overrides, validation), `culture` (plating and growth
 //! statistics against what the model promises), `formats` (the culture file, LVM), `fuzz`
 //! (property-based: every parser of untrusted input), `regression` (the golden hash of a seeded
 //! scene), `engines`, `models`, `parity` and `shaders` (the two engines and their shaders),
@@ -19,6 +19,7 @@ mod cli;
 mod closed_loop;
 mod common;
 mod culture;
+mod docs;
 mod dynamics;
 mod engines;
 mod formats;
