@@ -26,5 +26,6 @@ pub mod limits;
 pub mod pharmacology;
 pub mod scene;
 pub mod session;
+pub mod simulation;
 pub mod stimulus;
 pub mod sweep;

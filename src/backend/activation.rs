@@ -3,6 +3,7 @@
 //! Times in s, β in s⁻¹ (the paper's 1 s⁻¹), δ dimensionless (0.1).
 
 /// Part 3: the activation vector.
+#[derive(Clone)]
 pub struct Activation {
     beta_per_s: f64,
     delta: f64,

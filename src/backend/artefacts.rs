@@ -9,6 +9,7 @@
 /// on the stimulus over an exponential window of about a second, means removed, so a pad's
 /// resting level does not leak into the gain. The backend knows what it stimulated, not how the
 /// artefact couples into the signal.
+#[derive(Clone)]
 pub struct Artefacts {
     blank_steps: u64,
     subtract: bool,

@@ -14,6 +14,7 @@ pub struct Template {
 }
 
 /// Part 4: nearest template with a dead band.
+#[derive(Clone)]
 pub struct Decoder {
     pub templates: Vec<Template>,
     pub deadband: f64,

@@ -20,6 +20,7 @@ use crate::scene::{NoiseEstimate, Polarity};
 pub const MAD_TO_SD: f64 = 0.6745;
 
 /// Part 2: threshold-crossing spike detector.
+#[derive(Clone)]
 pub struct Detector {
     window: u64,
     threshold_sd: f64,

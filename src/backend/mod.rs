@@ -83,6 +83,7 @@ pub struct Decision {
 }
 
 /// The whole chain.
+#[derive(Clone)]
 pub struct Backend {
     names: Vec<String>,
     notch: Notch,

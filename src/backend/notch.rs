@@ -8,6 +8,7 @@ use biquad::{Biquad, Coefficients, DirectForm2Transposed, ToHertz, Type};
 use super::{BackendError, RATE_HZ};
 
 /// Part 1: notch filters, one chain per channel.
+#[derive(Clone)]
 pub struct Notch {
     chains: Vec<Vec<DirectForm2Transposed<f64>>>,
 }

@@ -129,6 +129,10 @@ pub struct RunArgs {
     /// Write every neuron spike to this CSV file: t_ms,neuron (a spike of step n at n + 1 ms).
     #[arg(long, value_name = "FILE.csv")]
     pub spikes: Option<PathBuf>,
+    /// Write the run as an NWB 2 file: electrodes, the pad signal, every neuron as a unit,
+    /// the stimulation, the drugs and the scene (needs Python 3 with numpy and pynwb).
+    #[arg(long, value_name = "FILE.nwb")]
+    pub nwb: Option<PathBuf>,
     #[command(flatten)]
     pub outputs: OutputArgs,
     #[command(flatten)]

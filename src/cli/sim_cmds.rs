@@ -58,13 +58,19 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .file("the stimulation record of --lvm", stim_record.as_deref())
         .file("--summary", a.outputs.summary.as_deref())
         .file("--spikes", a.spikes.as_deref())
+        .file("--nwb", a.nwb.as_deref())
         .file("--record", a.outputs.record.as_deref())
         .folder("--plots", a.outputs.plots.as_deref())
         .input("the scene", Some(&a.scene))
         .input("the culture file (--culture)", a.culture.as_deref())
         .acquire()?;
     let loaded = load(Some(&a.scene), &args)?;
+    // The NWB writer is Python's: missing, it is named before any work (exit 2).
+    if a.nwb.is_some() {
+        crate::io::nwb::check_python()?;
+    }
     let opts = RunOptions {
+        nwb: a.nwb,
         culture: a.culture,
         duration_s: a.duration,
         lvm: a.lvm,

@@ -360,6 +360,7 @@ pub fn run_loop(
             plots: opts.plots.is_some(),
             stop: opts.stop.clone(),
             gpu_batch: opts.gpu_batch,
+            ..Default::default()
         },
         notice,
     )?;

@@ -30,7 +30,7 @@ impl ArmState {
 }
 
 /// What drives an arm: one command for one control period at a time.
-pub trait Arm {
+pub trait Arm: Send {
     /// Apply `command` for `duration_s`; returns the state after it.
     fn command(&mut self, command: Option<ArmCommand>, duration_s: f64) -> ArmState;
     /// Stop all motion now.
@@ -39,6 +39,10 @@ pub trait Arm {
     /// A latched fault that keeps the arm from moving (a real arm's error status, a lost
     /// link), in words; `None` when it can move.
     fn fault(&self) -> Option<String> {
+        None
+    }
+    /// The simulated arm, if this is it (its state can be saved and restored).
+    fn as_sim(&self) -> Option<&SimArm> {
         None
     }
 }
@@ -73,6 +77,9 @@ impl SimArm {
 }
 
 impl Arm for SimArm {
+    fn as_sim(&self) -> Option<&SimArm> {
+        Some(self)
+    }
     fn command(&mut self, command: Option<ArmCommand>, duration_s: f64) -> ArmState {
         let step = self.speed_deg_per_s * duration_s.max(0.0);
         let (joint, delta) = match command {

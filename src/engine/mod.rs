@@ -252,7 +252,7 @@ pub enum EngineError {
 }
 
 /// An engine: a network uploaded once, stepped in batches.
-pub trait Engine {
+pub trait Engine: Send {
     fn kind(&self) -> EngineKind;
     /// The device it runs on (the CPU, or the GPU adapter's name and backend).
     fn adapter(&self) -> String;

@@ -4,5 +4,6 @@
 
 pub mod live;
 pub mod lvm;
+pub mod nwb;
 pub mod plot;
 pub mod record;

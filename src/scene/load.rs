@@ -19,6 +19,9 @@ pub struct LoadedScene {
     /// also seeds a run of an already built culture (`run --culture`), whose own seed is the
     /// run's otherwise.
     pub seed_given: bool,
+    /// The scene file's text as written (empty for the built-in defaults or a scene built in
+    /// code): kept for the outputs that record the scene (NWB).
+    pub text: String,
 }
 
 impl LoadedScene {
@@ -26,6 +29,7 @@ impl LoadedScene {
     pub fn from_scene(scene: Scene) -> LoadedScene {
         LoadedScene {
             scene,
+            text: String::new(),
             path: None,
             base_dir: PathBuf::from("."),
             seed_given: false,
@@ -149,6 +153,7 @@ pub fn load_scene_text(
         });
     Ok(LoadedScene {
         scene,
+        text: text.to_string(),
         path: path.map(Path::to_path_buf),
         base_dir,
         seed_given,

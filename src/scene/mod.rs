@@ -34,6 +34,10 @@ use serde::{Deserialize, Serialize};
 /// write takes, and which `culturesim scene` prints with no file.
 pub const DEFAULT_SCENE_PATH: &str = "scenes/paper_left_right.toml";
 
+/// The default scene's text, as shipped ([`DEFAULT_SCENE_PATH`]), for callers with no clone of
+/// the repository beside them (the Python package's `load_scene()`). It names no other file.
+pub const DEFAULT_SCENE_TOML: &str = include_str!("../../scenes/paper_left_right.toml");
+
 /// The scene `bench` scales when none is given: the paper's uniformly plated culture, on which
 /// every speed figure in the README is measured.
 pub const BENCH_SCENE_PATH: &str = "scenes/paper_uniform.toml";

@@ -13,7 +13,7 @@ use super::SessionError;
 use super::emit::Outputs;
 use crate::analysis::{Analysis, BurstTracker};
 use crate::backend::{Backend, BackendSummary, Decision};
-use crate::drivers::arm::{Arm, ArmState};
+use crate::drivers::arm::{Arm, ArmState, SimArm};
 use crate::io::plot::PlotData;
 
 /// Backend, arm and outputs.
@@ -30,6 +30,8 @@ pub struct Chain {
 pub struct StepEvent<'a> {
     /// The dish state's step (0-based; it ends at `t + 1` ms).
     pub t: u64,
+    /// The dish state: each electrode's value as the LVM file stores it (volts).
+    pub row: &'a [f64],
     /// Channels the detector found a spike on.
     pub detected: &'a [usize],
     /// The decoder's decision, at the end of a control period, and the arm's state after it.
@@ -42,6 +44,17 @@ pub struct ArmRecord {
     /// Base yaw of the arm at every decoder instant, `[t_s, degrees]`.
     pub arm_yaw_deg: Vec<(f64, f64)>,
     pub final_arm_yaw_deg: f64,
+}
+
+/// The state of a chain's backend, arm and burst analysis, to go back to
+/// ([`Chain::state`], [`Chain::restore`]); its outputs are not part of it.
+#[derive(Clone)]
+pub struct ChainState {
+    backend: Backend,
+    arm: SimArm,
+    arm_yaw: Vec<(f64, f64)>,
+    plot: Option<PlotData>,
+    tracker: BurstTracker,
 }
 
 /// How a chain ended: the backend's and the arm's records, and the arm's latched fault.
@@ -83,13 +96,13 @@ impl Chain {
     /// Push the dish state of step `t` (`stim`: each pad's stimulus then; `stim_pads`: the pads
     /// stimulated, for the recording) through the backend; a decision moves the arm for one
     /// control period; the step's messages go to every output.
-    pub fn push(
-        &mut self,
+    pub fn push<'a>(
+        &'a mut self,
         t: u64,
-        row: &[f64],
+        row: &'a [f64],
         stim: &[f32],
         stim_pads: &[usize],
-    ) -> Result<StepEvent<'_>, SessionError> {
+    ) -> Result<StepEvent<'a>, SessionError> {
         self.backend.push_stimulated(row, stim);
         let decision = match self.backend.last_decision() {
             Some(d) => {
@@ -119,6 +132,7 @@ impl Chain {
         self.tracker.step(t, stim, self.backend.last_spikes());
         Ok(StepEvent {
             t,
+            row,
             detected: self.backend.last_spikes(),
             decision,
         })
@@ -139,6 +153,42 @@ impl Chain {
 
     pub fn arm_state(&self) -> ArmState {
         self.arm.state()
+    }
+
+    /// The backend's, the arm's and the burst analysis' state now; `None` where the arm is a
+    /// real one (only the simulated arm's state can be saved).
+    pub fn state(&self) -> Option<ChainState> {
+        Some(ChainState {
+            backend: self.backend.clone(),
+            arm: self.arm.as_sim()?.clone(),
+            arm_yaw: self.arm_yaw.clone(),
+            plot: self.plot.clone(),
+            tracker: self.tracker.clone(),
+        })
+    }
+
+    /// Go back to a saved state (the outputs go on).
+    pub fn restore(&mut self, state: ChainState) {
+        self.backend = state.backend;
+        self.arm = Box::new(state.arm);
+        self.arm_yaw = state.arm_yaw;
+        self.plot = state.plot;
+        self.tracker = state.tracker;
+    }
+
+    /// The backend's record, the arm's and the burst analysis of what has been pushed so far,
+    /// as [`Chain::finish`] would report them, leaving the chain running.
+    pub fn records(&self) -> (BackendSummary, ArmRecord, Analysis) {
+        let (analysis, _) = self.tracker.clone().finish();
+        let arm = self.arm.state();
+        (
+            self.backend.summary(),
+            ArmRecord {
+                arm_yaw_deg: self.arm_yaw.clone(),
+                final_arm_yaw_deg: arm.joints_deg[0],
+            },
+            analysis,
+        )
     }
 
     /// Stop the arm, then finish every output (whatever failed before); the records, and the

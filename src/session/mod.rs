@@ -29,7 +29,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 pub use crate::io::plot::PlotData;
-pub use chain::{ArmRecord, Chain, ChainEnd, StepEvent};
+pub use chain::{ArmRecord, Chain, ChainEnd, ChainState, StepEvent};
 pub use dish::{DishStates, ReadoutNoise};
 pub use emit::{LvmTarget, Outputs, RunStats, Stats};
 pub use pacing::{Histogram, Latency, Pacer, Realtime};
@@ -173,6 +173,11 @@ pub fn lvm_now() -> (String, String) {
 pub struct RigOptions {
     /// Use this culture file instead of building the scene's culture.
     pub culture: Option<PathBuf>,
+    /// Or this culture, built before.
+    pub built: Option<Culture>,
+    /// Size the engine's raster for every spike of a batch, and stop rather than drop one (as
+    /// with a spike file): a caller reads every spike.
+    pub every_spike: bool,
     /// The arm the decisions drive (the scene's `arm.driver` when absent).
     pub arm: Option<ArmDriver>,
     pub arm_options: ArmOptions,
@@ -204,6 +209,10 @@ pub struct Rig {
     pub chain: Chain,
     pub stats: RunStats,
     pub arm: ArmDriver,
+    /// The options the engine was opened with.
+    pub engine_options: EngineOptions,
+    /// Every spike of a batch is kept, or the batch is an error ([`RigOptions::every_spike`]).
+    every_spike: bool,
     /// The artefact-only control (`stimulus.target = readout`): no neuron is stimulated; the
     /// artefact still appears on the pads.
     readout_only: bool,
@@ -222,32 +231,34 @@ impl Rig {
         notice: &mut dyn FnMut(&str),
     ) -> Result<Rig, SessionError> {
         let scene = &loaded.scene;
-        let (culture, build_seconds) =
-            open_culture(loaded, opts.culture.as_deref(), opts.stop.as_deref())?;
+        let given = opts.culture.is_some() || opts.built.is_some();
+        let (culture, build_seconds) = match opts.built {
+            Some(c) => (c, 0.0),
+            None => open_culture(loaded, opts.culture.as_deref(), opts.stop.as_deref())?,
+        };
         let stimulus = Arc::new(Stimulus::from_scene(loaded, &culture.array)?);
         let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
         let arm = crate::drivers::open_arm(arm_choice, scene, &opts.arm_options)?;
         let mut net = open_network(loaded, &culture)?;
         // The run's random draws (the neurons' noise, the readout's): the culture's seed, or
         // the command line's where it gives one for a culture built before.
-        let seed = match opts.culture.is_some() && loaded.seed_given {
+        let seed = match given && loaded.seed_given {
             true => scene.run.seed,
             false => culture.seed,
         };
         net.seed = seed;
         let mut engine_options = EngineOptions::from_scene(scene);
+        let every_spike = opts.every_spike || opts.spikes.is_some();
+        // Automatic raster (0): room for every neuron at every step of the longest batch a
+        // command runs, so that no spike misses the file or the caller.
+        if every_spike && scene.run.raster_capacity == 0 {
+            let batch = scene.run.batch_steps.max(scene.closed_loop.batch_ms) as usize;
+            engine_options.raster_capacity =
+                spikes::raster_capacity_for_spikes(net.neurons(), batch)
+                    .max(engine_options.raster_for(&net));
+        }
         let spike_file = match &opts.spikes {
-            Some(path) => {
-                // Automatic raster (0): room for every neuron at every step of the longest
-                // batch a command runs, so that no spike misses the file.
-                if scene.run.raster_capacity == 0 {
-                    let batch = scene.run.batch_steps.max(scene.closed_loop.batch_ms) as usize;
-                    engine_options.raster_capacity =
-                        spikes::raster_capacity_for_spikes(net.neurons(), batch)
-                            .max(engine_options.raster_for(&net));
-                }
-                Some(spikes::SpikeWriter::create(path)?)
-            }
+            Some(path) => Some(spikes::SpikeWriter::create(path)?),
             None => None,
         };
         let raster_capacity = engine_options.raster_for(&net);
@@ -308,6 +319,8 @@ impl Rig {
             chain,
             stats: RunStats::default(),
             arm: arm_choice,
+            engine_options,
+            every_spike,
             readout_only: scene.stimulus.target == StimTarget::Readout,
             zero: Vec::new(),
             out: BatchOutput::default(),
@@ -318,6 +331,12 @@ impl Rig {
 
     pub fn pads(&self) -> usize {
         self.net.pads()
+    }
+
+    /// Run on `engine` from now on (a new drug schedule: the caller carries the state over).
+    pub fn replace_engine(&mut self, engine: Box<dyn Engine>) {
+        self.net = engine.network().clone();
+        self.engine = engine;
     }
 
     /// Run `n` steps with `amps` (`n × pads`: each pad's stimulus at each step): the engine
@@ -342,13 +361,15 @@ impl Rig {
         } else {
             self.engine.step_batch(amps, n, &mut self.out)?;
         }
-        // A spike file misses what the raster dropped: stop before this batch instead, every
-        // output complete up to its first step.
-        if self.out.raster_dropped > 0
-            && let Some(path) = self.chain.outputs().spike_file()
-        {
+        // A spike file (or a caller reading every spike) misses what the raster dropped: stop
+        // before this batch instead, every output complete up to its first step.
+        if self.out.raster_dropped > 0 && self.every_spike {
+            let path = self.chain.outputs().spike_file().map_or_else(
+                || PathBuf::from("the spikes of the batch"),
+                Path::to_path_buf,
+            );
             return Err(SessionError::SpikesDropped {
-                path: path.to_path_buf(),
+                path,
                 first_step: self.out.first_step,
                 kept: self.out.spikes.len(),
                 total: self.out.spikes_total(),

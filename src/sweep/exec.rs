@@ -282,6 +282,7 @@ fn run_here(
     let summary = match sweep.command {
         SweepCommand::Run => {
             let opts = RunOptions {
+                nwb: None,
                 lvm: wants(Output::Lvm).then(|| dir.join("pad_voltages.lvm")),
                 stop,
                 plots,

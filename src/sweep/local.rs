@@ -326,3 +326,66 @@ fn progress_bar(show: bool, total: u64, done: u64) -> indicatif::ProgressBar {
     b.reset_eta();
     b
 }
+
+/// Run every point that is not done in this process, `jobs` units at once on threads of their
+/// own (what the Python package's `sweep` does, where no `culturesim` binary need be
+/// installed). Each unit runs under its points' locks, as a child would; a unit another
+/// process holds is left to it. `timeout_s` is not enforced here: a thread cannot be killed.
+pub fn run_here(
+    sweep: &Sweep,
+    jobs: usize,
+    stop: Option<Arc<AtomicBool>>,
+    notice: &(dyn Fn(&str) + Sync),
+) -> Result<LocalReport, SweepError> {
+    let done = sweep.done();
+    let pending: Vec<usize> = (0..sweep.points.len()).filter(|&k| !done[k]).collect();
+    let skipped = sweep.points.len() - pending.len();
+    let units = sweep.units(&pending);
+    let started = Instant::now();
+    let next = AtomicUsize::new(0);
+    let failed = Mutex::new(Vec::new());
+    let ran = AtomicUsize::new(0);
+    let elsewhere = AtomicUsize::new(0);
+    let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed));
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, units.len().max(1)) {
+            scope.spawn(|| {
+                while !stopped() {
+                    let Some(unit) = units.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                        break;
+                    };
+                    let mut log = |l: &str| notice(l);
+                    match super::exec::run_unit(sweep, unit, stop.clone(), &mut log) {
+                        Err(SweepError::Busy { .. }) => {
+                            elsewhere.fetch_add(unit.len(), Ordering::Relaxed);
+                        }
+                        result => {
+                            ran.fetch_add(unit.len(), Ordering::Relaxed);
+                            if let Err(e) = result {
+                                notice(&format!("points {unit:?}: {e}"));
+                            }
+                            for &k in unit {
+                                let ok = sweep.point(k).is_ok_and(|p| is_done(sweep, p));
+                                if !ok && let Ok(mut f) = failed.lock() {
+                                    f.push((k, "see its failed.json".to_string()));
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    let mut failed = failed.into_inner().unwrap_or_default();
+    failed.sort();
+    let ran = ran.into_inner();
+    let done_elsewhere = elsewhere.into_inner();
+    Ok(LocalReport {
+        skipped,
+        ran,
+        done_elsewhere,
+        failed,
+        not_started: pending.len().saturating_sub(ran + done_elsewhere),
+        wall_seconds: started.elapsed().as_secs_f64(),
+    })
+}
