@@ -1,0 +1,242 @@
+"""culturesim: simulated cultures of cortical neurons on a multi-electrode array (MEA), for
+closed-loop experiments written in Python.
+
+The same library as the ``culturesim`` command (a Rust core): a scene gives a culture and a run,
+and a run through :class:`Simulation` gives exactly the spikes ``culturesim run --spikes``
+writes for the same scene and seed, whatever the sizes of the chunks it is run in.
+
+>>> import culturesim as cs
+>>> scene = cs.load_scene("scenes/paper_left_right.toml", seed=3)
+>>> sim = cs.Simulation(scene)
+>>> chunk = sim.run(1000)          # 1 s: spikes, pad signals, detections
+>>> sim.stimulate(["44"])          # one pulse of the scene's shape on the next step
+
+Arrays are numpy arrays; dicts are plain dicts; errors are Python exceptions with the command
+line's messages (:class:`SceneError` names the key, the file and the line).
+"""
+
+from __future__ import annotations
+
+import csv as _csv
+import json as _json
+import math as _math
+import os as _os
+from pathlib import Path as _Path
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Union
+
+from . import _culturesim
+from ._culturesim import (
+    Chunk,
+    Culture,
+    CultureError,
+    CulturesimError,
+    SceneError,
+    SimulationError,
+    State,
+    SweepError,
+    Tick,
+    __version__,
+)
+
+__all__ = [
+    "Chunk",
+    "Culture",
+    "CultureError",
+    "CulturesimError",
+    "DEFAULT_SCENE",
+    "Scene",
+    "SceneError",
+    "Simulation",
+    "SimulationError",
+    "State",
+    "SweepError",
+    "Tick",
+    "__version__",
+    "build",
+    "load_scene",
+    "sweep",
+]
+
+#: The default scene of the command line (``culturesim run`` with no scene), relative to a
+#: clone of the repository: the paper's left/right experiment on the aggregated culture.
+DEFAULT_SCENE = "scenes/paper_left_right.toml"
+
+Scene = _culturesim.Scene
+PathLike = Union[str, "_os.PathLike[str]"]
+
+
+def _toml_value(v: Any, key: str) -> str:
+    """A Python value as a TOML value for ``--set`` (strings quoted, lists as arrays)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if _math.isnan(v):
+            return "nan"
+        if _math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return _json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x, key) for x in v) + "]"
+    raise TypeError(
+        f"set[{key!r}]: a {type(v).__name__} is not a scene value "
+        "(give a number, a string, a boolean or a list of them)"
+    )
+
+
+def load_scene(
+    path: Optional[PathLike] = None,
+    set: Optional[Union[Mapping[str, Any], Sequence[str]]] = None,
+    seed: Optional[int] = None,
+    defaults: bool = False,
+) -> Scene:
+    """Load a scene file, apply ``set`` and ``seed``, and validate it.
+
+    With no path, the default scene (``scenes/paper_left_right.toml`` as shipped in the
+    package: the paper's experiment on the aggregated culture); ``defaults=True`` gives the
+    built-in defaults instead (the paper's own values, the uniform layout), which every key a
+    scene does not write takes.
+
+    ``set`` is a dict of dotted keys to values (``{"culture.stage": "young"}``) or a list of
+    ``"KEY=VALUE"`` strings, as ``--set`` takes them; ``seed`` sets ``run.seed``.
+    Raises :class:`SceneError` naming the key, the file and the line.
+    """
+    sets: List[str] = []
+    if set is not None:
+        if isinstance(set, Mapping):
+            for k, v in set.items():
+                if not isinstance(k, str):
+                    raise TypeError(f"set: the key {k!r} is not a dotted key string")
+                sets.append(f"{k}={_toml_value(v, k)}")
+        elif isinstance(set, (list, tuple)):
+            for s in set:
+                if not isinstance(s, str):
+                    raise TypeError(f"set: {s!r} is not a 'KEY=VALUE' string")
+                sets.append(s)
+        else:
+            raise TypeError("set: give a dict of dotted keys to values, or a list of 'KEY=VALUE'")
+    if seed is not None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed: {seed!r} must be a whole number ≥ 0")
+    p = None if path is None else _os.fspath(path)
+    return _culturesim.load_scene(p, sets, seed, defaults)
+
+
+def build(scene: Scene) -> Culture:
+    """Plate and grow the culture a scene describes (Ctrl-C stops the growth)."""
+    return _culturesim.build(scene)
+
+
+class Simulation(_culturesim.Simulation):
+    """A culture on an engine, stepped from Python.
+
+    ``Simulation(scene, culture=None, engine="cpu", history=True)``: ``culture`` is a
+    :class:`Culture` (built from the scene when None); ``engine`` is ``"auto"``, ``"cpu"`` or
+    ``"gpu"``; ``history`` keeps what runs, on disk in bounded memory, for :meth:`write_nwb`.
+
+    ``run(ms)`` returns a :class:`Chunk`: ``spikes_t_ms`` (int64; a spike of step n at n + 1
+    ms, as ``culturesim run --spikes`` writes it), ``spikes_neuron`` (int32), ``pads``
+    (float32, steps × electrodes, the LVM file's values in volts), ``detected_t_ms`` and
+    ``detected_electrode`` (the backend's detections), ``t0_ms``.
+    """
+
+    def set_stimulus(self, pads: Sequence[str], waveform: Any) -> None:
+        """Any per-step waveform (mV) on ``pads`` from the next step: a 1-D array (steps, the
+        same on every pad) or a 2-D one (steps × len(pads)); it replaces the scene's schedule
+        on those pads for those steps."""
+        import numpy as np
+
+        w = np.ascontiguousarray(waveform, dtype=np.float32)
+        super().set_stimulus(list(pads), w)
+
+    def stimulate(self, pads: Sequence[str], amplitude_mv: Optional[float] = None) -> None:
+        """One pulse of the scene's shape (``stimulus.pulse_width_ms`` wide) on ``pads`` from
+        the next step, at ``amplitude_mv`` (the scene's ``stimulus.amplitude_mv`` when None).
+        ``pads``: electrode names, or one of "left", "right", "all", "none"."""
+        if isinstance(pads, str):
+            pads = [pads]
+        super().stimulate(list(pads), amplitude_mv)
+
+    def loop(
+        self,
+        tick_ms: int = 1,
+        realtime: bool = True,
+        duration_ms: Optional[int] = None,
+    ) -> Iterator[Tick]:
+        """Step the simulation ``tick_ms`` at a time, yielding a :class:`Tick` after each.
+
+        With ``realtime``, tick k is delivered once its last step is due on the wall clock,
+        (k + 1) × ``tick_ms`` after the loop started, as a data acquisition card delivers
+        samples; what the caller does with a tick (choosing pads, :meth:`stimulate`) acts
+        from the next tick. ``duration_ms`` None runs until the caller stops iterating.
+        :meth:`loop_stats` reports the ticks, missed deadlines and lag.
+        """
+        if isinstance(tick_ms, bool) or not isinstance(tick_ms, int) or tick_ms < 1:
+            raise ValueError(f"tick_ms: {tick_ms!r} must be a whole number of ms ≥ 1")
+        if duration_ms is not None and (
+            isinstance(duration_ms, bool) or not isinstance(duration_ms, int) or duration_ms < 0
+        ):
+            raise ValueError(f"duration_ms: {duration_ms!r} must be a whole number of ms ≥ 0")
+        ticks = None if duration_ms is None else -(-duration_ms // tick_ms)
+        self._reset_loop_stats()
+        start = _culturesim._clock()
+        k = 0
+        tick = self._tick
+        while ticks is None or k < ticks:
+            step = tick_ms
+            if ticks is not None and k == ticks - 1:
+                step = duration_ms - k * tick_ms
+            yield tick(step, realtime, start, k)
+            k += 1
+
+    def write_nwb(self, path: PathLike, overwrite: bool = False) -> _Path:
+        """Write what has run as an NWB 2 file (pynwb must be installed): electrodes, the pad
+        signal, every neuron as a unit (simulated ground truth), the stimulation, the drugs and
+        the scene. The simulation can go on afterwards. Returns the path written."""
+        from . import nwb
+
+        folder = self._history_folder()
+        return nwb.write_nwb_from_dir(folder, path, overwrite=overwrite)
+
+
+def sweep(path: PathLike, jobs: Optional[int] = None):
+    """Run a sweep file's points that are not done yet (``jobs`` at once, in this process) and
+    return its results table: a pandas DataFrame if pandas is installed, else a dict of
+    columns. The points' files land where ``culturesim sweep`` puts them (the sweep's ``out``).
+    """
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ValueError(f"jobs: {jobs!r} must be a whole number ≥ 1")
+    report = _culturesim._sweep(_os.fspath(path), jobs)
+    results = report["results"]
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        return _read_columns(results)
+    import pandas as pd
+
+    return pd.read_csv(results)
+
+
+def _number(s: str) -> Any:
+    if s == "":
+        return None
+    for conv in (int, float):
+        try:
+            return conv(s)
+        except ValueError:
+            pass
+    if s in ("true", "false"):
+        return s == "true"
+    return s
+
+
+def _read_columns(path: str) -> Dict[str, List[Any]]:
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(_csv.reader(f))
+    if not rows:
+        return {}
+    header, body = rows[0], rows[1:]
+    return {h: [_number(r[i]) if i < len(r) else None for r in body] for i, h in enumerate(header)}
