@@ -427,17 +427,8 @@ def test_command_without_pynwb_exits_2(run, tmp_path):
 
 
 def test_command_as_module(nwbmod, run, tmp_path):
-    """``python -m culturesim.nwb``: needs culturesim/__init__.py to import (the extension built)."""
-    env = _env()
-    if (NWB_PY.parent / "__init__.py").exists():
-        probe = subprocess.run(
-            [sys.executable, "-c", "import culturesim"], capture_output=True, text=True, env=env, timeout=120
-        )
-        if probe.returncode != 0:
-            pytest.skip(
-                "culturesim/__init__.py does not import here (compiled extension not built): "
-                + probe.stderr.strip().splitlines()[-1]
-            )
+    """``python -m culturesim.nwb``, from the installed package (its extension built)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     folder = write_run_dir(tmp_path / "out", run)
     out = tmp_path / "run.nwb"
     p = subprocess.run(
@@ -445,6 +436,7 @@ def test_command_as_module(nwbmod, run, tmp_path):
         capture_output=True,
         text=True,
         env=env,
+        cwd=tmp_path,
         timeout=120,
     )
     assert p.returncode == 0, p.stderr

@@ -80,13 +80,12 @@ pub fn run(
             Recorder::create(p, &names).map_err(SessionError::from)?,
         ));
     }
-    let nwb_parent = match &opts.nwb {
-        Some(path) => Some(Some(match path.parent() {
+    let nwb_parent = opts.nwb.as_ref().map(|path| {
+        Some(match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
-        })),
-        None => None,
-    };
+        })
+    });
     let mut sim = Simulation::open(
         loaded.clone(),
         SimulationOptions {

@@ -323,7 +323,7 @@ impl Simulation {
                 idx.len()
             )));
         }
-        if columns == 0 || waveform.len() % columns != 0 {
+        if columns == 0 || !waveform.len().is_multiple_of(columns) {
             return Err(SimulationError::Invalid(format!(
                 "waveform: {} values do not make rows of {columns}",
                 waveform.len()

@@ -11,6 +11,9 @@ use crate::common::root;
 /// Lists and optional tables that the built-in defaults leave empty, filled once each so that
 /// their entries' keys are walked too.
 const FILLED: &str = r#"
+[plating]
+adhesion = "clusters"
+
 [plating.clusters]
 radius_um = 100.0
 spacing_um = 550.0

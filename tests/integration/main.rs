@@ -8,7 +8,8 @@
 //! (the chain after the dish states), `bursts` (burst analysis and evoked responses in every
 //! summary, the burst figures, `/bursts`), `outputs` (the spike file and the cell table),
 //! `dynamics` (stages, the slow mechanisms' keys, drugs), `sweeps` (local and Slurm),
-//! `batching` (GPU batches of cultures), `hardening` (bad input with real processes: two
+//! `batching` (GPU batches of cultures), `simulation` (the library's `Simulation`: chunks,
+//! the caller's stimulation, drugs while running, checkpoints), `hardening` (bad input with real processes: two
 //! writers of one output, spellings of one file, endless inputs, concurrent sweeps).
 
 mod architecture;
@@ -34,4 +35,5 @@ mod regression;
 mod scenes;
 mod sessions;
 mod shaders;
+mod simulation;
 mod sweeps;
