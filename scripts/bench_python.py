@@ -8,7 +8,8 @@ installed and the release binary built:
 1. `sim.run(60_000)` of the default scene against `culturesim run` of the same scene and seed,
    one process each, alternating: the wall time of the 60 s run inside each process (the
    summary's `wall_seconds` for the CLI, the time around `sim.run` in Python; the culture is
-   built before either clock starts) and of the whole process.
+   built before either clock starts) and of the whole process; and in the Python process a
+   second `sim.run(60_000)` of a new Simulation of the same culture after the first.
 2. `sim.loop` at 1 kHz in real time with a controller doing a little numpy per tick (the
    population rate of the tick, a threshold on the detected electrodes, a stimulus now and
    then): ticks, missed deadlines, lag.
@@ -38,8 +39,11 @@ PY_RUN = """
 import sys, time, culturesim as cs
 scene = cs.load_scene(sys.argv[1], seed=int(sys.argv[2]))
 culture = cs.build(scene)
-sim = cs.Simulation(scene, culture=culture, engine="cpu", history=False)
-t = time.perf_counter(); c = sim.run(60_000); print(time.perf_counter() - t, len(c.spikes_neuron))
+times = []
+for _ in range(2):
+    sim = cs.Simulation(scene, culture=culture, engine="cpu", history=False)
+    t = time.perf_counter(); c = sim.run(60_000); times.append(time.perf_counter() - t)
+print(*times, len(c.spikes_neuron))
 """
 
 
@@ -65,7 +69,7 @@ def simd_level():
 
 
 def bench_run(exe, repeats, seed):
-    cli, py, cli_proc, py_proc = [], [], [], []
+    cli, py, py_second, cli_proc, py_proc = [], [], [], [], []
     with tempfile.TemporaryDirectory() as d:
         summary = Path(d) / "s.json"
         for _ in range(repeats):
@@ -83,11 +87,14 @@ def bench_run(exe, repeats, seed):
                 check=True, capture_output=True, text=True,
             )
             py_proc.append(time.perf_counter() - t)
-            py.append(float(out.stdout.split()[0]))
+            first, second = out.stdout.split()[:2]
+            py.append(float(first))
+            py_second.append(float(second))
     return {
-        "cli_run_s": cli, "python_run_s": py,
+        "cli_run_s": cli, "python_run_s": py, "python_second_run_s": py_second,
         "cli_process_s": cli_proc, "python_process_s": py_proc,
         "ratio_median": statistics.median(py) / statistics.median(cli),
+        "ratio_second_median": statistics.median(py_second) / statistics.median(cli),
     }
 
 

@@ -149,6 +149,8 @@ class Simulation(_culturesim.Simulation):
         on those pads for those steps."""
         import numpy as np
 
+        if isinstance(pads, str):
+            pads = [pads]
         w = np.ascontiguousarray(waveform, dtype=np.float32)
         super().set_stimulus(list(pads), w)
 
@@ -189,7 +191,9 @@ class Simulation(_culturesim.Simulation):
             step = tick_ms
             if ticks is not None and k == ticks - 1:
                 step = duration_ms - k * tick_ms
-            yield tick(step, realtime, start, k)
+            # Due when its last step is: the last tick may be shorter than the others.
+            due = start + (k * tick_ms + step) / 1000.0
+            yield tick(step, realtime, due, tick_ms)
             k += 1
 
     def write_nwb(self, path: PathLike, overwrite: bool = False) -> _Path:
@@ -211,6 +215,23 @@ def sweep(path: PathLike, jobs: Optional[int] = None):
         raise ValueError(f"jobs: {jobs!r} must be a whole number ≥ 1")
     report = _culturesim._sweep(_os.fspath(path), jobs)
     results = report["results"]
+    import warnings
+
+    if report["unknown_columns"]:
+        warnings.warn(
+            f"sweep {_os.fspath(path)}: no point's summary has the columns "
+            f"{report['unknown_columns']} (a typo, or a key of the other command); "
+            "they are empty in the table",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    if report["failed"]:
+        warnings.warn(
+            f"sweep {_os.fspath(path)}: points {report['failed']} failed (their failed.json "
+            "says why; the table's status column says which)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     try:
         import pandas  # noqa: F401
     except ImportError:

@@ -15,7 +15,8 @@ use numpy::{
 };
 use pyo3::exceptions::{PyException, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyType};
 
 use culturesim::culture::{self, Culture as RustCulture, file as culture_file};
 use culturesim::scene::{self, EngineChoice, LoadedScene};
@@ -27,44 +28,91 @@ pyo3::create_exception!(
     PyException,
     "Base of every culturesim error."
 );
-pyo3::create_exception!(
-    _culturesim,
-    SceneError,
-    PyValueError,
-    "A scene that cannot be read or is invalid: the message names the key, file and line."
-);
-pyo3::create_exception!(
-    _culturesim,
-    CultureError,
-    PyValueError,
-    "A culture that cannot be built, read or written."
-);
-pyo3::create_exception!(
-    _culturesim,
-    SimulationError,
-    PyRuntimeError,
-    "A simulation that could not start or go on (the engine, an output)."
-);
-pyo3::create_exception!(
-    _culturesim,
-    SweepError,
-    PyRuntimeError,
-    "A sweep file that cannot be read, or a sweep that could not run."
-);
+
+/// The error classes below `CulturesimError`, each also a subclass of the builtin it is a kind
+/// of (`SceneError` is a `ValueError`): made once, when the module loads.
+struct Kinds {
+    scene: Py<PyType>,
+    culture: Py<PyType>,
+    simulation: Py<PyType>,
+    sweep: Py<PyType>,
+}
+
+static KINDS: PyOnceLock<Kinds> = PyOnceLock::new();
+
+fn kind(py: Python<'_>, name: &str, builtin: Bound<'_, PyType>, doc: &str) -> PyResult<Py<PyType>> {
+    let base = py.get_type::<CulturesimError>();
+    let attrs = PyDict::new(py);
+    attrs.set_item("__doc__", doc)?;
+    attrs.set_item("__module__", "culturesim")?;
+    let t = py
+        .import("builtins")?
+        .getattr("type")?
+        .call1((name, (base, builtin), attrs))?;
+    Ok(t.cast_into::<PyType>()?.unbind())
+}
+
+fn kinds(py: Python<'_>) -> PyResult<&Kinds> {
+    KINDS.get_or_try_init(py, || {
+        Ok(Kinds {
+            scene: kind(
+                py,
+                "SceneError",
+                py.get_type::<PyValueError>(),
+                "A scene that cannot be read or is invalid: the message names the key, the file \
+                 and the line.",
+            )?,
+            culture: kind(
+                py,
+                "CultureError",
+                py.get_type::<PyValueError>(),
+                "A culture that cannot be built, read or written.",
+            )?,
+            simulation: kind(
+                py,
+                "SimulationError",
+                py.get_type::<PyRuntimeError>(),
+                "A simulation that could not start or go on (the engine, an output).",
+            )?,
+            sweep: kind(
+                py,
+                "SweepError",
+                py.get_type::<PyRuntimeError>(),
+                "A sweep file that cannot be read, or a sweep that could not run.",
+            )?,
+        })
+    })
+}
+
+/// An error of one of [`Kinds`], with `message`.
+fn raise(pick: fn(&Kinds) -> &Py<PyType>, message: String) -> PyErr {
+    Python::attach(|py| match kinds(py) {
+        Ok(k) => PyErr::from_type(pick(k).bind(py).clone(), message),
+        Err(e) => e,
+    })
+}
 
 fn scene_err(e: impl std::fmt::Display) -> PyErr {
-    SceneError::new_err(e.to_string())
+    raise(|k| &k.scene, e.to_string())
 }
 
 fn culture_err(e: impl std::fmt::Display) -> PyErr {
-    CultureError::new_err(e.to_string())
+    raise(|k| &k.culture, e.to_string())
+}
+
+fn simulation_err(message: String) -> PyErr {
+    raise(|k| &k.simulation, message)
+}
+
+fn sweep_err(e: impl std::fmt::Display) -> PyErr {
+    raise(|k| &k.sweep, e.to_string())
 }
 
 fn sim_err(e: simulation::SimulationError) -> PyErr {
     match e {
         simulation::SimulationError::Invalid(m) => PyValueError::new_err(m),
         simulation::SimulationError::Array(a) => PyValueError::new_err(a.to_string()),
-        other => SimulationError::new_err(format!("{other}")),
+        other => simulation_err(format!("{other}")),
     }
 }
 
@@ -355,7 +403,8 @@ struct Chunk {
     /// The dish states, steps × electrodes: the LVM file's values (volts).
     #[pyo3(get)]
     pads: Py<PyArray2<f32>>,
-    /// When and on which electrode (index) the backend's spike detector fired.
+    /// When (ms, the end of the step, the spikes' clock) and on which electrode (index) the
+    /// backend's spike detector fired.
     #[pyo3(get)]
     detected_t_ms: Py<PyArray1<i64>>,
     #[pyo3(get)]
@@ -383,16 +432,22 @@ fn pads_array<'py>(
     pads.into_pyarray(py).reshape([steps, width])
 }
 
+/// Steps as the spike file stamps them: an event of step n at n + 1 ms (the end of its step).
+fn stamped(mut spikes: Vec<i64>, mut detected: Vec<i64>) -> (Vec<i64>, Vec<i64>) {
+    spikes.iter_mut().for_each(|t| *t += 1);
+    detected.iter_mut().for_each(|t| *t += 1);
+    (spikes, detected)
+}
+
 fn chunk_to_py(py: Python<'_>, c: RustChunk) -> PyResult<Chunk> {
-    // The spike file stamps a spike of step n at n + 1 ms (the end of its step): the same here.
-    let t: Vec<i64> = c.spikes_t_ms.iter().map(|&t| t + 1).collect();
+    let (t, dt) = stamped(c.spikes_t_ms, c.detected_t_ms);
     Ok(Chunk {
         t0_ms: c.t0_ms,
         steps: c.steps,
         spikes_t_ms: t.into_pyarray(py).unbind(),
         spikes_neuron: c.spikes_neuron.into_pyarray(py).unbind(),
         pads: pads_array(py, c.pads, c.steps, c.electrodes)?.unbind(),
-        detected_t_ms: c.detected_t_ms.into_pyarray(py).unbind(),
+        detected_t_ms: dt.into_pyarray(py).unbind(),
         detected_electrode: c.detected_electrode.into_pyarray(py).unbind(),
     })
 }
@@ -474,10 +529,13 @@ struct Tick {
     /// The tick's dish states, steps × electrodes (volts).
     #[pyo3(get)]
     pads: Py<PyArray2<f32>>,
-    /// Names of the electrodes whose detector fired in this tick (what `stimulate` takes).
+    /// Names of the electrodes whose detector fired in this tick, each once, in the array's
+    /// order (what `stimulate` takes).
     #[pyo3(get)]
     detected: Vec<String>,
-    /// Their indices, one per detection.
+    /// Every detection of the tick: its time (ms, the end of its step) and electrode index.
+    #[pyo3(get)]
+    detected_t_ms: Py<PyArray1<i64>>,
     #[pyo3(get)]
     detected_electrode: Py<PyArray1<i32>>,
     /// How late the tick was delivered after its last step was due, ms (0 when not real time).
@@ -498,39 +556,31 @@ impl Simulation {
     fn lock(&self) -> PyResult<MutexGuard<'_, simulation::Simulation>> {
         self.sim
             .lock()
-            .map_err(|_| SimulationError::new_err("the simulation failed in another call"))
+            .map_err(|_| simulation_err("the simulation failed in another call".into()))
     }
 
     /// Run `steps` in engine batches, the interpreter detached during each and Ctrl-C
     /// checked between them.
     fn run_steps(&self, py: Python<'_>, steps: u64) -> PyResult<RustChunk> {
         let mut total = RustChunk::default();
+        let width = self.names.len();
+        total.pads.reserve_exact(steps as usize * width);
+        {
+            let mut guard = self.lock()?;
+            let sim: &mut simulation::Simulation = &mut guard;
+            // An empty chunk still says where it starts.
+            sim.advance_into(0, Some(&mut total)).map_err(sim_err)?;
+        }
         let mut done = 0;
-        let mut first = true;
-        while done < steps || first {
+        while done < steps {
             let n = (steps - done).min(self.batch);
-            let mut part = RustChunk::default();
             let mut guard = self.lock()?;
             let sim: &mut simulation::Simulation = &mut guard;
             let ran = py
-                .detach(|| sim.advance(n, Some(&mut part)))
+                .detach(|| sim.advance_into(n, Some(&mut total)))
                 .map_err(sim_err)?;
             drop(guard);
-            if first {
-                total = part;
-                first = false;
-            } else {
-                total.steps += part.steps;
-                total.spikes_t_ms.extend(part.spikes_t_ms);
-                total.spikes_neuron.extend(part.spikes_neuron);
-                total.pads.extend(part.pads);
-                total.detected_t_ms.extend(part.detected_t_ms);
-                total.detected_electrode.extend(part.detected_electrode);
-            }
             done += ran;
-            if steps == 0 {
-                break;
-            }
             py.check_signals()?;
         }
         Ok(total)
@@ -567,7 +617,8 @@ impl Simulation {
         let loaded = scene.loaded.clone();
         let given = culture.map(|c| (*c.culture).clone());
         let flag = stop.clone();
-        let opened = interruptible(py, &stop, move || {
+        let build = given.is_none();
+        let open = move || {
             simulation::Simulation::open(
                 loaded,
                 SimulationOptions {
@@ -580,7 +631,13 @@ impl Simulation {
                 },
                 &mut |_| {},
             )
-        })?;
+        };
+        // Growing a culture takes long enough for Ctrl-C to matter: on a thread of its own,
+        // watched. A culture given is opened here, on the thread that will step it.
+        let opened = match build {
+            true => interruptible(py, &stop, open)?,
+            false => py.detach(open),
+        };
         let sim = opened.map_err(sim_err)?;
         // The stop flag was for building: a run stops by Ctrl-C between batches instead.
         stop.store(false, Ordering::Relaxed);
@@ -695,34 +752,42 @@ impl Simulation {
         Ok(dir.display().to_string())
     }
 
-    /// One tick of a loop: wait (real time) until the tick's last step is due, run it, and
-    /// record its lag. `start` is the loop's wall-clock start, `k` the tick's number.
+    /// One tick of a loop: wait (real time) until `due` (s on the loop's clock, `_clock`),
+    /// when the tick's last step is due, run its `steps`, and record its lag; a tick
+    /// delivered more than `tick_ms` late missed its deadline.
     fn _tick(
         &mut self,
         py: Python<'_>,
-        tick_ms: u64,
+        steps: u64,
         realtime: bool,
-        start: f64,
-        k: u64,
+        due: f64,
+        tick_ms: u64,
     ) -> PyResult<Tick> {
-        let due = start + ((k + 1) * tick_ms) as f64 / 1000.0;
         if realtime {
             py.detach(|| wait_until(due));
         }
-        let c = self.run_steps(py, tick_ms)?;
+        let c = self.run_steps(py, steps)?;
         let lag_ms = if realtime {
             ((now_s() - due) * 1000.0).max(0.0)
         } else {
             0.0
         };
         self.lag.add(lag_ms, realtime && lag_ms > tick_ms as f64);
-        let mut detected: Vec<String> = c
-            .detected_electrode
+        // Each electrode once, in the array's order.
+        let mut fired = vec![false; self.names.len()];
+        for &e in &c.detected_electrode {
+            if let Some(f) = fired.get_mut(e as usize) {
+                *f = true;
+            }
+        }
+        let detected: Vec<String> = self
+            .names
             .iter()
-            .filter_map(|&e| self.names.get(e as usize).cloned())
+            .zip(&fired)
+            .filter(|(_, f)| **f)
+            .map(|(n, _)| n.clone())
             .collect();
-        detected.dedup();
-        let t: Vec<i64> = c.spikes_t_ms.iter().map(|&t| t + 1).collect();
+        let (t, dt) = stamped(c.spikes_t_ms, c.detected_t_ms);
         Ok(Tick {
             t_ms: c.t0_ms,
             steps: c.steps,
@@ -730,6 +795,7 @@ impl Simulation {
             spikes_neuron: c.spikes_neuron.into_pyarray(py).unbind(),
             pads: pads_array(py, c.pads, c.steps, c.electrodes)?.unbind(),
             detected,
+            detected_t_ms: dt.into_pyarray(py).unbind(),
             detected_electrode: c.detected_electrode.into_pyarray(py).unbind(),
             lag_ms,
         })
@@ -816,8 +882,7 @@ fn _sweep<'py>(
     path: PathBuf,
     jobs: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let sweep =
-        culturesim::sweep::Sweep::load(&path).map_err(|e| SweepError::new_err(e.to_string()))?;
+    let sweep = culturesim::sweep::Sweep::load(&path).map_err(sweep_err)?;
     let jobs = jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(usize::from)
@@ -832,9 +897,8 @@ fn _sweep<'py>(
     let report = interruptible(py, &stop, move || {
         culturesim::sweep::local::run_here(sw, jobs, Some(flag), &|_| {})
     })?
-    .map_err(|e| SweepError::new_err(e.to_string()))?;
-    let table = culturesim::sweep::table::write_table(&sweep)
-        .map_err(|e| SweepError::new_err(e.to_string()))?;
+    .map_err(sweep_err)?;
+    let table = culturesim::sweep::table::write_table(&sweep).map_err(sweep_err)?;
     let d = PyDict::new(py);
     d.set_item("results", table.path.display().to_string())?;
     d.set_item("ran", report.ran)?;
@@ -853,10 +917,11 @@ fn _culturesim(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("CulturesimError", py.get_type::<CulturesimError>())?;
-    m.add("SceneError", py.get_type::<SceneError>())?;
-    m.add("CultureError", py.get_type::<CultureError>())?;
-    m.add("SimulationError", py.get_type::<SimulationError>())?;
-    m.add("SweepError", py.get_type::<SweepError>())?;
+    let k = kinds(py)?;
+    m.add("SceneError", k.scene.bind(py))?;
+    m.add("CultureError", k.culture.bind(py))?;
+    m.add("SimulationError", k.simulation.bind(py))?;
+    m.add("SweepError", k.sweep.bind(py))?;
     m.add_class::<Scene>()?;
     m.add_class::<Culture>()?;
     m.add_class::<Simulation>()?;

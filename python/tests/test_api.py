@@ -404,3 +404,51 @@ def test_the_package_is_typed():
         obj = getattr(cs, name)
         if callable(obj) and not isinstance(obj, type(BaseException)):
             assert obj.__doc__, f"{name} has no docstring"
+
+
+def test_errors_are_culturesim_errors_of_the_builtin_kind(tmp_path):
+    for cls, builtin in [
+        (cs.SceneError, ValueError),
+        (cs.CultureError, ValueError),
+        (cs.SimulationError, RuntimeError),
+        (cs.SweepError, RuntimeError),
+    ]:
+        assert issubclass(cls, cs.CulturesimError) and issubclass(cls, builtin), cls
+    with pytest.raises(cs.CulturesimError):
+        cs.load_scene(tmp_path / "missing.toml")
+
+
+def test_a_tick_names_each_electrode_once_and_the_last_tick_is_due_at_the_end(culture):
+    sim = cs.Simulation(cs.load_scene(SCENE, seed=3), culture=culture)
+    sim.run(5000)
+    ticks = list(sim.loop(tick_ms=50, realtime=False, duration_ms=2000))
+    assert any(len(t.detected) > 1 for t in ticks)
+    for t in ticks:
+        assert len(set(t.detected)) == len(t.detected)
+        assert sorted(t.detected, key=sim.electrode_names.index) == t.detected
+        assert set(t.detected) == {sim.electrode_names[e] for e in t.detected_electrode}
+        assert np.all((t.detected_t_ms > t.t_ms) & (t.detected_t_ms <= t.t_ms + t.steps))
+    # A shorter last tick is due when its last step is, not a whole tick after the one before.
+    list(sim.loop(tick_ms=10, realtime=True, duration_ms=25))
+    assert sim.loop_stats()["missed"] == 0
+
+
+def test_set_stimulus_takes_a_named_set_and_a_state_of_another_culture_is_refused(culture):
+    scene = cs.load_scene(SCENE, seed=3)
+    sim = cs.Simulation(scene, culture=culture)
+    sim.set_stimulus("left", np.ones(3))
+    other = cs.Simulation(cs.load_scene(SCENE, seed=4))
+    with pytest.raises(ValueError, match="another culture"):
+        sim.restore_state(other.save_state())
+
+
+def test_sweep_warns_of_a_column_no_summary_has(tmp_path):
+    sweep = tmp_path / "w.toml"
+    sweep.write_text(
+        f'scene = "{SCENE.as_posix()}"\ncommand = "run"\nout = "out"\n'
+        'columns = ["spikes_totl"]\n'
+        '[set]\n"run.duration_s" = 0.2\n"run.engine" = "cpu"\n'
+        '[grid]\n"run.seed" = [1]\n'
+    )
+    with pytest.warns(RuntimeWarning, match="spikes_totl"):
+        cs.sweep(sweep, jobs=1)

@@ -359,7 +359,7 @@ pub struct ArmArgs {
     /// Log every CAN frame sent and received to FILE in candump's log format.
     #[arg(long, global = true, value_name = "FILE")]
     pub can_log: Option<PathBuf>,
-    /// Scene whose [arm] section sets the yaw speed and limits (default: built-in defaults).
+    /// Scene whose `[arm]` section sets the yaw speed and limits (default: built-in defaults).
     #[arg(long, global = true, value_name = "SCENE")]
     pub scene: Option<PathBuf>,
     /// How long to wait for the arm (first 0x37F, ready status), s.

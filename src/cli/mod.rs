@@ -1,6 +1,6 @@
 //! The command line: raw flags ([`args`], clap) → a validated scene → the library's commands.
 //! `main` is a thin shell around [`main`] here; each command's handler is a small function in
-//! [`culture_cmds`] (build, info, scene), [`sim_cmds`] (run, replay, loop) or [`tool_cmds`]
+//! `culture_cmds` (build, info, scene), `sim_cmds` (run, replay, loop) or `tool_cmds`
 //! (neuron, bench, devices), and [`arm`] (Manus bring-up).
 //!
 //! Exit codes: 0 success · 1 the run completed but something it reports went wrong · 2 bad input

@@ -1,6 +1,6 @@
 //! What each command does, as thin drivers over [`crate::session`]: [`run`] (a scene's schedule,
 //! headless), [`replay`] (an LVM recording through the backend), [`closed_loop`] (camera →
-//! culture → arm), [`bench`] (engine speed over neuron counts), [`arm`] (Manus ARM bring-up).
+//! culture → arm), [`mod@bench`] (engine speed over neuron counts), [`arm`] (Manus ARM bring-up).
 
 pub mod arm;
 pub mod bench;

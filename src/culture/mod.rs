@@ -1,9 +1,9 @@
 //! The culture: where the cells sit on the dish, what type each is, how they are wired (CSR),
 //! and the electrode array under them — everything the engines start from.
 //!
-//! [`build`] runs plating then growth for a scene; [`file`] saves and loads the binary culture
+//! [`build`] runs plating then growth for a scene; [`mod@file`] saves and loads the binary culture
 //! file; [`stats`] computes what `culturesim info` prints; [`cells`] writes its cell table
-//! (`info --cells`); [`map`] draws it.
+//! (`info --cells`); `crate::io::plot::map` draws it.
 
 pub mod cells;
 pub mod contents;

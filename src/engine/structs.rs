@@ -15,7 +15,7 @@ pub const CURRENT_SCALE: f32 = 65536.0;
 pub const READOUT_SCALE: f32 = 1024.0;
 /// Membrane voltage recorded on a spike's step, mV (the spike's peak; WGSL: `V_PEAK`).
 pub const V_PEAK: f32 = 30.0;
-/// Counters buffer: [0] raster entries (may exceed the raster's capacity), [1] faults (a neuron
+/// Counters buffer: \[0\] raster entries (may exceed the raster's capacity), \[1\] faults (a neuron
 /// whose state left the finite range and was reset), [2 + s] spikes of batch step s.
 pub const COUNTER_RASTER: usize = 0;
 pub const COUNTER_FAULTS: usize = 1;

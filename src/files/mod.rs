@@ -1,5 +1,5 @@
 //! Files, below every other layer: writing outputs so that a failure leaves none half-written
-//! ([`write`]: temporaries renamed into place, a spool without a name), claiming a command's
+//! ([`mod@write`]: temporaries renamed into place, a spool without a name), claiming a command's
 //! outputs before it runs ([`claim`]: checked, distinct, one writer each), and reading inputs
 //! within stated bounds ([`input`]). Nothing here knows a scene, a culture or a format.
 

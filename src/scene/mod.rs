@@ -4,7 +4,7 @@
 //! The structs here are plain serde data with `deny_unknown_fields`; every field has a default,
 //! and [`Scene::default`] is the paper's culture and run (Shultz et al. 2014). Units are in the key
 //! names (`_um`, `_ms`, `_s`, `_hz`, `_per_mm2`) or documented on the field. Loading, `--set`
-//! overrides and the error locations live in [`load`]; semantic checks in [`validate`].
+//! overrides and the error locations live in `load` ([`load_scene`]); semantic checks in [`validate`].
 
 mod closed_loop;
 mod control;

@@ -108,6 +108,8 @@ impl Chunk {
 /// A saved state of a simulation ([`Simulation::save_state`]).
 #[derive(Clone)]
 pub struct Checkpoint {
+    /// The culture it is of: its seed and size.
+    culture: (u64, usize, usize),
     engine: SimState,
     chain: crate::session::ChainState,
     stats: crate::session::RunStats,
@@ -437,10 +439,25 @@ impl Simulation {
         steps: u64,
         mut chunk: Option<&mut Chunk>,
     ) -> Result<u64, SimulationError> {
-        let started = std::time::Instant::now();
         let pads = self.rig.pads();
         if let Some(c) = chunk.as_deref_mut() {
             c.clear(self.time_ms(), pads);
+        }
+        self.advance_into(steps, chunk)
+    }
+
+    /// [`Simulation::advance`], appending to what `chunk` holds (a chunk that holds nothing
+    /// starts at the next step) instead of replacing it.
+    pub fn advance_into(
+        &mut self,
+        steps: u64,
+        mut chunk: Option<&mut Chunk>,
+    ) -> Result<u64, SimulationError> {
+        let started = std::time::Instant::now();
+        if let Some(c) = chunk.as_deref_mut()
+            && c.steps == 0
+        {
+            c.clear(self.time_ms(), self.rig.pads());
         }
         let batch = self.loaded.scene.run.batch_steps.max(1) as u64;
         let mut done = 0;
@@ -573,6 +590,7 @@ impl Simulation {
             SimulationError::Invalid("this simulation's arm cannot be checkpointed".into())
         })?;
         Ok(Checkpoint {
+            culture: self.culture_id(),
             engine: self.rig.engine.save_state().map_err(SessionError::from)?,
             chain,
             stats: self.rig.stats.clone(),
@@ -595,11 +613,12 @@ impl Simulation {
                     .into(),
             ));
         }
-        if c.engine.v.len() != self.rig.net.neurons() {
+        if c.culture != self.culture_id() {
+            let (seed, n, s) = c.culture;
+            let (seed2, n2, s2) = self.culture_id();
             return Err(SimulationError::Invalid(format!(
-                "restore_state: the state is of a culture of {} neurons; this one has {}",
-                c.engine.v.len(),
-                self.rig.net.neurons()
+                "restore_state: the state is of another culture (seed {seed}, {n} neurons, {s} \
+                 synapses); this one is seed {seed2}, {n2} neurons, {s2} synapses"
             )));
         }
         if c.pharmacology != self.loaded.scene.pharmacology {
@@ -618,6 +637,16 @@ impl Simulation {
             h.truncate(steps, spikes)?;
         }
         Ok(())
+    }
+
+    /// What tells cultures apart for a checkpoint: the seed they were built with, neurons and
+    /// synapses.
+    fn culture_id(&self) -> (u64, usize, usize) {
+        (
+            self.rig.culture.seed,
+            self.rig.net.neurons(),
+            self.rig.net.synapses(),
+        )
     }
 
     /// The summary of what has run (the keys of `culturesim run --summary`).

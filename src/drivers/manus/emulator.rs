@@ -34,7 +34,7 @@ pub const GRIPPER_RAW_MAX: f64 = 54000.0;
 #[derive(Debug, Clone, PartialEq)]
 pub struct EmulatorConfig {
     pub ids: Ids,
-    /// Period of the 0x350/0x360/0x37F cycle, s (60 ms: the reference's best guess [G]).
+    /// Period of the 0x350/0x360/0x37F cycle, s (60 ms: the reference's best guess \[G\]).
     pub cycle_s: f64,
     /// DLC of 0x37F (unknown [?]; 0).
     pub slot_dlc: usize,

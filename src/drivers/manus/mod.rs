@@ -86,7 +86,7 @@ pub struct ManusConfig {
     /// CAN identifiers (0x350, 0x360, 0x37F, 0x370 + box).
     pub ids: protocol::Ids,
     /// Nominal bus cycle, s: the emulator's period and the driver's estimate until it has
-    /// measured one. 0.060 (the reference's guess [G]; measure it on the arm).
+    /// measured one. 0.060 (the reference's guess \[G\]; measure it on the arm).
     pub cycle_s: f64,
     /// Dead-man timeout, s: motion is zeroed when no command came for this long. 0.5 (more
     /// than two 0.2 s decoder periods).

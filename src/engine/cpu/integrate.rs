@@ -99,7 +99,7 @@ impl IntegrateWork {
         }
     }
 
-    /// Start the helper thread where it pays (at least [`AHEAD_MIN`] neurons and two rayon
+    /// Start the helper thread where it pays (at least `AHEAD_MIN` neurons and two rayon
     /// threads); without one (or if the system refuses a thread) steps run as before.
     pub fn start_helper(&mut self, n: usize) {
         if self.pair.is_none() && n >= AHEAD_MIN && rayon::current_num_threads() >= 2 {

@@ -12,7 +12,7 @@ use crate::engine::{
 
 /// One neuron's step, as the shader's `main` does it for invocation `i`, statement for
 /// statement; arguments in the shader's binding order. Run over `i = 0..n` in
-/// order it gives exactly what [`integrate`] gives (the CPU's spike list is in neuron order; the
+/// order it gives exactly what `integrate` gives (the CPU's spike list is in neuron order; the
 /// GPU's in whatever order its atomics run, which `deliver`'s integer sums do not see).
 #[allow(
     clippy::too_many_arguments,

@@ -100,7 +100,7 @@ impl ReadoutHalves {
     }
 
     /// Half `h`'s partial sum of every pad into `out`, from the voltages `v` after the step's
-    /// reset and the flags of its cells (neurons `first..`), as [`readout_lean`] reads them.
+    /// reset and the flags of its cells (neurons `first..`), as `readout_lean` reads them.
     pub fn part(&self, h: usize, v: &[f32], flags: &[u8], first: usize, out: &mut Vec<i32>) {
         let (ptr, entries) = (&self.ptr[h], &self.entries[h]);
         out.clear();

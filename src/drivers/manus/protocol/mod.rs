@@ -7,8 +7,8 @@
 //! extended identifier or the remote flag is a [`DecodeError`], which the driver counts and
 //! ignores.
 //!
-//! Submodules by concern: [`frame`] (the CAN frame itself), [`status`] (0x350's status and
-//! message codes), [`scaling`] (units, maxima, limits and SI conversions); this file has the
+//! Submodules by concern: `frame` (the CAN frame itself), `status` (0x350's status and
+//! message codes), `scaling` (units, maxima, limits and SI conversions); this file has the
 //! identifiers, the control boxes, the decoded frames and the codec.
 
 mod frame;

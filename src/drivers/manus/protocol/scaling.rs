@@ -51,7 +51,7 @@ pub const MAX_UNITS_LIFT: i8 = 1;
 pub const XYZ_MM_PER_LSB: f64 = 0.022;
 pub const ANGLE_DEG_PER_LSB: f64 = 0.1;
 /// Velocity units: one XYZ unit is 0.022 mm per 20 ms servo tick = 1.1 mm/s; one YPR unit is
-/// 0.1 deg per tick = 5 deg/s (UML comments, [C]).
+/// 0.1 deg per tick = 5 deg/s (UML comments, \[C\]).
 pub const XYZ_MM_S_PER_UNIT: f64 = XYZ_MM_PER_LSB / 0.020;
 pub const YPR_DEG_S_PER_UNIT: f64 = ANGLE_DEG_PER_LSB / 0.020;
 /// The joint velocity unit is not documented anywhere [?]; this guess assumes it matches YPR.
