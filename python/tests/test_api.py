@@ -327,6 +327,25 @@ def test_write_nwb_reads_back_and_passes_the_inspector(tmp_path, culture):
         if m.importance in (Importance.CRITICAL, Importance.PYNWB_VALIDATION, Importance.ERROR)
     ]
     assert bad == [], bad
+    # SpikeInterface reads the recording and the units, on one clock: a spike of step n is at
+    # frame n, the frame of that step's dish state.
+    from spikeinterface.extractors import read_nwb_recording, read_nwb_sorting
+
+    rec = read_nwb_recording(path)
+    assert rec.get_num_channels() == 60 and rec.get_num_frames() == 2500
+    np.testing.assert_allclose(
+        rec.get_traces(return_in_uV=True),
+        np.concatenate([c.pads, c2.pads]).astype(np.float64) * 1e6,
+        rtol=1e-6,
+        atol=1e-6,
+    )
+    sorting = read_nwb_sorting(path, electrical_series_path="acquisition/ElectricalSeries")
+    assert sorting.get_num_units() == culture.neurons
+    t = np.concatenate([c.spikes_t_ms, c2.spikes_t_ms])
+    n = np.concatenate([c.spikes_neuron, c2.spikes_neuron])
+    busiest = int(np.bincount(n).argmax())
+    unit = sorting.get_unit_ids()[busiest]
+    np.testing.assert_array_equal(sorting.get_unit_spike_train(unit), np.sort(t[n == busiest] - 1))
     # The simulation goes on after writing.
     sim.run(100)
     assert sim.time_ms == 2600

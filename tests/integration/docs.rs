@@ -65,7 +65,12 @@ fn leaf_keys(scene: &Scene, into: &mut BTreeSet<String>) {
             // An entry of a list of numbers or names: its list is the key.
             continue;
         }
-        let extended = all.iter().any(|o| o.starts_with(&format!("{k}.")));
+        // A list of numbers or names (`camera.target_rgb`) is extended only by its entries:
+        // it is a key itself.
+        let entry = format!("{k}.N");
+        let extended = all
+            .iter()
+            .any(|o| o.starts_with(&format!("{k}.")) && *o != entry);
         if !extended {
             into.insert(k.clone());
         }
