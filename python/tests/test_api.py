@@ -471,3 +471,23 @@ def test_sweep_warns_of_a_column_no_summary_has(tmp_path):
     )
     with pytest.warns(RuntimeWarning, match="spikes_totl"):
         cs.sweep(sweep, jobs=1)
+
+
+def _vulkan_driver():
+    """A Vulkan driver is installed (as build.rs decides for the Rust GPU tests)."""
+    if os.environ.get("CULTURESIM_REQUIRE_GPU") or os.environ.get("VK_ICD_FILENAMES"):
+        return True
+    dirs = ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"]
+    return any(Path(d).is_dir() and any(Path(d).glob("*.json")) for d in dirs)
+
+
+@pytest.mark.skipif(not _vulkan_driver(), reason="no Vulkan driver installed (the GPU engine needs one; mesa-vulkan-drivers gives llvmpipe)")
+def test_the_gpu_engine_gives_the_cpu_engine_s_spikes(culture):
+    scene = cs.load_scene(SCENE, seed=3)
+    gpu = cs.Simulation(scene, culture=culture, engine="gpu")
+    assert gpu.engine == "gpu"
+    a = gpu.run(1500)
+    b = cs.Simulation(scene, culture=culture, engine="cpu").run(1500)
+    np.testing.assert_array_equal(a.spikes_t_ms, b.spikes_t_ms)
+    np.testing.assert_array_equal(a.spikes_neuron, b.spikes_neuron)
+    np.testing.assert_array_equal(a.pads, b.pads)
