@@ -68,7 +68,7 @@ def simd_level():
     return "baseline"
 
 
-def bench_run(exe, repeats, seed):
+def bench_run(exe, repeats, seed, env=None):
     cli, py, py_second, cli_proc, py_proc = [], [], [], [], []
     with tempfile.TemporaryDirectory() as d:
         summary = Path(d) / "s.json"
@@ -84,7 +84,7 @@ def bench_run(exe, repeats, seed):
             t = time.perf_counter()
             out = subprocess.run(
                 [sys.executable, "-c", PY_RUN, str(SCENE), str(seed)],
-                check=True, capture_output=True, text=True,
+                check=True, capture_output=True, text=True, env=env,
             )
             py_proc.append(time.perf_counter() - t)
             first, second = out.stdout.split()[:2]
@@ -166,6 +166,11 @@ def main(argv=None):
         "cores": os.cpu_count(),
         "python": platform.python_version(),
         "run_60s": bench_run(a.exe, a.repeats, a.seed),
+        # numpy's OpenBLAS starts a thread per core that spins while idle: on two cores it takes
+        # time from the engine's threads. The same with its pool at one thread.
+        "run_60s_openblas_1": bench_run(
+            a.exe, a.repeats, a.seed, env=dict(os.environ, OPENBLAS_NUM_THREADS="1")
+        ),
         "loop_1khz": bench_loop(a.loop_seconds, a.seed),
         "loop_overhead": bench_overhead(20_000, a.seed),
         "nwb_60s": bench_nwb(a.seed),
