@@ -13,6 +13,28 @@
 pub mod report;
 
 use std::collections::BTreeMap;
+
+/// Stimulation the caller gave: `values` (`steps × columns`, mV) on `pads` from step `start`;
+/// one column is the same on every pad. Held as given, so its memory is the caller's array's.
+#[derive(Debug, Clone)]
+struct Segment {
+    start: u64,
+    pads: Vec<usize>,
+    columns: usize,
+    values: Vec<f32>,
+}
+
+impl Segment {
+    fn end(&self) -> u64 {
+        self.start + (self.values.len() / self.columns.max(1)) as u64
+    }
+
+    /// Pad `j`'s (of `pads`) amplitude at step `t` (within the segment).
+    fn at(&self, t: u64, j: usize) -> f32 {
+        let row = (t - self.start) as usize * self.columns;
+        self.values[row + if self.columns == 1 { 0 } else { j }]
+    }
+}
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -114,7 +136,7 @@ pub struct Checkpoint {
     chain: crate::session::ChainState,
     stats: crate::session::RunStats,
     counts: Vec<EpochCounts>,
-    user: BTreeMap<u64, Vec<(usize, f32)>>,
+    user: Vec<Segment>,
     user_rows: usize,
     pharmacology: crate::scene::Pharmacology,
     history: Option<(u64, u64)>,
@@ -146,9 +168,9 @@ pub struct Simulation {
     near: Near,
     counts: Vec<EpochCounts>,
     amps: Vec<f32>,
-    /// The caller's stimulation by step: (pad, amplitude), which replaces the schedule's on
-    /// that pad at that step.
-    user: BTreeMap<u64, Vec<(usize, f32)>>,
+    /// The caller's stimulation not yet run, in the order given: it replaces the schedule's
+    /// on its pads at its steps, and a later segment a former one.
+    user: Vec<Segment>,
     user_rows: Vec<UserRow>,
     history: Option<History>,
     stop: Option<Arc<AtomicBool>>,
@@ -202,7 +224,7 @@ impl Simulation {
             near,
             counts,
             amps: Vec::new(),
-            user: BTreeMap::new(),
+            user: Vec::new(),
             user_rows: Vec::new(),
             history,
             stop: opts.stop,
@@ -290,12 +312,12 @@ impl Simulation {
         }
         let width = s.pulse_width_ms.round().max(1.0) as u64;
         let t0 = self.time_ms();
-        for k in 0..width {
-            let row = self.user.entry(t0 + k).or_default();
-            for &p in &idx {
-                set_amp(row, p, amplitude as f32);
-            }
-        }
+        self.user.push(Segment {
+            start: t0,
+            pads: idx.clone(),
+            columns: 1,
+            values: vec![amplitude as f32; width as usize],
+        });
         for &p in &idx {
             self.user_rows.push(UserRow {
                 pad: p,
@@ -339,13 +361,12 @@ impl Simulation {
         }
         let steps = (waveform.len() / columns) as u64;
         let t0 = self.time_ms();
-        for k in 0..steps {
-            let row = self.user.entry(t0 + k).or_default();
-            for (j, &p) in idx.iter().enumerate() {
-                let col = if columns == 1 { 0 } else { j };
-                set_amp(row, p, waveform[k as usize * columns + col]);
-            }
-        }
+        self.user.push(Segment {
+            start: t0,
+            pads: idx.clone(),
+            columns,
+            values: waveform.to_vec(),
+        });
         for (j, &p) in idx.iter().enumerate() {
             let peak = (0..steps as usize)
                 .map(|k| waveform[k * columns + if columns == 1 { 0 } else { j }].abs())
@@ -491,24 +512,30 @@ impl Simulation {
         stimulus.fill(first, n, &mut self.amps);
         // The caller's stimulation replaces the schedule's on its pads; the pads stimulated
         // at those steps (for the recording) are the epoch's and the caller's.
-        let mut extra: Vec<(u64, Vec<usize>)> = Vec::new();
         let upto = first + n as u64;
-        let steps: Vec<u64> = self.user.range(first..upto).map(|(&t, _)| t).collect();
-        for t in steps {
-            if let Some(row) = self.user.remove(&t) {
+        let mut on: BTreeMap<u64, Vec<usize>> = BTreeMap::new();
+        for seg in &self.user {
+            for t in seg.start.max(first)..seg.end().min(upto) {
                 let at = (t - first) as usize * pads;
-                let mut on: Vec<usize> =
-                    stimulus.epoch_at(t).map_or(Vec::new(), |e| e.pads.clone());
-                for (p, a) in row {
-                    self.amps[at + p] = a;
-                    if !on.contains(&p) {
-                        on.push(p);
+                let pads_on = on
+                    .entry(t)
+                    .or_insert_with(|| stimulus.epoch_at(t).map_or(Vec::new(), |e| e.pads.clone()));
+                for (j, &p) in seg.pads.iter().enumerate() {
+                    self.amps[at + p] = seg.at(t, j);
+                    if !pads_on.contains(&p) {
+                        pads_on.push(p);
                     }
                 }
-                on.sort_unstable();
-                extra.push((t, on));
             }
         }
+        self.user.retain(|seg| seg.end() > upto);
+        let extra: Vec<(u64, Vec<usize>)> = on
+            .into_iter()
+            .map(|(t, mut p)| {
+                p.sort_unstable();
+                (t, p)
+            })
+            .collect();
         let pads_at = |t: u64| -> &[usize] {
             match extra.binary_search_by_key(&t, |(s, _)| *s) {
                 Ok(i) => extra[i].1.as_slice(),
@@ -913,13 +940,5 @@ fn summarize(p: Parts<'_>) -> RunSummary {
         evoked: p.analysis.evoked(),
         backend: p.backend,
         arm: p.arm,
-    }
-}
-
-/// Set pad `p`'s amplitude in a row of the caller's stimulation.
-fn set_amp(row: &mut Vec<(usize, f32)>, p: usize, a: f32) {
-    match row.iter_mut().find(|(q, _)| *q == p) {
-        Some(e) => e.1 = a,
-        None => row.push((p, a)),
     }
 }

@@ -177,3 +177,36 @@ fn the_callers_stimulation_is_checked_and_evokes_spikes() {
         .to_string();
     assert!(e.contains("value 1 is NaN"), "{e}");
 }
+
+#[test]
+fn a_waveform_across_batches_is_the_same_given_in_parts() {
+    let loaded = scene(&["stimulus.epochs.1.pads=\"none\""]);
+    let pads: Vec<String> = ["33", "34", "43"].iter().map(|s| s.to_string()).collect();
+    // 250 steps of a ramp, two columns' worth given as one: the same on every pad.
+    let wave: Vec<f32> = (0..250).map(|k| 20.0 + (k % 50) as f32).collect();
+    let mut whole = open(&loaded, false);
+    run(&mut whole, 1000);
+    whole.set_stimulus(&pads, &wave, 1).unwrap();
+    let a = run(&mut whole, 400);
+    let mut parts = open(&loaded, false);
+    run(&mut parts, 1000);
+    let mut b = Chunk::default();
+    for (lo, hi) in [(0, 100), (100, 230), (230, 250)] {
+        parts.set_stimulus(&pads, &wave[lo..hi], 1).unwrap();
+        let c = run(&mut parts, (hi - lo) as u64);
+        b.spikes_neuron.extend(c.spikes_neuron);
+        b.pads.extend(c.pads);
+    }
+    let rest = run(&mut parts, 150);
+    b.spikes_neuron.extend(rest.spikes_neuron);
+    b.pads.extend(rest.pads);
+    assert_eq!(a.spikes_neuron, b.spikes_neuron);
+    assert_eq!(a.pads, b.pads);
+    // A later call replaces an earlier one on the pads both name.
+    let mut over = open(&loaded, false);
+    run(&mut over, 1000);
+    over.set_stimulus(&pads, &vec![99.0; 250], 1).unwrap();
+    over.set_stimulus(&pads, &wave, 1).unwrap();
+    let c = run(&mut over, 400);
+    assert_eq!(c.pads, a.pads);
+}
