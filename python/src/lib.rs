@@ -217,6 +217,27 @@ impl Scene {
         json_to_py(py, &at.to_string())
     }
 
+    /// Pickled as its full TOML, the text as written, its file and folder: the same scene
+    /// comes back (for `multiprocessing`, `concurrent.futures`).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let py = slf.py();
+        let me = slf.get();
+        let l = &me.loaded;
+        let f = py
+            .import("culturesim._culturesim")?
+            .getattr("_scene_from_parts")?;
+        let args = (
+            l.to_toml(),
+            l.text.clone(),
+            l.path.as_ref().map(|p| p.display().to_string()),
+            l.base_dir.display().to_string(),
+            l.seed_given,
+        )
+            .into_pyobject(py)?
+            .into_any();
+        Ok((f, args))
+    }
+
     fn __repr__(&self) -> String {
         match &self.loaded.path {
             Some(p) => format!("Scene({:?}, seed={})", p.display().to_string(), self.seed()),
@@ -262,6 +283,31 @@ fn load_scene(
     Ok(Scene { loaded })
 }
 
+/// A scene from what `Scene.__reduce__` gave.
+#[pyfunction]
+fn _scene_from_parts(
+    full: &str,
+    text: String,
+    path: Option<PathBuf>,
+    base_dir: PathBuf,
+    seed_given: bool,
+) -> PyResult<Scene> {
+    let location = path.as_ref().map_or_else(
+        || "(pickled scene)".to_string(),
+        |p| p.display().to_string(),
+    );
+    let scene = scene::parse_scene_text(full, &location, &[], None).map_err(scene_err)?;
+    Ok(Scene {
+        loaded: LoadedScene {
+            scene,
+            path,
+            base_dir,
+            seed_given,
+            text,
+        },
+    })
+}
+
 /// A culture: cells plated and grown into a network, under an electrode array.
 #[pyclass(module = "culturesim._culturesim", name = "Culture", frozen)]
 struct Culture {
@@ -279,6 +325,19 @@ impl Culture {
         Ok(Culture {
             culture: Arc::new(c),
         })
+    }
+
+    /// Pickled as the culture file's bytes.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let py = slf.py();
+        let bytes = culture_file::to_bytes(&slf.get().culture).map_err(culture_err)?;
+        let f = py
+            .import("culturesim._culturesim")?
+            .getattr("_culture_from_bytes")?;
+        let args = (pyo3::types::PyBytes::new(py, &bytes),)
+            .into_pyobject(py)?
+            .into_any();
+        Ok((f, args))
     }
 
     /// Write it as a culture file (atomically).
@@ -370,6 +429,16 @@ impl Culture {
             self.seed()
         )
     }
+}
+
+/// A culture from the bytes of a culture file (`Culture.__reduce__`).
+#[pyfunction]
+fn _culture_from_bytes(bytes: &[u8]) -> PyResult<Culture> {
+    let c = culture_file::parse(bytes, std::path::Path::new("(pickled culture)"))
+        .map_err(culture_err)?;
+    Ok(Culture {
+        culture: Arc::new(c),
+    })
 }
 
 /// Plate and grow the culture a scene describes (Ctrl-C stops the growth).
@@ -932,5 +1001,7 @@ fn _culturesim(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(build, m)?)?;
     m.add_function(wrap_pyfunction!(_sweep, m)?)?;
     m.add_function(wrap_pyfunction!(_clock, m)?)?;
+    m.add_function(wrap_pyfunction!(_scene_from_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(_culture_from_bytes, m)?)?;
     Ok(())
 }

@@ -491,3 +491,21 @@ def test_the_gpu_engine_gives_the_cpu_engine_s_spikes(culture):
     np.testing.assert_array_equal(a.spikes_t_ms, b.spikes_t_ms)
     np.testing.assert_array_equal(a.spikes_neuron, b.spikes_neuron)
     np.testing.assert_array_equal(a.pads, b.pads)
+
+
+def test_scenes_and_cultures_pickle(tmp_path, culture):
+    import pickle
+
+    scene = cs.load_scene(SCENE, set={"culture.stage": "young"}, seed=5)
+    again = pickle.loads(pickle.dumps(scene))
+    assert again.to_toml() == scene.to_toml() and again.path == scene.path
+    assert again.get("culture.stage") == "young"
+    c = pickle.loads(pickle.dumps(culture))
+    assert c.neurons == culture.neurons and c.seed == culture.seed
+    np.testing.assert_array_equal(c.synapses["weight"], culture.synapses["weight"])
+    s3 = cs.load_scene(SCENE, seed=3)
+    a = cs.Simulation(pickle.loads(pickle.dumps(s3)), culture=c).run(1000)
+    b = cs.Simulation(s3, culture=culture).run(1000)
+    np.testing.assert_array_equal(a.spikes_neuron, b.spikes_neuron)
+    with pytest.raises(cs.CultureError, match="pickled culture"):
+        cs._culturesim._culture_from_bytes(b"not a culture")

@@ -210,10 +210,19 @@ pub fn save_staged(
     path: &Path,
     staged: &mut crate::files::Staged,
 ) -> Result<(), CultureFileError> {
+    check_writable(culture, path)?;
     let io = |error| CultureFileError::Io {
         path: path.to_path_buf(),
         error,
     };
+    staged
+        .write(path, |out| write_file(out, culture))
+        .map_err(io)
+}
+
+/// What a culture file cannot hold: an electrode name longer than 255 bytes, a scene longer
+/// than 4 GiB.
+fn check_writable(culture: &Culture, path: &Path) -> Result<(), CultureFileError> {
     if let Some(e) = culture
         .array
         .electrodes
@@ -231,21 +240,35 @@ pub fn save_staged(
             bytes: culture.scene_toml.len(),
         });
     }
-    staged
-        .write(path, |out| -> std::io::Result<()> {
-            let mut w = Crc {
-                inner: out,
-                hasher: crc32fast::Hasher::new(),
-            };
-            w.write_all(&MAGIC)?;
-            w.write_all(&VERSION.to_le_bytes())?;
-            w.write_all(&0u32.to_le_bytes())?;
-            w.write_all(&payload_len(culture).to_le_bytes())?;
-            write_payload(&mut w, culture)?;
-            let crc = w.hasher.clone().finalize();
-            w.inner.write_all(&crc.to_le_bytes())
-        })
-        .map_err(io)
+    Ok(())
+}
+
+/// The culture file's bytes, in memory (what [`save`] writes; [`parse`] reads them back): for
+/// callers that carry a culture elsewhere than a file (the Python package's pickling).
+pub fn to_bytes(culture: &Culture) -> Result<Vec<u8>, CultureFileError> {
+    let name = Path::new("(in memory)");
+    check_writable(culture, name)?;
+    let mut out = Vec::with_capacity(payload_len(culture) as usize + 32);
+    write_file(&mut out, culture).map_err(|error| CultureFileError::Io {
+        path: name.to_path_buf(),
+        error,
+    })?;
+    Ok(out)
+}
+
+/// Magic, version, payload and checksum, to `out`.
+fn write_file<W: Write>(out: &mut W, culture: &Culture) -> std::io::Result<()> {
+    let mut w = Crc {
+        inner: out,
+        hasher: crc32fast::Hasher::new(),
+    };
+    w.write_all(&MAGIC)?;
+    w.write_all(&VERSION.to_le_bytes())?;
+    w.write_all(&0u32.to_le_bytes())?;
+    w.write_all(&payload_len(culture).to_le_bytes())?;
+    write_payload(&mut w, culture)?;
+    let crc = w.hasher.clone().finalize();
+    w.inner.write_all(&crc.to_le_bytes())
 }
 
 /// Most bytes of a culture file culturesim reads: 32 GiB, a culture of about 130 million
