@@ -33,6 +33,10 @@ fn save_and_load_round_trip() {
     // The scene inside is the full scene it was built from.
     let scene = culturesim::scene::parse_scene_text(&back.scene_toml, "stored", &[], None).unwrap();
     assert_eq!(scene.synapses.weight_jitter, 0.2);
+    // The bytes in memory are the file's, and read back the same.
+    let bytes = file::to_bytes(&built.culture).unwrap();
+    assert_eq!(bytes, std::fs::read(&path).unwrap());
+    assert_eq!(file::parse(&bytes, &path).unwrap(), built.culture);
 }
 
 #[test]
