@@ -856,16 +856,17 @@ impl Simulation {
             .filter(|(_, f)| **f)
             .map(|(n, _)| n.clone())
             .collect();
-        let (t, dt) = stamped(c.spikes_t_ms, c.detected_t_ms);
+        // The tick's arrays are a chunk's.
+        let c = chunk_to_py(py, c)?;
         Ok(Tick {
             t_ms: c.t0_ms,
             steps: c.steps,
-            spikes_t_ms: t.into_pyarray(py).unbind(),
-            spikes_neuron: c.spikes_neuron.into_pyarray(py).unbind(),
-            pads: pads_array(py, c.pads, c.steps, c.electrodes)?.unbind(),
+            spikes_t_ms: c.spikes_t_ms,
+            spikes_neuron: c.spikes_neuron,
+            pads: c.pads,
             detected,
-            detected_t_ms: dt.into_pyarray(py).unbind(),
-            detected_electrode: c.detected_electrode.into_pyarray(py).unbind(),
+            detected_t_ms: c.detected_t_ms,
+            detected_electrode: c.detected_electrode,
             lag_ms,
         })
     }

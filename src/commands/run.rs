@@ -13,7 +13,7 @@ use std::sync::atomic::AtomicBool;
 use crate::engine::gpu::lanes;
 use crate::io::record::{Recorder, Sink};
 use crate::scene::{ArmDriver, LoadedScene};
-use crate::session::{Pacer, SessionError};
+use crate::session::SessionError;
 pub use crate::simulation::{EpochReport, RunSummary};
 use crate::simulation::{Finished, Simulation, SimulationError, SimulationOptions};
 
@@ -103,10 +103,10 @@ pub fn run(
     )?;
     let bar = progress_bar(opts.progress, total_steps);
     let batch = scene.run.batch_steps as u64;
-    let pacer = Pacer::start(false, opts.stop.clone());
     let mut done = 0u64;
     let mut result = Ok(());
-    while done < total_steps && !pacer.stopped() {
+    // The simulation watches the stop flag (Ctrl-C, SIGTERM) between its batches.
+    while done < total_steps && !sim.interrupted() {
         let steps = (total_steps - done).min(batch);
         match sim.advance(steps, None) {
             Ok(n) => done += n,

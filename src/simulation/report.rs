@@ -1,6 +1,8 @@
 //! The run summary (the `run` command's `--summary`, `Simulation::summary`) and the per-epoch
 //! counts it reports.
 
+use std::path::Path;
+
 use serde::Serialize;
 
 use crate::analysis::{Analysis, BurstSummary, EvokedGroup};
@@ -146,5 +148,52 @@ pub(crate) fn near_sets(net: &Network, culture: &Culture) -> Near {
         right,
         left_pads: mask(&l),
         right_pads: mask(&r),
+    }
+}
+
+/// What a summary is made of.
+pub(super) struct Parts<'a> {
+    pub(super) engine: &'a dyn crate::engine::Engine,
+    pub(super) net: &'a Network,
+    pub(super) culture: &'a Culture,
+    pub(super) build_seconds: f64,
+    pub(super) stats: &'a crate::session::RunStats,
+    pub(super) epochs: &'a [crate::stimulus::ScheduledEpoch],
+    pub(super) counts: &'a [EpochCounts],
+    pub(super) near: &'a Near,
+    pub(super) done: u64,
+    pub(super) analysis: &'a crate::analysis::Analysis,
+    pub(super) backend: crate::backend::BackendSummary,
+    pub(super) arm: ArmRecord,
+    pub(super) lvm: Option<&'a Path>,
+    pub(super) interrupted: bool,
+    pub(super) wall_seconds: f64,
+}
+
+pub(super) fn summarize(p: Parts<'_>) -> RunSummary {
+    let exc = p.net.excitatory.iter().filter(|&&e| e).count();
+    RunSummary {
+        engine: p.engine.kind().to_string(),
+        adapter: p.engine.adapter(),
+        neurons: p.net.neurons(),
+        synapses: p.net.synapses(),
+        seed: p.net.seed,
+        culture_seed: p.culture.seed,
+        build_seconds: p.build_seconds,
+        stats: p.stats.report(p.net.neurons(), exc, p.wall_seconds),
+        epochs: epoch_reports(
+            p.epochs,
+            p.counts,
+            p.near,
+            p.net.neurons(),
+            p.done,
+            p.analysis,
+        ),
+        lvm: p.lvm.map(|p| p.display().to_string()),
+        interrupted: p.interrupted,
+        bursts: p.analysis.summary(),
+        evoked: p.analysis.evoked(),
+        backend: p.backend,
+        arm: p.arm,
     }
 }

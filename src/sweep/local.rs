@@ -62,6 +62,29 @@ pub struct LocalReport {
     pub wall_seconds: f64,
 }
 
+impl LocalReport {
+    /// The report of a run of `pending` points (`skipped` were done before): `ran` here,
+    /// `done_elsewhere` by another process, `failed` (sorted here), since `started`.
+    fn of(
+        skipped: usize,
+        pending: usize,
+        ran: usize,
+        done_elsewhere: usize,
+        mut failed: Vec<(usize, String)>,
+        started: Instant,
+    ) -> LocalReport {
+        failed.sort();
+        LocalReport {
+            skipped,
+            ran,
+            done_elsewhere,
+            failed,
+            not_started: pending.saturating_sub(ran + done_elsewhere),
+            wall_seconds: started.elapsed().as_secs_f64(),
+        }
+    }
+}
+
 /// How long a point past its `timeout_s` has, after SIGTERM, to finish its files before it is
 /// killed.
 const GRACE: Duration = Duration::from_secs(5);
@@ -157,18 +180,14 @@ pub fn run_local(
         }
     });
     bar.finish_and_clear();
-    let mut failed = failed.into_inner().unwrap_or_default();
-    failed.sort();
-    let ran = ran.into_inner();
-    let done_elsewhere = elsewhere.into_inner();
-    Ok(LocalReport {
+    Ok(LocalReport::of(
         skipped,
-        ran,
-        done_elsewhere,
-        failed,
-        not_started: pending.len().saturating_sub(ran + done_elsewhere),
-        wall_seconds: started.elapsed().as_secs_f64(),
-    })
+        pending.len(),
+        ran.into_inner(),
+        elsewhere.into_inner(),
+        failed.into_inner().unwrap_or_default(),
+        started,
+    ))
 }
 
 /// How a child ended.
@@ -376,16 +395,12 @@ pub fn run_here(
             });
         }
     });
-    let mut failed = failed.into_inner().unwrap_or_default();
-    failed.sort();
-    let ran = ran.into_inner();
-    let done_elsewhere = elsewhere.into_inner();
-    Ok(LocalReport {
+    Ok(LocalReport::of(
         skipped,
-        ran,
-        done_elsewhere,
-        failed,
-        not_started: pending.len().saturating_sub(ran + done_elsewhere),
-        wall_seconds: started.elapsed().as_secs_f64(),
-    })
+        pending.len(),
+        ran.into_inner(),
+        elsewhere.into_inner(),
+        failed.into_inner().unwrap_or_default(),
+        started,
+    ))
 }
