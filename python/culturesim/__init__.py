@@ -53,6 +53,8 @@ __all__ = [
     "Tick",
     "__version__",
     "build",
+    "find_liblsl",
+    "live_loop",
     "load_scene",
     "sweep",
 ]
@@ -162,6 +164,26 @@ class Simulation(_culturesim.Simulation):
             pads = [pads]
         super().stimulate(list(pads), amplitude_mv)
 
+    def publish_lsl(self, name: str) -> None:
+        """Publish from the next step on Lab Streaming Layer, as ``culturesim run --lsl NAME``
+        does: the electrode signal (stream ``name``: float32 µV at the readout's rate or
+        ``lsl.signal_rate_hz``, channel labels, units and positions in its description),
+        ``name-markers`` (JSON: spikes, pulses, stimulation, bursts, replies) and
+        ``name-commands`` (the decoder's commands). liblsl is found as
+        :func:`find_liblsl` says."""
+        _need_liblsl()
+        super().publish_lsl(_stream_name(name, "name"))
+
+    def lsl_stimulation(self, name: str) -> None:
+        """Take stimulation commands from the LSL marker stream ``name`` (found within
+        ``lsl.timeout_s``), each a JSON string: ``electrodes`` (names, or "left", "right",
+        "all"), ``amplitude_mv`` and ``width_ms`` or ``waveform_mv`` (mV per 1 ms step),
+        ``at_ms`` (when; default the next step), ``id`` (echoed). They act from the next batch
+        run; each is answered on :meth:`publish_lsl`'s marker stream (``stimulated`` with its
+        latency, or ``refused`` with the reason)."""
+        _need_liblsl()
+        super().lsl_stimulation(_stream_name(name, "name"))
+
     def loop(
         self,
         tick_ms: int = 1,
@@ -204,6 +226,64 @@ class Simulation(_culturesim.Simulation):
 
         folder = self._history_folder()
         return nwb.write_nwb_from_dir(folder, path, overwrite=overwrite)
+
+
+def _stream_name(name: Any, what: str) -> str:
+    if not isinstance(name, str) or not name or "\0" in name:
+        raise ValueError(f"{what}: {name!r} is not an LSL stream name (a non-empty string)")
+    return name
+
+
+def find_liblsl() -> Optional[str]:
+    """The liblsl culturesim's LSL streams load: ``CULTURESIM_LIBLSL`` (or pylsl's own
+    ``PYLSL_LIB``) where set, else the library pylsl's wheel carries (``pip install pylsl``),
+    else None (the system's search path is tried when a stream opens)."""
+    for var in ("CULTURESIM_LIBLSL", "PYLSL_LIB"):
+        if _os.environ.get(var):
+            return _os.environ[var]
+    import importlib.util
+
+    spec = importlib.util.find_spec("pylsl")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    for base in spec.submodule_search_locations:
+        lib = _Path(base) / "lib"
+        for name in ("liblsl.so", "liblsl.dylib", "lsl.dll"):
+            if (lib / name).is_file():
+                return str(lib / name)
+        found = sorted(lib.glob("liblsl*.so*")) if lib.is_dir() else []
+        if found:
+            return str(found[0])
+    return None
+
+
+def _need_liblsl() -> None:
+    """Point the native library at pylsl's liblsl where no other is named."""
+    if not (_os.environ.get("CULTURESIM_LIBLSL") or _os.environ.get("PYLSL_LIB")):
+        path = find_liblsl()
+        if path is not None:
+            _os.environ["CULTURESIM_LIBLSL"] = path
+
+
+def live_loop(
+    scene: Scene,
+    source: str,
+    duration_s: Optional[float] = None,
+    lsl: Optional[str] = None,
+    camera: Optional[str] = None,
+) -> Dict[str, Any]:
+    """The closed loop on a real dish's live stream, as ``culturesim loop --source lsl:NAME``:
+    ``source`` is ``"lsl:NAME"`` (a multi-channel LSL stream, channels matched to the scene's
+    electrodes by label, at the scene's readout rate); the backend and the arm run on its
+    samples as they arrive, and the stimulation decisions go out on ``lsl`` (default
+    ``culturesim-live``) ``-markers``. Returns the summary (``sample_to_command_ms`` among its
+    keys); Ctrl-C stops it with the arm stopped."""
+    if not isinstance(source, str) or not source.startswith("lsl:") or len(source) < 5:
+        raise ValueError(f"source: {source!r}: give 'lsl:NAME' (a live LSL stream's name)")
+    if lsl is not None:
+        _stream_name(lsl, "lsl")
+    _need_liblsl()
+    return _json.loads(_culturesim._live_loop(scene, source[4:], duration_s, lsl, camera))
 
 
 def sweep(path: PathLike, jobs: Optional[int] = None):

@@ -826,6 +826,26 @@ impl Simulation {
             .map_err(sim_err)
     }
 
+    /// Publish from the next step on Lab Streaming Layer under `name`: the electrode signal
+    /// (stream `name`), `name-markers` (spikes, bursts, stimulation) and `name-commands`.
+    fn publish_lsl(&self, name: &str) -> PyResult<()> {
+        self.lock()?.publish_lsl(name).map_err(sim_err)
+    }
+
+    /// Take stimulation commands (JSON strings) from the LSL stream `name`, polled before
+    /// each engine batch; replies go to `publish_lsl`'s marker stream.
+    fn lsl_stimulation(&self, py: Python<'_>, name: &str) -> PyResult<()> {
+        let mut guard = self.lock()?;
+        let sim: &mut simulation::Simulation = &mut guard;
+        py.detach(|| sim.lsl_stimulation(name)).map_err(sim_err)
+    }
+
+    /// The LSL stimulation inlet's counts and command → pulse latencies (ms), or None.
+    fn lsl_stimulation_summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let s = self.lock()?.lsl_stimulation_summary();
+        json_to_py(py, &to_json(&s)?)
+    }
+
     /// Save the culture's state, the time, the pending stimulation and the backend's state.
     fn save_state(&self) -> PyResult<State> {
         let checkpoint = self.lock()?.save_state().map_err(sim_err)?;
@@ -1012,6 +1032,40 @@ fn _sweep<'py>(
     Ok(d)
 }
 
+/// The closed loop on a live LSL stream (`loop --source lsl:NAME`): its summary as JSON.
+#[pyfunction]
+#[pyo3(signature = (scene, stream, duration_s=None, lsl=None, camera=None))]
+fn _live_loop(
+    py: Python<'_>,
+    scene: &Scene,
+    stream: String,
+    duration_s: Option<f64>,
+    lsl: Option<String>,
+    camera: Option<String>,
+) -> PyResult<String> {
+    if let Some(d) = duration_s
+        && !(d > 0.0 && d.is_finite())
+    {
+        return Err(PyValueError::new_err(format!(
+            "duration_s: {d} must be a positive number of seconds"
+        )));
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let opts = culturesim::commands::closed_loop::LoopOptions {
+        duration_s,
+        lsl,
+        camera,
+        stop: Some(stop.clone()),
+        ..Default::default()
+    };
+    let loaded = &scene.loaded;
+    let s = interruptible(py, &stop, move || {
+        culturesim::commands::closed_loop::run_live(loaded, opts, &stream, &mut |_| {})
+    })?
+    .map_err(|e| simulation_err(e.to_string()))?;
+    to_json(&s)
+}
+
 #[pymodule]
 fn _culturesim(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -1031,6 +1085,7 @@ fn _culturesim(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(load_scene, m)?)?;
     m.add_function(wrap_pyfunction!(build, m)?)?;
     m.add_function(wrap_pyfunction!(_sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(_live_loop, m)?)?;
     m.add_function(wrap_pyfunction!(_clock, m)?)?;
     m.add_function(wrap_pyfunction!(_scene_from_parts, m)?)?;
     m.add_function(wrap_pyfunction!(_culture_from_bytes, m)?)?;

@@ -142,6 +142,11 @@ pub struct RunArgs {
     /// artefact (needs readout.model = "extracellular").
     #[arg(long, value_name = "FILE.json")]
     pub ground_truth: Option<PathBuf>,
+    /// Publish the run on Lab Streaming Layer: the electrode signal as stream NAME (µV, the
+    /// readout's rate or lsl.signal_rate_hz), NAME-markers (spikes, bursts, stimulation) and
+    /// NAME-commands (needs liblsl: CULTURESIM_LIBLSL or the system's).
+    #[arg(long, value_name = "NAME")]
+    pub lsl: Option<String>,
     #[command(flatten)]
     pub outputs: OutputArgs,
     #[command(flatten)]
@@ -301,6 +306,22 @@ pub struct LoopArgs {
     /// readout.model = "extracellular").
     #[arg(long, value_name = "FILE.json")]
     pub ground_truth: Option<PathBuf>,
+    /// Publish the run on Lab Streaming Layer: the electrode signal as stream NAME (µV, the
+    /// readout's rate or lsl.signal_rate_hz), NAME-markers (spikes, bursts, stimulation) and
+    /// NAME-commands (needs liblsl: CULTURESIM_LIBLSL or the system's).
+    #[arg(long, value_name = "NAME")]
+    pub lsl: Option<String>,
+    /// Take stimulation commands (JSON strings: electrodes, amplitude_mv, width_ms or
+    /// waveform_mv, at_ms, id) from the LSL marker stream NAME; each is answered on
+    /// NAME-OUT-markers of --lsl NAME-OUT.
+    #[arg(long, value_name = "NAME")]
+    pub lsl_stim: Option<String>,
+    /// Where the dish's signal comes from: `sim` (the simulated culture, default) or
+    /// `lsl:NAME` (a live multi-channel LSL stream from a real acquisition system, channels
+    /// matched to the electrodes by label; the stimulation decisions go out on --lsl's
+    /// markers stream, default name culturesim-live).
+    #[arg(long, value_name = "SPEC", default_value = "sim")]
+    pub source: String,
     #[command(flatten)]
     pub scene_args: SceneArgs,
 }

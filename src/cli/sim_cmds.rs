@@ -8,7 +8,7 @@ use clap::ValueEnum;
 
 use super::args::{LoopArgs, ReplayArgs, RunArgs, SceneArgs};
 use super::{load, note, stop_on_signal, write_summary};
-use crate::commands::closed_loop::{LoopOptions, run_loop};
+use crate::commands::closed_loop::{LoopOptions, run_live, run_loop};
 use crate::commands::replay::{ReplayOptions, replay as replay_lvm};
 use crate::commands::run::{RunOptions, run as run_scene};
 use crate::files::claim::Claims;
@@ -84,6 +84,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         plots: a.outputs.plots.clone(),
         record: a.outputs.record.clone(),
         gpu_batch: None,
+        lsl: a.lsl,
     };
     let s = run_scene(&loaded, &opts, &mut |line| note(line))?;
     let st = &s.stats;
@@ -191,8 +192,55 @@ pub fn closed_loop(a: LoopArgs) -> Result<ExitCode> {
         openephys: a.openephys,
         ground_truth: a.ground_truth,
         gpu_batch: None,
+        lsl: a.lsl,
+        lsl_stim: a.lsl_stim,
     };
+    let source = match a.source.as_str() {
+        "sim" => None,
+        spec => match spec.strip_prefix("lsl:") {
+            Some(name) if !name.is_empty() => Some(name.to_string()),
+            _ => bail!("--source {spec}: give `sim` or `lsl:NAME` (a live LSL stream's name)"),
+        },
+    };
+    if let Some(name) = source {
+        let s = run_live(&loaded, opts, &name, &mut |line| note(line))?;
+        let l = &s.sample_to_command_ms;
+        note(&format!(
+            "live loop ran {:.1} s of {} in {:.2} s: {} samples, {} frames, {} commands, \
+             sample → command p99 {} ms, camera at {:.1}° (error {:.1}°)",
+            s.seconds,
+            s.source,
+            s.wall_seconds,
+            s.samples,
+            s.frames,
+            s.backend.commands.len(),
+            l.p99.map_or("–".to_string(), |v| format!("{v:.2}")),
+            s.final_camera_azimuth_deg,
+            s.tracking_error_deg
+        ));
+        write_summary(&s, a.summary.as_deref())?;
+        if let Some(f) = &s.arm_fault {
+            note(&format!("the arm faulted and stopped moving: {f}"));
+            return Ok(ExitCode::from(1));
+        }
+        return Ok(if s.interrupted {
+            ExitCode::from(1)
+        } else {
+            ExitCode::SUCCESS
+        });
+    }
     let s = run_loop(&loaded, opts, &mut |line| note(line))?;
+    if let Some(l) = &s.lsl_stimulation {
+        note(&format!(
+            "lsl-stim {}: {} commands accepted, {} refused; command → pulse p99 {} ms",
+            l.stream,
+            l.accepted,
+            l.refused,
+            l.latency_ms
+                .p99
+                .map_or("–".to_string(), |v| format!("{v:.2}"))
+        ));
+    }
     note(&format!(
         "loop ran {:.1} s ({}) in {:.2} s: {} frames, {} commands, camera at {:.1}°, \
          target at {:.1}° (error {:.1}°), {} deadline misses",

@@ -28,14 +28,22 @@ use std::sync::atomic::AtomicBool;
 use serde::Serialize;
 
 use crate::analysis::{BurstSummary, EvokedGroup};
+use crate::analysis::{BurstTracker, TrackerSetup};
+use crate::backend::Backend;
 use crate::backend::BackendSummary;
 use crate::camera::{self, Perceived, Perception};
 use crate::drivers::ArmOptions;
+use crate::io::lsl::local_clock;
+use crate::io::lsl::publish::{LslSink, PublishOptions};
+use crate::io::lsl::source::LiveSource;
+use crate::io::lsl::stim::{LatencyLog, LatencyReport, StimInlet, StimSummary};
 use crate::io::record::Sink;
 use crate::scene::{ArmDriver, LoadedScene, PadSet};
 use crate::session::{
-    ArmRecord, Histogram, Latency, Pacer, Realtime, Rig, RigOptions, SessionError, Stats,
+    ArmRecord, Chain, Histogram, Latency, Pacer, Realtime, Rig, RigOptions, SessionError, Stats,
 };
+use crate::session::{Outputs, PlotData};
+use crate::stimulus::Stimulus;
 use crate::stimulus::{ScheduledEpoch, Waveform};
 
 /// How to run the loop.
@@ -66,6 +74,10 @@ pub struct LoopOptions {
     pub ground_truth: Option<PathBuf>,
     /// Run as one culture of a shared GPU batch (a sweep's `gpu_batch`).
     pub gpu_batch: Option<crate::engine::gpu::lanes::Ticket>,
+    /// Publish the loop on LSL under this name (`--lsl`).
+    pub lsl: Option<String>,
+    /// Take stimulation commands from the LSL stream of this name (`--lsl-stim`).
+    pub lsl_stim: Option<String>,
 }
 
 /// Most stimulation intervals kept for the plots' shading (bounded memory).
@@ -121,6 +133,9 @@ pub struct LoopSummary {
     /// Responses to the pulses perception switched on, per pad set (absent without pulses).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub evoked: Vec<EvokedGroup>,
+    /// The LSL stimulation inlet's commands and latencies (`--lsl-stim`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lsl_stimulation: Option<StimSummary>,
 }
 
 /// What perception has switched on, and since when: the sides of the array (left, right
@@ -279,7 +294,7 @@ fn total_steps(duration_s: f64) -> Result<u64, SessionError> {
 fn take_frames(
     f: &mut Frames,
     b0: u64,
-    rig: &mut Rig,
+    chain: &mut Chain,
     stim: &mut Stimulation,
     timing: &mut Timing,
     pacer: &Pacer,
@@ -287,13 +302,13 @@ fn take_frames(
     while !pacer.stopped() && f.next as f64 * f.period_s * 1000.0 <= b0 as f64 {
         let t_frame = f.next as f64 * f.period_s;
         f.next += 1;
-        let frame = f.camera.capture(t_frame, &rig.chain.arm_state())?;
+        let frame = f.camera.capture(t_frame, &chain.arm_state())?;
         let captured = pacer.clock_ms(t_frame * 1000.0);
         let p: Perceived = f.perception.perceive(&frame.image);
         f.taken += 1;
         f.stimulating[0] += p.left as u64;
         f.stimulating[1] += p.right as u64;
-        rig.chain.outputs().frame(&frame, t_frame, &p)?;
+        chain.outputs().frame(&frame, t_frame, &p)?;
         if stim.decide([p.left, p.right], b0) {
             timing.pending_change = Some(captured);
         }
@@ -302,7 +317,9 @@ fn take_frames(
 }
 
 /// Run the batches until `total` steps or a stop: frames, the wait for the wall clock, the
-/// stimulus, the engine and the chain. The steps done.
+/// stimulus (perception's, and the LSL inlet's commands), the engine and the chain. The steps
+/// done.
+#[allow(clippy::too_many_arguments, reason = "the loop's parts, each its own")]
 fn run_batches(
     rig: &mut Rig,
     frames: &mut Frames,
@@ -311,6 +328,8 @@ fn run_batches(
     pacer: &mut Pacer,
     total: u64,
     batch: u64,
+    mut stim_in: Option<&mut StimInlet>,
+    notice: &mut dyn FnMut(&str),
 ) -> Result<u64, SessionError> {
     let waveform = rig.stimulus.waveform.clone();
     let pads = rig.pads();
@@ -318,19 +337,29 @@ fn run_batches(
     let mut done = 0u64;
     while done < total && !pacer.stopped() {
         let (b0, n) = (done, batch.min(total - done));
-        take_frames(frames, b0, rig, stim, timing, pacer)?;
+        take_frames(frames, b0, &mut rig.chain, stim, timing, pacer)?;
         // Real time: wait until this batch's last step has happened on the wall clock.
         pacer.wait_until_step(b0 + n);
+        // Commands that arrived by now act in this batch.
+        if let Some(s) = stim_in.as_deref_mut() {
+            s.poll(b0, notice)?;
+        }
         if let Some(captured) = timing.pending_change.take() {
             timing
                 .frame_to_stimulation
                 .add(pacer.clock_ms(b0 as f64) - captured, 1);
         }
         stim.fill(&waveform, b0, n, pads, &mut amps);
+        if let Some(s) = stim_in.as_deref_mut() {
+            s.overlay(b0, n, pads, &mut amps);
+        }
         let pads_now = stim.pads.as_slice();
         rig.advance(&amps, n as usize, &|_| pads_now, &mut |ev| {
             timing.step(ev, pacer)
         })?;
+        if let Some(s) = stim_in.as_deref_mut() {
+            s.delivered(b0, n)?;
+        }
         done += n;
         pacer.batch_done(b0, n);
     }
@@ -395,6 +424,38 @@ pub fn run_loop(
         stimulating: [0; 2],
     };
     let mut timing = Timing::default();
+    let markers = match &opts.lsl {
+        Some(name) => {
+            let m = rig.publish_lsl(name, loaded)?;
+            notice(&format!(
+                "lsl: publishing {name} (signal), {name}-markers, {name}-commands"
+            ));
+            Some(m)
+        }
+        None => None,
+    };
+    let mut stim_in = match &opts.lsl_stim {
+        Some(name) => {
+            let s = StimInlet::open(
+                name,
+                scene.lsl.timeout_s,
+                &rig.culture.array,
+                scene.stimulus.amplitude_mv,
+                scene.stimulus.pulse_width_ms.round().max(1.0) as u32,
+                markers,
+            )?;
+            notice(&format!(
+                "lsl-stim: stimulation commands from {name}{}",
+                if opts.lsl.is_some() {
+                    ""
+                } else {
+                    " (no --lsl: commands are not answered on a marker stream, only logged)"
+                }
+            ));
+            Some(s)
+        }
+        None => None,
+    };
     let mut pacer = Pacer::start(!opts.fast, opts.stop.clone());
     let batch = scene.closed_loop.batch_ms as u64;
     let result = run_batches(
@@ -405,6 +466,8 @@ pub fn run_loop(
         &mut pacer,
         total,
         batch,
+        stim_in.as_mut(),
+        notice,
     );
     let wall = pacer.wall_seconds();
     // Whatever happened, the arm stops and the outputs are finished.
@@ -457,5 +520,208 @@ pub fn run_loop(
         evoked: end.chain.analysis.evoked(),
         backend: end.chain.summary,
         arm_record: end.chain.arm,
+        lsl_stimulation: stim_in.map(|s| s.summary()),
+    })
+}
+
+/// The summary JSON of `loop --source lsl:NAME` (a live dish: no culture, no engine).
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveSummary {
+    /// `lsl:NAME`.
+    pub source: String,
+    /// The stream's channels, rate, and the channels no electrode matched.
+    pub stream_channels: usize,
+    pub rate_hz: f64,
+    pub ignored_channels: Vec<String>,
+    pub arm: String,
+    pub camera: String,
+    /// Where the stimulation decisions went (`NAME-markers`) and the commands (`NAME-commands`).
+    pub lsl: String,
+    /// Steps (1 ms of the stream each) and samples taken.
+    pub steps: u64,
+    pub samples: u64,
+    pub seconds: f64,
+    pub wall_seconds: f64,
+    pub frames: u64,
+    pub stimulated_left_fraction: f64,
+    pub stimulated_right_fraction: f64,
+    /// Sample → arm command: from the LSL time of the last sample of a control period (on
+    /// this machine's clock) to the command sent to the arm.
+    pub sample_to_command_ms: LatencyReport,
+    pub target_azimuth_deg: f64,
+    pub final_camera_azimuth_deg: f64,
+    pub tracking_error_deg: f64,
+    pub camera_azimuth_deg: Vec<(f64, f64)>,
+    pub arm_fault: Option<String>,
+    pub interrupted: bool,
+    #[serde(flatten)]
+    pub backend: BackendSummary,
+    #[serde(flatten)]
+    pub arm_record: ArmRecord,
+    pub bursts: BurstSummary,
+}
+
+/// The default name of a live loop's LSL output (its stimulation markers and commands).
+pub const LIVE_LSL_NAME: &str = "culturesim-live";
+
+/// Run the closed loop on a live LSL stream (`--source lsl:NAME`) in place of the simulator:
+/// the backend and the arm on the stream's samples, one 1 ms step as soon as it has arrived;
+/// perception's stimulation decisions go out as markers (`pulse`, `stimulation`) on
+/// `--lsl`'s `NAME-markers` for the rig's stimulator, and are blanked in the backend as in the
+/// simulated loop.
+pub fn run_live(
+    loaded: &LoadedScene,
+    opts: LoopOptions,
+    stream: &str,
+    notice: &mut dyn FnMut(&str),
+) -> Result<LiveSummary, SessionError> {
+    let scene = &loaded.scene;
+    let sim_only = [
+        ("--culture", opts.culture.is_some()),
+        ("--spikes", opts.spikes.is_some()),
+        ("--openephys", opts.openephys.is_some()),
+        ("--ground-truth", opts.ground_truth.is_some()),
+        ("--lsl-stim", opts.lsl_stim.is_some()),
+        ("--fast", opts.fast),
+    ];
+    if let Some((flag, _)) = sim_only.iter().find(|(_, on)| *on) {
+        return Err(SessionError::Invalid(format!(
+            "{flag} needs the simulated culture; a live source (--source lsl:{stream}) is paced \
+             by its stream and has no neurons"
+        )));
+    }
+    let duration_s = opts.duration_s.unwrap_or(scene.closed_loop.duration_s);
+    let total = total_steps(duration_s)?;
+    let camera = camera::open(&scene.camera, opts.camera.as_deref())?;
+    let array = crate::culture::array_for(loaded)?;
+    let mut source =
+        LiveSource::open(stream, scene.lsl.timeout_s, &array, scene.readout.rate_hz())?;
+    notice(&format!(
+        "source: LSL stream {stream}, {} channels at {} Hz{}",
+        source.channels(),
+        source.rate_hz(),
+        if source.ignored.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " ({} channels match no electrode: {})",
+                source.ignored.len(),
+                source.ignored.join(", ")
+            )
+        }
+    ));
+    let mut arm_options = opts.arm_options.clone();
+    arm_options.realtime = true;
+    let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
+    let arm = crate::drivers::open_arm(arm_choice, scene, &arm_options)?;
+    let backend = Backend::new(scene, &array)?;
+    let mut outputs = Outputs::new(None, opts.sinks, array.electrodes.len())?;
+    let out_name = opts
+        .lsl
+        .clone()
+        .unwrap_or_else(|| LIVE_LSL_NAME.to_string());
+    let mut publish = PublishOptions::from_scene(&out_name, scene, scene.run.seed);
+    publish.signal = false;
+    outputs.add_sink(Box::new(LslSink::open(&publish, &array)?));
+    notice(&format!(
+        "lsl: stimulation decisions on {out_name}-markers, commands on {out_name}-commands"
+    ));
+    let tracker = BurstTracker::new(TrackerSetup {
+        array: &array,
+        detect_from_step: scene.detector.window as u64,
+        neurons: None,
+        raster: false,
+    });
+    let mut chain = Chain::new(backend, arm, outputs, tracker);
+    if opts.plots.is_some() {
+        chain = chain.with_plots(PlotData::new(&array)?);
+    }
+    let mut stim = Stimulation::new([
+        array.pads(&PadSet::Named("left".into()), "left")?,
+        array.pads(&PadSet::Named("right".into()), "right")?,
+    ]);
+    let mut frames = Frames {
+        camera,
+        perception: Perception::new(&scene.perception),
+        period_s: 1.0 / scene.camera.fps,
+        next: 0,
+        taken: 0,
+        stimulating: [0; 2],
+    };
+    let waveform = Stimulus::from_scene(loaded, &array)?.waveform;
+    let mut timing = Timing::default();
+    // The loop's clock is the stream's: no pacing but the samples' arrival.
+    let pacer = Pacer::start(false, opts.stop.clone());
+    let started = std::time::Instant::now();
+    let pads = array.electrodes.len();
+    let mut rows = Vec::new();
+    let mut amps = Vec::new();
+    let mut latency = LatencyLog::default();
+    let mut done = 0u64;
+    let mut run = || -> Result<(), SessionError> {
+        while done < total && !pacer.stopped() {
+            let t = done;
+            take_frames(&mut frames, t, &mut chain, &mut stim, &mut timing, &pacer)?;
+            let Some(stamp) = source.next_step(&mut rows, &|| pacer.stopped())? else {
+                break;
+            };
+            stim.fill(&waveform, t, 1, pads, &mut amps);
+            let ev = chain.push(t, &rows, &amps, &stim.pads)?;
+            if let Some((d, arm)) = &ev.decision {
+                if d.command.is_some() {
+                    latency.add((local_clock()? - stamp) * 1000.0);
+                }
+                timing.camera_az.push((d.t_s, arm.camera_azimuth_deg()));
+            }
+            done += 1;
+        }
+        Ok(())
+    };
+    let result = run();
+    let wall = started.elapsed().as_secs_f64();
+    // Whatever happened, the arm stops and the outputs are finished.
+    let (end, finished) = chain.finish();
+    result?;
+    finished?;
+    stim.close(done);
+    let final_az = end.final_arm.camera_azimuth_deg();
+    let target = scene.camera.target_azimuth_deg;
+    if let (Some(dir), Some(data)) = (&opts.plots, &end.plot) {
+        let secs = done as f64 / 1000.0;
+        crate::io::plot::session::write_plots(
+            dir,
+            data,
+            &end.summary,
+            &end.analysis,
+            &stim.intervals,
+            secs,
+        )?;
+        crate::io::plot::session::tracking(dir, &timing.camera_az, target, secs, &stim.intervals)?;
+    }
+    Ok(LiveSummary {
+        source: format!("lsl:{stream}"),
+        stream_channels: source.channels(),
+        rate_hz: source.rate_hz(),
+        ignored_channels: source.ignored.clone(),
+        arm: arm_choice.name().to_string(),
+        camera: frames.camera.describe(),
+        lsl: out_name,
+        steps: done,
+        samples: source.samples,
+        seconds: done as f64 / 1000.0,
+        wall_seconds: wall,
+        frames: frames.taken,
+        stimulated_left_fraction: frames.stimulating[0] as f64 / frames.taken.max(1) as f64,
+        stimulated_right_fraction: frames.stimulating[1] as f64 / frames.taken.max(1) as f64,
+        sample_to_command_ms: latency.report(),
+        target_azimuth_deg: target,
+        final_camera_azimuth_deg: final_az,
+        tracking_error_deg: camera::wrap_deg(target - final_az),
+        camera_azimuth_deg: timing.camera_az,
+        arm_fault: end.arm_fault,
+        interrupted: done < total,
+        bursts: end.analysis.summary(),
+        backend: end.summary,
+        arm_record: end.arm,
     })
 }

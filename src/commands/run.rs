@@ -45,6 +45,8 @@ pub struct RunOptions {
     pub gpu_batch: Option<lanes::Ticket>,
     /// Write the run as an NWB file here (through the Python writer, `crate::io::nwb`).
     pub nwb: Option<PathBuf>,
+    /// Publish the run on LSL under this name (`--lsl`).
+    pub lsl: Option<String>,
 }
 
 /// Run a scene.
@@ -107,6 +109,12 @@ pub fn run(
         },
         notice,
     )?;
+    if let Some(name) = &opts.lsl {
+        sim.publish_lsl(name)?;
+        notice(&format!(
+            "lsl: publishing {name} (signal), {name}-markers, {name}-commands"
+        ));
+    }
     let bar = progress_bar(opts.progress, total_steps);
     let batch = scene.run.batch_steps as u64;
     let mut done = 0u64;

@@ -52,6 +52,12 @@ pub use topic::{CAMERA_FRAME_ID, MESSAGE_ENCODING, SCHEMA_ENCODING, TOPICS, Topi
 /// (`crate::io::live::LiveServer`), with the same topics and schemas. Object safe: a command may
 /// hold a `Vec<Box<dyn Sink>>` and finish each with [`Sink::finish`].
 pub trait Sink: Send {
+    /// Every sample of step `t` (`rows`: sample-major, volts; one row for the paper model) and
+    /// each pad's stimulus then (mV): the streams that carry the whole signal (LSL) take them;
+    /// the others take the step's one row ([`Sink::dish_state`]).
+    fn samples(&mut self, _t: u64, _rows: &[f64], _stim: &[f32]) -> Result<(), RecordError> {
+        Ok(())
+    }
     fn dish_state(&mut self, t_s: f64, volts: &[f64]) -> Result<(), RecordError>;
     fn spike(&mut self, t_s: f64, channel: usize) -> Result<(), RecordError>;
     /// A decoder instant: the activation vector, the command issued (if any), the arm's state.
@@ -75,7 +81,8 @@ pub trait Sink: Send {
 }
 
 /// Why a recording (or publishing a message) failed: names the file (or the topic) and the
-/// step that failed. The display is `recording PATH: …` for every variant.
+/// step that failed. The display is `recording PATH: …` for every variant but [`RecordError::Lsl`]
+/// (`LSL stream NAME: …`).
 ///
 /// The underlying error is a field named `error`, written into the display and not exposed as
 /// `source()`: the binary prints error chains with `{:#}`, which would otherwise say it twice.
@@ -98,6 +105,9 @@ pub enum RecordError {
         topic: &'static str,
         error: mcap::McapError,
     },
+    /// An LSL stream could not be published to (`--lsl`).
+    #[error("{error}")]
+    Lsl { error: String },
     /// A camera frame (`width`×`height` pixels) could not be PNG-encoded.
     #[error(
         "recording {}: PNG encoding of a {width}x{height} frame: {error}",

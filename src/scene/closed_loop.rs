@@ -227,3 +227,36 @@ impl Default for ClosedLoop {
         }
     }
 }
+
+/// Lab Streaming Layer streams (`--lsl`, `--lsl-stim`, `loop --source lsl:NAME`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Lsl {
+    /// The published signal's rate, Hz: 0 for the readout's own (25 000 for the extracellular
+    /// readout, 1000 for the paper model), or a whole divisor of it (each block of samples
+    /// averaged).
+    pub signal_rate_hz: f64,
+    /// Steps (ms) of signal per pushed chunk: 1 gives the least latency.
+    pub chunk_ms: u32,
+    /// Seconds an outlet or inlet keeps for a slow peer before dropping the oldest.
+    pub buffer_s: u32,
+    /// How long to wait for a named stream to appear on the network (`--lsl-stim`,
+    /// `--source lsl:NAME`), s.
+    pub timeout_s: f64,
+    /// `--lsl`: wait up to this long (s) for a consumer of the signal (or, without one, of
+    /// the markers) before the first step, so that a recorder started with the run misses
+    /// nothing; 0 starts at once.
+    pub wait_for_consumer_s: f64,
+}
+
+impl Default for Lsl {
+    fn default() -> Self {
+        Self {
+            signal_rate_hz: 0.0,
+            chunk_ms: 1,
+            buffer_s: 10,
+            timeout_s: 10.0,
+            wait_for_consumer_s: 0.0,
+        }
+    }
+}

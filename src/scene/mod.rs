@@ -70,6 +70,7 @@ pub struct Scene {
     pub perception: Perception,
     #[serde(rename = "loop")]
     pub closed_loop: ClosedLoop,
+    pub lsl: Lsl,
     pub run: Run,
 }
 /// Engine choice (`run.engine`, `--engine`).

@@ -153,6 +153,12 @@ impl Outputs {
         }
     }
 
+    /// Send every message from now on to `sink` as well (a stream opened once the culture is
+    /// known: `--lsl`).
+    pub fn add_sink(&mut self, sink: Box<dyn Sink>) {
+        self.sinks.push(sink);
+    }
+
     /// Dish state `t` and what it produced, at `t_s` (the end of its step); `rows`: its samples
     /// (to the LVM file), `row` the step's one row (to the recording and the live view);
     /// `stim`: each pad's stimulus at that step, `stim_pads` the pads stimulated.
@@ -178,6 +184,7 @@ impl Outputs {
             w.push(t, stim)?;
         }
         for sink in self.sinks.iter_mut() {
+            sink.samples(t, rows, stim)?;
             sink.stimulation(t_s, stim_pads)?;
             sink.dish_state(t_s, row)?;
             for &c in detected {

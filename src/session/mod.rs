@@ -72,6 +72,8 @@ pub enum SessionError {
     #[error(transparent)]
     Live(#[from] LiveError),
     #[error(transparent)]
+    Lsl(#[from] crate::io::lsl::LslError),
+    #[error(transparent)]
     OpenEphys(#[from] crate::io::openephys::OpenEphysError),
     #[error(transparent)]
     Truth(#[from] crate::readout::extracellular::truth::TruthError),
@@ -375,6 +377,25 @@ impl Rig {
 
     pub fn pads(&self) -> usize {
         self.net.pads()
+    }
+
+    /// Publish the run on LSL (`--lsl NAME`): the signal, markers and commands streams, from
+    /// the next step on; the marker stream, for the replies of a stimulation inlet.
+    pub fn publish_lsl(
+        &mut self,
+        name: &str,
+        loaded: &LoadedScene,
+    ) -> Result<crate::io::lsl::publish::Markers, SessionError> {
+        let opts =
+            crate::io::lsl::publish::PublishOptions::from_scene(name, &loaded.scene, self.net.seed);
+        let sink = crate::io::lsl::publish::LslSink::open(&opts, &self.culture.array)?;
+        let wait = loaded.scene.lsl.wait_for_consumer_s;
+        if wait > 0.0 && !sink.wait_for_consumer(wait) {
+            eprintln!("culturesim: lsl: no consumer of {name} within {wait} s; publishing anyway");
+        }
+        let markers = sink.markers();
+        self.chain.outputs().add_sink(Box::new(sink));
+        Ok(markers)
     }
 
     /// Run on `engine` from now on (a new drug schedule: the caller carries the state over).

@@ -135,6 +135,10 @@ pub struct Simulation {
     wall_seconds: f64,
     interrupted: bool,
     files: bool,
+    /// `publish_lsl`'s marker stream (the stimulation inlet answers there).
+    lsl_markers: Option<crate::io::lsl::publish::Markers>,
+    /// `lsl_stimulation`'s inlet: commands polled at each batch.
+    stim_in: Option<crate::io::lsl::stim::StimInlet>,
 }
 
 impl Simulation {
@@ -197,7 +201,50 @@ impl Simulation {
             wall_seconds: 0.0,
             interrupted: false,
             files,
+            lsl_markers: None,
+            stim_in: None,
         })
+    }
+
+    /// Publish from the next step on LSL under `name` (`--lsl NAME`): the signal, the markers
+    /// (spikes, bursts, stimulation) and the decoder's commands.
+    pub fn publish_lsl(&mut self, name: &str) -> Result<(), SimulationError> {
+        if self.lsl_markers.is_some() {
+            return Err(SimulationError::Invalid(
+                "this simulation already publishes on LSL".into(),
+            ));
+        }
+        self.lsl_markers = Some(self.rig.publish_lsl(name, &self.loaded)?);
+        self.files = true;
+        Ok(())
+    }
+
+    /// Take stimulation commands from the LSL stream `name` (found within `lsl.timeout_s`),
+    /// polled before each engine batch; replies go to the marker stream of
+    /// [`Simulation::publish_lsl`] where one is published.
+    pub fn lsl_stimulation(&mut self, name: &str) -> Result<(), SimulationError> {
+        if self.stim_in.is_some() {
+            return Err(SimulationError::Invalid(
+                "this simulation already takes LSL stimulation commands".into(),
+            ));
+        }
+        let sc = &self.loaded.scene;
+        let inlet = crate::io::lsl::stim::StimInlet::open(
+            name,
+            sc.lsl.timeout_s,
+            &self.rig.culture.array,
+            sc.stimulus.amplitude_mv,
+            sc.stimulus.pulse_width_ms.round().max(1.0) as u32,
+            self.lsl_markers.clone(),
+        )
+        .map_err(SessionError::from)?;
+        self.stim_in = Some(inlet);
+        Ok(())
+    }
+
+    /// The LSL stimulation inlet's counts and latencies so far.
+    pub fn lsl_stimulation_summary(&self) -> Option<crate::io::lsl::stim::StimSummary> {
+        self.stim_in.as_ref().map(|s| s.summary())
     }
 
     /// The time of the next step, ms (steps run so far).
@@ -295,6 +342,12 @@ impl Simulation {
         // The caller's stimulation replaces the schedule's on its pads; the pads stimulated
         // at those steps (for the recording) are the epoch's and the caller's.
         let extra = self.apply_user(first, n);
+        if let Some(s) = self.stim_in.as_mut() {
+            let pads = self.rig.pads();
+            s.poll(first, &mut |line| eprintln!("culturesim: {line}"))
+                .map_err(SessionError::from)?;
+            s.overlay(first, n as u64, pads, &mut self.amps);
+        }
         let pads_at = |t: u64| -> &[usize] {
             match extra.binary_search_by_key(&t, |(s, _)| *s) {
                 Ok(i) => extra[i].1.as_slice(),
@@ -338,6 +391,9 @@ impl Simulation {
         })?;
         if let Some(e) = failed {
             return Err(e.into());
+        }
+        if let Some(s) = self.stim_in.as_mut() {
+            s.delivered(first, n as u64).map_err(SessionError::from)?;
         }
         for &(s, i) in &out.spikes {
             let t = out.first_step + s as u64;

@@ -446,6 +446,24 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     c.probability(&s.perception.min_fraction);
     c.duration(&s.closed_loop.duration_s);
     c.count(&s.closed_loop.batch_ms, 1, 1000, " ms");
+    // LSL.
+    let rate = s.readout.rate_hz();
+    if c.finite(&s.lsl.signal_rate_hz) && s.lsl.signal_rate_hz != 0.0 {
+        let k = rate / s.lsl.signal_rate_hz;
+        if !(s.lsl.signal_rate_hz > 0.0 && k >= 1.0 && (k - k.round()).abs() < 1e-9) {
+            c.fail(
+                &s.lsl.signal_rate_hz,
+                format!(
+                    "{} Hz: give 0 (the readout's {rate} Hz) or a whole divisor of {rate}",
+                    s.lsl.signal_rate_hz
+                ),
+            );
+        }
+    }
+    c.count(&s.lsl.chunk_ms, 1, 1000, " ms");
+    c.count(&s.lsl.buffer_s, 1, 3600, " s");
+    c.within(&s.lsl.timeout_s, 0.001, 3600.0);
+    c.within(&s.lsl.wait_for_consumer_s, 0.0, 3600.0);
 
     // Run.
     if let Some(d) = &s.run.duration_s {
