@@ -1,7 +1,13 @@
-//! `loop --live [ADDR]`: the Foxglove WebSocket server (the `foxglove` crate's server, protocol
-//! `foxglove.sdk.v1`/`v1.1`). It advertises the same channels, schemas and JSON messages as an
-//! MCAP recording (`crate::io::record`: [`Topic`], one encoder), so the Foxglove app shows live what
-//! it would show of the file. Log times are the simulated time in ns, as in the file.
+//! `loop --live [ADDR]`: the Foxglove WebSocket server (the `foxglove` crate's server). It
+//! advertises the same channels, schemas and JSON messages as an MCAP recording
+//! (`crate::io::record`: [`Topic`], one encoder), so the Foxglove app shows live what it would
+//! show of the file. Log times are the simulated time in ns, as in the file.
+//!
+//! Clients may offer the subprotocol `foxglove.sdk.v1.1`, `foxglove.sdk.v1` (both negotiated by
+//! the crate) or the ws-protocol's `foxglove.websocket.v1`, the same protocol as
+//! `foxglove.sdk.v1` under its older name, which the crate refuses: [`shim`] listens on ADDR,
+//! renames it in the handshake and relays the connection to the crate's server on a loopback
+//! port of its own.
 //!
 //! Publishing never blocks the caller's loop: a message is built only when some client is
 //! subscribed to its topic (otherwise a call only checks the channel's subscriber set), and each client has a
@@ -9,7 +15,9 @@
 //! too slowly. The server runs on the `foxglove` crate's own background runtime and stops on
 //! [`LiveServer::stop`], [`Sink::finish`](crate::io::record::Sink::finish) or drop.
 
-use std::net::{SocketAddr, ToSocketAddrs};
+pub mod shim;
+
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, TcpListener, ToSocketAddrs};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -42,12 +50,18 @@ pub enum LiveError {
         topic: &'static str,
         error: foxglove::FoxgloveError,
     },
-    /// The WebSocket server did not start (e.g. the port is taken).
+    /// ADDR could not be listened on (e.g. the port is taken).
+    #[error("live server on {addr}: cannot bind: {error}")]
+    Bind { addr: String, error: std::io::Error },
+    /// The WebSocket server did not start.
     #[error("live server on {addr}: {error}")]
     Start {
         addr: String,
         error: foxglove::FoxgloveError,
     },
+    /// The listener in front of the WebSocket server did not start.
+    #[error("live server on {addr}: {error}")]
+    Front { addr: String, error: std::io::Error },
 }
 
 /// The WebSocket channels under a [`LiveServer`].
@@ -75,6 +89,7 @@ pub struct LiveServer {
     out: LiveOut,
     enc: Encoder,
     handle: Option<foxglove::WebSocketServerHandle>,
+    front: shim::Front,
     addr: SocketAddr,
     // Owns the channels; dropped last.
     _context: Arc<foxglove::Context>,
@@ -106,10 +121,19 @@ impl LiveServer {
             .ok_or_else(|| LiveError::Unresolved {
                 addr: addr.to_string(),
             })?;
-        // The server binds "{host}:{port}", so an IPv6 host needs its brackets.
-        let host = match resolved {
-            SocketAddr::V4(a) => a.ip().to_string(),
-            SocketAddr::V6(a) => format!("[{}]", a.ip()),
+        let listener = TcpListener::bind(resolved).map_err(|error| LiveError::Bind {
+            addr: addr.to_string(),
+            error,
+        })?;
+        // The crate's server, behind the listener, on the loopback interface of the same family.
+        let loopback = match resolved.ip() {
+            IpAddr::V4(_) => IpAddr::V4(Ipv4Addr::LOCALHOST),
+            IpAddr::V6(_) => IpAddr::V6(Ipv6Addr::LOCALHOST),
+        };
+        // The crate binds "{host}:{port}", so an IPv6 host needs its brackets.
+        let host = match loopback {
+            IpAddr::V4(a) => a.to_string(),
+            IpAddr::V6(a) => format!("[{a}]"),
         };
         // A context of our own: the channels are this server's only (tests run several).
         let context = foxglove::Context::new();
@@ -133,7 +157,7 @@ impl LiveServer {
         }
         let handle = foxglove::WebSocketServer::new()
             .name("culturesim")
-            .bind(host, resolved.port())
+            .bind(host, 0)
             .message_backlog_size(BACKLOG)
             .context(&context)
             .start_blocking()
@@ -141,11 +165,23 @@ impl LiveServer {
                 addr: addr.to_string(),
                 error,
             })?;
-        let addr = SocketAddr::new(resolved.ip(), handle.port());
+        let front = match shim::Front::start(listener, SocketAddr::new(loopback, handle.port())) {
+            Ok(front) => front,
+            Err(error) => {
+                // No client has come yet: dropping the shutdown handle ends the server at once.
+                drop(handle.stop());
+                return Err(LiveError::Front {
+                    addr: addr.to_string(),
+                    error,
+                });
+            }
+        };
+        let addr = front.local_addr();
         Ok(LiveServer {
             out: LiveOut { channels },
             enc: Encoder::new(electrode_names),
             handle: Some(handle),
+            front,
             addr,
             _context: context,
         })
@@ -181,6 +217,8 @@ impl LiveServer {
         let Some(handle) = self.handle.take() else {
             return;
         };
+        // No new clients; the port is free from here on.
+        self.front.stop_accepting();
         let closing = handle.stop();
         // Wait for the client tasks on a thread of our own (a blocking wait must not run on an
         // async runtime the caller may be on), for a bounded time.
@@ -195,6 +233,9 @@ impl LiveServer {
             let _ = rx.recv_timeout(STOP_WAIT);
         }
         // Otherwise `closing` was dropped with the failed spawn, which aborts the client tasks.
+        // The server has closed its side of each relayed connection (its Close frame relayed);
+        // close what is left, e.g. a client that stopped reading.
+        self.front.close_all();
     }
 }
 
