@@ -49,11 +49,16 @@ fn perceived() -> Perceived {
 
 /// Connect with the Foxglove subprotocol; reads time out after 100 ms.
 fn connect(server: &LiveServer) -> Client {
+    connect_offering(server, "foxglove.sdk.v1", "foxglove.sdk.v1")
+}
+
+/// Connect offering the subprotocols `offer` (a header value), expecting `chosen` back.
+fn connect_offering(server: &LiveServer, offer: &str, chosen: &str) -> Client {
     let mut req = server.url().into_client_request().unwrap();
     req.headers_mut()
-        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        .insert("Sec-WebSocket-Protocol", offer.parse().unwrap());
     let (mut ws, resp) = tungstenite::connect(req).expect("connect to the live server");
-    assert_eq!(resp.headers()["sec-websocket-protocol"], "foxglove.sdk.v1");
+    assert_eq!(resp.headers()["sec-websocket-protocol"], chosen, "{offer}");
     if let MaybeTlsStream::Plain(s) = ws.get_mut() {
         s.set_read_timeout(Some(Duration::from_millis(100)))
             .unwrap();
@@ -226,6 +231,190 @@ fn live_server_advertises_every_topic_and_sends_only_subscribed_messages() {
     assert_eq!(cam[0].1["timestamp"], json!({"sec": 0, "nsec": 4_000_000}));
     assert_eq!(cam[0].1["frame_id"], "camera");
     assert_eq!(decode_png(&cam[0].1), frame(0.004).image);
+    server.stop();
+}
+
+/// The first message of a connection: the server's `serverInfo`.
+fn server_info(ws: &mut Client) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        assert!(Instant::now() < deadline, "no serverInfo");
+        match read(ws) {
+            Some(Message::Text(t)) => return serde_json::from_str(t.as_str()).unwrap(),
+            Some(m) => panic!("first message is not serverInfo: {m:?}"),
+            None => {}
+        }
+    }
+}
+
+/// Publish a dish state and a spike; a client subscribed to both receives exactly them.
+fn publish_and_receive(server: &mut LiveServer, ws: &mut Client) {
+    server.dish_state(0.001, &[1.5, -2.0, 0.25]).unwrap();
+    server.spike(0.002, 1).unwrap();
+    server.decision(0.003, &[0.0, 0.0], None, &arm()).unwrap();
+    let got = receive(ws, 2, Duration::from_millis(300));
+    let got: Vec<(u32, u64, Value)> = got
+        .into_iter()
+        .map(|(sub, t, data)| (sub, t, serde_json::from_slice(&data).unwrap()))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            (
+                1,
+                1_000_000,
+                json!({"t_s": 0.001, "volts": [1.5, -2.0, 0.25]})
+            ),
+            (
+                2,
+                2_000_000,
+                json!({"t_s": 0.002, "channel": 1, "electrode": "13"})
+            ),
+        ]
+    );
+}
+
+/// A client of the Foxglove ws-protocol (`@foxglove/ws-protocol`, Lichtblick, older Foxglove
+/// apps) offers only `foxglove.websocket.v1`: it gets that name back, the serverInfo, every
+/// channel with its schema inline, and the messages it subscribed to.
+#[test]
+fn a_client_offering_only_foxglove_websocket_v1_is_served() {
+    let mut server = LiveServer::start("127.0.0.1:0", &names()).unwrap();
+    let mut ws = connect_offering(&server, "foxglove.websocket.v1", "foxglove.websocket.v1");
+    let info = server_info(&mut ws);
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    assert_eq!(info["name"], "culturesim");
+    let ads = advertised(&mut ws);
+    assert_eq!(ads.len(), TOPICS.len());
+    for topic in Topic::ALL {
+        let c = &ads[topic.name()];
+        assert_eq!(c["schemaName"], topic.schema_name(), "{c}");
+        assert_eq!(
+            c["schema"].as_str().unwrap().as_bytes(),
+            &topic.schema()[..]
+        );
+    }
+    subscribe(&mut ws, &server, &ads, &[Topic::DishState, Topic::Spikes]);
+    assert_eq!(server.client_count(), 1);
+    publish_and_receive(&mut server, &mut ws);
+    // Its unsubscribe reaches the server too.
+    let msg = json!({"op": "unsubscribe", "subscriptionIds": [1, 2]}).to_string();
+    ws.send(Message::text(msg)).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while server.is_subscribed(Topic::DishState) || server.is_subscribed(Topic::Spikes) {
+        assert!(Instant::now() < deadline, "unsubscribe not taken");
+        let _ = read(&mut ws);
+    }
+    ws.close(None).unwrap();
+    server.stop();
+}
+
+/// Clients offering the crate's own names negotiate as the crate decides, through the listener
+/// in front of it: `foxglove.sdk.v1` (inline schemas, as the ws-protocol) and `foxglove.sdk.v1.1`
+/// (preferred when offered, whatever else is).
+#[test]
+fn clients_offering_the_sdk_subprotocols_are_served_as_by_the_crate() {
+    let mut server = LiveServer::start("127.0.0.1:0", &names()).unwrap();
+    let mut ws = connect_offering(
+        &server,
+        "foxglove.websocket.v1, foxglove.sdk.v1",
+        "foxglove.sdk.v1",
+    );
+    assert_eq!(server_info(&mut ws)["op"], "serverInfo");
+    let ads = advertised(&mut ws);
+    subscribe(&mut ws, &server, &ads, &[Topic::DishState, Topic::Spikes]);
+    publish_and_receive(&mut server, &mut ws);
+    drop(ws);
+
+    for offer in [
+        "foxglove.sdk.v1.1",
+        "foxglove.websocket.v1, foxglove.sdk.v1.1",
+    ] {
+        let mut ws = connect_offering(&server, offer, "foxglove.sdk.v1.1");
+        assert_eq!(server_info(&mut ws)["op"], "serverInfo");
+        // The schema-table advertisement: channels name their schema by id.
+        let ads = advertised(&mut ws);
+        assert_eq!(ads.len(), TOPICS.len());
+    }
+    server.stop();
+}
+
+/// What a plain TCP client gets back for `request`: the whole answer, until the server closes.
+fn raw_answer(server: &LiveServer, request: &[u8]) -> String {
+    use std::io::{Read, Write};
+    let mut s = TcpStream::connect(server.local_addr()).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(15))).unwrap();
+    s.write_all(request).unwrap();
+    let mut out = Vec::new();
+    s.read_to_end(&mut out)
+        .expect("the server answers and closes");
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// A client that offers no Foxglove subprotocol (or no valid upgrade request at all) gets an
+/// HTTP 400 saying why, and the server goes on serving the next client.
+#[test]
+fn a_client_offering_no_foxglove_subprotocol_is_refused_with_a_reason() {
+    let server = LiveServer::start("127.0.0.1:0", &names()).unwrap();
+    let accepted = "foxglove.sdk.v1.1, foxglove.sdk.v1, foxglove.websocket.v1";
+
+    let mut req = server.url().into_client_request().unwrap();
+    req.headers_mut().insert(
+        "Sec-WebSocket-Protocol",
+        "foxglove.websocket.v2".parse().unwrap(),
+    );
+    match tungstenite::connect(req) {
+        Err(tungstenite::Error::Http(resp)) => assert_eq!(resp.status(), 400),
+        other => panic!("not refused: {other:?}"),
+    }
+
+    let upgrade = |protocol: &str| {
+        format!(
+            "GET / HTTP/1.1\r\nHost: {}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+             Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+             {protocol}\r\n",
+            server.local_addr()
+        )
+    };
+    let answer = raw_answer(
+        &server,
+        upgrade("Sec-WebSocket-Protocol: json, foxglove\r\n").as_bytes(),
+    );
+    assert!(
+        answer.starts_with("HTTP/1.1 400 Bad Request\r\n"),
+        "{answer}"
+    );
+    assert!(
+        answer.contains("(Sec-WebSocket-Protocol: json, foxglove); offer one of")
+            && answer.contains(accepted),
+        "{answer}"
+    );
+    let answer = raw_answer(&server, upgrade("").as_bytes());
+    assert!(answer.starts_with("HTTP/1.1 400"), "{answer}");
+    assert!(
+        answer.contains("(Sec-WebSocket-Protocol: none)"),
+        "{answer}"
+    );
+
+    // Not HTTP, a head too long, a head cut short: refused, never a panic.
+    let answer = raw_answer(&server, b"\x16\x03\x01 not http\r\n\r\n");
+    assert!(
+        answer.starts_with("HTTP/1.1 400") && answer.contains("malformed"),
+        "{answer}"
+    );
+    let long = format!("GET / HTTP/1.1\r\nX-Long: {}\r\n\r\n", "a".repeat(20_000));
+    let answer = raw_answer(&server, long.as_bytes());
+    assert!(answer.contains("longer than 16384 bytes"), "{answer}");
+    {
+        use std::io::Write;
+        let mut s = TcpStream::connect(server.local_addr()).unwrap();
+        s.write_all(b"GET / HTTP/1.1\r\nHost: x\r\n").unwrap();
+    }
+
+    // A valid client still gets in.
+    let mut ws = connect_offering(&server, "foxglove.websocket.v1", "foxglove.websocket.v1");
+    assert_eq!(server_info(&mut ws)["op"], "serverInfo");
+    assert_eq!(advertised(&mut ws).len(), TOPICS.len());
     server.stop();
 }
 
