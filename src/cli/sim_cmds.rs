@@ -35,6 +35,14 @@ fn with_engine(
     Ok(args)
 }
 
+/// `flag` needs liblsl: an error naming it and where it was looked for, before any work.
+fn need_liblsl(flag: &str) -> Result<()> {
+    match crate::io::lsl::available() {
+        Ok(_) => Ok(()),
+        Err(e) => bail!("{flag} needs liblsl: {e}"),
+    }
+}
+
 /// Exit code 1 (with a line saying why) for neuron faults.
 fn faults_code(stats: &Stats) -> ExitCode {
     if stats.faults > 0 {
@@ -66,6 +74,9 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         .input("the scene", Some(&a.scene))
         .input("the culture file (--culture)", a.culture.as_deref())
         .acquire()?;
+    if a.lsl.is_some() {
+        need_liblsl("--lsl")?;
+    }
     let loaded = load(Some(&a.scene), &args)?;
     // The NWB writer is Python's: missing, it is named before any work (exit 2).
     if a.nwb.is_some() {
@@ -160,6 +171,16 @@ pub fn closed_loop(a: LoopArgs) -> Result<ExitCode> {
         .input("the scene", Some(&a.scene))
         .input("the culture file (--culture)", a.culture.as_deref())
         .acquire()?;
+    // liblsl is named before any work, as a missing Python is for --nwb.
+    for (flag, on) in [
+        ("--lsl", a.lsl.is_some()),
+        ("--lsl-stim", a.lsl_stim.is_some()),
+        ("--source lsl:", a.source.starts_with("lsl:")),
+    ] {
+        if on {
+            need_liblsl(flag)?;
+        }
+    }
     let loaded = load(Some(&a.scene), &args)?;
     let names = crate::session::channel_names(&loaded)?;
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();

@@ -4,7 +4,7 @@
 //! statistics against what the model promises), `formats` (the culture file, LVM), `fuzz`
 //! (property-based: every parser of untrusted input), `regression` (the golden hash of a seeded
 //! scene), `engines`, `models`, `parity` and `shaders` (the two engines and their shaders),
-//! `sessions` (whole summaries between engines), `backend`, `closed_loop`, `live`, `manus`
+//! `sessions` (whole summaries between engines), `backend`, `closed_loop`, `live`, `lsl`, `manus`
 //! (the chain after the dish states), `bursts` (burst analysis and evoked responses in every
 //! summary, the burst figures, `/bursts`), `outputs` (the spike file and the cell table),
 //! `dynamics` (stages, the slow mechanisms' keys, drugs), `sweeps` (local and Slurm),
@@ -28,6 +28,7 @@ mod formats;
 mod fuzz;
 mod hardening;
 mod live;
+mod lsl;
 mod manus;
 mod models;
 mod outputs;

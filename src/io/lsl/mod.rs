@@ -251,6 +251,12 @@ impl StreamInfo {
     }
 }
 
+impl std::fmt::Debug for StreamInfo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamInfo").field("name", &self.name).finish_non_exhaustive()
+    }
+}
+
 impl Drop for StreamInfo {
     fn drop(&mut self) {
         // SAFETY: the handle is ours and not used after this.

@@ -123,17 +123,62 @@ impl LatencyLog {
     }
 }
 
+/// The accepted pulses: waiting for their first step, or in their steps.
+#[derive(Debug, Default)]
+struct Schedule {
+    queue: VecDeque<Pulse>,
+    /// Pulses whose steps have started and not ended.
+    active: Vec<Pulse>,
+}
+
+impl Schedule {
+    /// Add the pulses due in steps `b0 .. b0 + n` to `amps` (`n × pads`, mV): a pad's value
+    /// is the sum of the scene's stimulus and every command's.
+    fn overlay(&mut self, b0: u64, n: u64, pads: usize, amps: &mut [f32]) {
+        let end = b0 + n;
+        // Start the queued pulses due in this batch (the queue is in arrival order; scheduled
+        // ones may be later: keep those).
+        let mut keep = VecDeque::with_capacity(self.queue.len());
+        while let Some(p) = self.queue.pop_front() {
+            if p.start < end {
+                self.active.push(p);
+            } else {
+                keep.push_back(p);
+            }
+        }
+        self.queue = keep;
+        for p in &self.active {
+            for k in p.start.max(b0)..end.min(p.start + p.waveform.len() as u64) {
+                let a = p.waveform[(k - p.start) as usize];
+                let row = &mut amps[(k - b0) as usize * pads..(k - b0 + 1) as usize * pads];
+                for &pad in &p.pads {
+                    row[pad] += a;
+                }
+            }
+        }
+    }
+
+    /// The pulses whose first step is in `b0 .. end`.
+    fn started(&self, b0: u64, end: u64) -> impl Iterator<Item = &Pulse> {
+        self.active
+            .iter()
+            .filter(move |p| p.start >= b0 && p.start < end)
+    }
+
+    /// Drop the pulses that have ended by step `end`.
+    fn retire(&mut self, end: u64) {
+        self.active
+            .retain(|p| p.start + p.waveform.len() as u64 > end);
+    }
+}
+
 /// The stimulation inlet: commands in, pulses into the batches, replies out.
 pub struct StimInlet {
     inlet: Inlet,
     correction: f64,
-    array: ElectrodeArray,
-    default_amplitude_mv: f64,
-    default_width_ms: u32,
+    rules: Rules,
     replies: Option<Markers>,
-    queue: VecDeque<Pulse>,
-    /// Pulses whose steps have started and not ended.
-    active: Vec<Pulse>,
+    schedule: Schedule,
     pub latency: LatencyLog,
     pub accepted: u64,
     pub refused: u64,
@@ -178,12 +223,13 @@ impl StimInlet {
         Ok(StimInlet {
             inlet,
             correction,
-            array: array.clone(),
-            default_amplitude_mv,
-            default_width_ms: default_width_ms.max(1),
+            rules: Rules {
+                array: array.clone(),
+                default_amplitude_mv,
+                default_width_ms: default_width_ms.max(1),
+            },
             replies,
-            queue: VecDeque::new(),
-            active: Vec::new(),
+            schedule: Schedule::default(),
             latency: LatencyLog::default(),
             accepted: 0,
             refused: 0,
@@ -215,7 +261,7 @@ impl StimInlet {
             match self.parse(&text, next_step, stamp + self.correction) {
                 Ok(p) => {
                     self.accepted += 1;
-                    self.queue.push_back(p);
+                    self.schedule.queue.push_back(p);
                 }
                 Err((id, reason)) => {
                     self.refused += 1;
@@ -233,10 +279,49 @@ impl StimInlet {
     }
 
     fn parse(&self, text: &str, next_step: u64, sent: f64) -> Result<Pulse, (Value, String)> {
+        if self.schedule.queue.len() >= MAX_QUEUED {
+            let id = serde_json::from_str::<Value>(text)
+                .ok()
+                .and_then(|v| v.get("id").cloned())
+                .unwrap_or(Value::Null);
+            return Err((
+                id,
+                format!("{MAX_QUEUED} commands are already waiting for their steps"),
+            ));
+        }
+        self.rules.parse(text, next_step, sent)
+    }
+}
+
+/// How a command's text becomes a pulse: the array and the scene's defaults.
+#[derive(Debug, Clone)]
+pub struct Rules {
+    pub array: ElectrodeArray,
+    pub default_amplitude_mv: f64,
+    pub default_width_ms: u32,
+}
+
+impl Rules {
+    fn parse(&self, text: &str, next_step: u64, sent: f64) -> Result<Pulse, (Value, String)> {
         let v: Value = serde_json::from_str(text)
             .map_err(|e| (Value::Null, format!("not JSON ({e}): {}", clip(text))))?;
+        if !v.is_object() {
+            return Err((
+                Value::Null,
+                format!("a command is a JSON object, not {}", clip(text)),
+            ));
+        }
         let id = v.get("id").cloned().unwrap_or(Value::Null);
-        let c: Command = serde_json::from_value(v).map_err(|e| (id.clone(), e.to_string()))?;
+        // The key at fault is named (serde alone says only what was wrong).
+        let c: Command = serde_path_to_error::deserialize(v).map_err(|e| {
+            let key = e.path().to_string();
+            let why = e.into_inner().to_string();
+            let msg = match key.as_str() {
+                "." | "" => why,
+                k => format!("{k}: {why}"),
+            };
+            (id.clone(), msg)
+        })?;
         let fail = |s: String| (id.clone(), s);
         let pads = self
             .array
@@ -288,11 +373,6 @@ impl StimInlet {
             Some(at) => (at, None),
             None => (next_step, Some(sent)),
         };
-        if self.queue.len() >= MAX_QUEUED {
-            return Err(fail(format!(
-                "{MAX_QUEUED} commands are already waiting for their steps"
-            )));
-        }
         Ok(Pulse {
             id,
             pads,
@@ -301,31 +381,13 @@ impl StimInlet {
             sent,
         })
     }
+}
 
+impl StimInlet {
     /// Add the pulses due in steps `b0 .. b0 + n` to `amps` (`n × pads`, mV): a pad's value
     /// is the sum of the scene's stimulus and every command's.
     pub fn overlay(&mut self, b0: u64, n: u64, pads: usize, amps: &mut [f32]) {
-        let end = b0 + n;
-        // Start the queued pulses due in this batch (the queue is in arrival order; scheduled
-        // ones may be later: keep those).
-        let mut keep = VecDeque::with_capacity(self.queue.len());
-        while let Some(p) = self.queue.pop_front() {
-            if p.start < end {
-                self.active.push(p);
-            } else {
-                keep.push_back(p);
-            }
-        }
-        self.queue = keep;
-        for p in &self.active {
-            for k in p.start.max(b0)..end.min(p.start + p.waveform.len() as u64) {
-                let a = p.waveform[(k - p.start) as usize];
-                let row = &mut amps[(k - b0) as usize * pads..(k - b0 + 1) as usize * pads];
-                for &pad in &p.pads {
-                    row[pad] += a;
-                }
-            }
-        }
+        self.schedule.overlay(b0, n, pads, amps);
     }
 
     /// The batch `b0 .. b0 + n` has been computed: the pulses that started in it are in the
@@ -333,11 +395,7 @@ impl StimInlet {
     pub fn delivered(&mut self, b0: u64, n: u64) -> Result<(), LslError> {
         let end = b0 + n;
         let now = local_clock()?;
-        for p in self
-            .active
-            .iter()
-            .filter(|p| p.start >= b0 && p.start < end)
-        {
+        for p in self.schedule.started(b0, end) {
             let latency = p.sent.map(|s| (now - s) * 1000.0);
             if let Some(l) = latency {
                 self.latency.add(l);
@@ -346,7 +404,7 @@ impl StimInlet {
                 let names: Vec<&str> = p
                     .pads
                     .iter()
-                    .map(|&i| self.array.electrodes[i].name.as_str())
+                    .map(|&i| self.rules.array.electrodes[i].name.as_str())
                     .collect();
                 r.push(
                     p.start as f64 / 1000.0,
@@ -355,8 +413,7 @@ impl StimInlet {
                 )?;
             }
         }
-        self.active
-            .retain(|p| p.start + p.waveform.len() as u64 > end);
+        self.schedule.retire(end);
         Ok(())
     }
 
@@ -382,5 +439,171 @@ fn clip(s: &str) -> String {
         format!("{c}…")
     } else {
         c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::culture::Electrode;
+    use glam::Vec2;
+
+    fn rules() -> Rules {
+        let electrodes = ["12", "13", "44"]
+            .iter()
+            .enumerate()
+            .map(|(i, n)| Electrode {
+                name: n.to_string(),
+                pos_um: Vec2::new(200.0 * i as f32, 0.0),
+                diameter_um: 30.0,
+            })
+            .collect();
+        Rules {
+            array: ElectrodeArray {
+                electrodes,
+                radius_um: 50.0,
+                reference: None,
+            },
+            default_amplitude_mv: 30.0,
+            default_width_ms: 1,
+        }
+    }
+
+    fn refused(text: &str) -> (Value, String) {
+        rules().parse(text, 100, 1.0).expect_err(text)
+    }
+
+    #[test]
+    fn a_command_becomes_a_pulse_with_the_scenes_defaults() {
+        let p = rules()
+            .parse(r#"{"electrodes": ["44", "12"], "id": 7}"#, 100, 2.5)
+            .unwrap();
+        assert_eq!((p.pads, p.waveform, p.start), (vec![2, 0], vec![30.0], 100));
+        assert_eq!((p.id, p.sent), (json!(7), Some(2.5)));
+        let p = rules()
+            .parse(
+                r#"{"electrodes": "all", "amplitude_mv": -5, "width_ms": 3, "at_ms": 250}"#,
+                100,
+                0.0,
+            )
+            .unwrap();
+        assert_eq!(
+            (p.pads.len(), p.waveform, p.start, p.sent),
+            (3, vec![-5.0; 3], 250, None)
+        );
+        let p = rules()
+            .parse(
+                r#"{"electrodes": ["13"], "waveform_mv": [10, -10, 0.5]}"#,
+                100,
+                0.0,
+            )
+            .unwrap();
+        assert_eq!(p.waveform, vec![10.0, -10.0, 0.5]);
+    }
+
+    #[test]
+    fn bad_commands_are_refused_with_the_reason_and_their_id() {
+        let cases = [
+            ("{", "not JSON"),
+            ("[1, 2]", "a JSON object"),
+            (r#"{"id": 1}"#, "missing field `electrodes`"),
+            (
+                r#"{"electrodes": ["99"], "id": 1}"#,
+                "no electrode named `99`",
+            ),
+            (
+                r#"{"electrodes": [], "id": 1}"#,
+                "no electrode to stimulate",
+            ),
+            (
+                r#"{"electrodes": ["12"], "volts": 1, "id": 1}"#,
+                "unknown field `volts`",
+            ),
+            (
+                r#"{"electrodes": ["12"], "amplitude_mv": 1e9, "id": 1}"#,
+                "amplitude_mv",
+            ),
+            (
+                r#"{"electrodes": ["12"], "width_ms": 0, "id": 1}"#,
+                "width_ms",
+            ),
+            (
+                r#"{"electrodes": ["12"], "width_ms": 5000, "id": 1}"#,
+                "width_ms",
+            ),
+            (
+                r#"{"electrodes": ["12"], "waveform_mv": [], "id": 1}"#,
+                "waveform_mv",
+            ),
+            (
+                r#"{"electrodes": ["12"], "waveform_mv": [1], "width_ms": 2, "id": 1}"#,
+                "not both",
+            ),
+            (r#"{"electrodes": ["12"], "at_ms": 99, "id": 1}"#, "past"),
+            (r#"{"electrodes": ["12"], "at_ms": -1, "id": 1}"#, "at_ms"),
+        ];
+        for (text, why) in cases {
+            let (id, reason) = refused(text);
+            assert!(reason.contains(why), "{text}: {reason}");
+            if text.contains("\"id\"") {
+                assert_eq!(id, json!(1), "{text}");
+            }
+        }
+        let long = format!(
+            r#"{{"electrodes": ["12"], "waveform_mv": [{}]}}"#,
+            vec!["1"; MAX_WAVEFORM + 1].join(",")
+        );
+        assert!(refused(&long).1.contains("waveform_mv"));
+    }
+
+    #[test]
+    fn pulses_land_in_their_steps_and_add_up() {
+        let r = rules();
+        let mut s = Schedule::default();
+        s.queue.push_back(
+            r.parse(r#"{"electrodes": ["12"], "width_ms": 3}"#, 8, 0.0)
+                .unwrap(),
+        );
+        s.queue.push_back(
+            r.parse(
+                r#"{"electrodes": ["12", "44"], "amplitude_mv": 5, "at_ms": 9}"#,
+                8,
+                0.0,
+            )
+            .unwrap(),
+        );
+        s.queue.push_back(
+            r.parse(r#"{"electrodes": ["13"], "at_ms": 20}"#, 8, 0.0)
+                .unwrap(),
+        );
+        // Batch 8..10 (2 steps × 3 pads).
+        let mut amps = vec![1.0f32; 6];
+        s.overlay(8, 2, 3, &mut amps);
+        assert_eq!(amps, vec![31.0, 1.0, 1.0, 36.0, 1.0, 6.0]);
+        assert_eq!(s.started(8, 10).count(), 2);
+        s.retire(10);
+        // The 3 ms pulse goes on into the next batch; the 1 ms one has ended.
+        let mut amps = vec![0.0f32; 6];
+        s.overlay(10, 2, 3, &mut amps);
+        assert_eq!(amps, vec![30.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(s.started(10, 12).count(), 0);
+        s.retire(12);
+        assert!(s.active.is_empty());
+        assert_eq!(s.queue.len(), 1, "the pulse at 20 ms still waits");
+    }
+
+    #[test]
+    fn latency_quantiles() {
+        let mut l = LatencyLog::default();
+        assert_eq!(l.report().p99, None);
+        for k in 1..=100 {
+            l.add(k as f64);
+        }
+        l.add(f64::NAN);
+        let r = l.report();
+        assert_eq!(
+            (r.count, r.median, r.p99, r.max),
+            (100, Some(51.0), Some(99.0), Some(100.0))
+        );
     }
 }
