@@ -224,3 +224,21 @@ def test_the_python_api_gives_every_sample_of_the_recording(run):
     paper = cs.Simulation(cs.load_scene(xs.ROOT / "scenes" / "paper_left_right.toml"), engine="cpu", history=False)
     with pytest.raises(ValueError, match="extracellular"):
         paper.run(10, samples=True)
+
+
+def test_restore_state_restores_the_extracellular_readout():
+    """`save_state` / `restore_state` bring back the readout's own state too (the waveforms
+    still to come, the background noise's filters, a pulse's artefact residual): the samples
+    after a restore are the first pass's, bit for bit, the steps just after a pulse included."""
+    import culturesim as cs
+
+    sim = cs.Simulation(cs.load_scene(xs.SCENE, seed=SEED), engine="cpu", history=False)
+    sim.run(300)
+    sim.set_stimulus(["44"], np.array([30.0], dtype=np.float32))
+    sim.run(1)
+    state = sim.save_state()
+    first = sim.run(40, samples=True).samples
+    sim.restore_state(state)
+    again = sim.run(40, samples=True).samples
+    assert np.abs(first).max() > 100.0  # the artefact's residual and spikes are in it
+    np.testing.assert_array_equal(first, again)

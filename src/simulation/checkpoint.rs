@@ -12,6 +12,10 @@ pub struct Checkpoint {
     /// The culture it is of: its seed and size.
     culture: (u64, usize, usize),
     engine: SimState,
+    /// The extracellular readout's state, where the scene has one: its waveforms still to
+    /// come, noise filters and artefact residuals, so the samples after a restore are the
+    /// ones the first pass rendered.
+    readout: Option<crate::readout::extracellular::ExtracellularState>,
     chain: crate::session::ChainState,
     stats: crate::session::RunStats,
     counts: Vec<EpochCounts>,
@@ -38,6 +42,7 @@ impl Simulation {
         Ok(Checkpoint {
             culture: self.culture_id(),
             engine: self.rig.engine.save_state().map_err(SessionError::from)?,
+            readout: self.rig.dish.extracellular.as_ref().map(|x| x.save_state()),
             chain,
             stats: self.rig.stats.clone(),
             counts: self.counts.clone(),
@@ -74,6 +79,9 @@ impl Simulation {
             .engine
             .restore_state(&c.engine)
             .map_err(SessionError::from)?;
+        if let (Some(x), Some(saved)) = (self.rig.dish.extracellular.as_mut(), &c.readout) {
+            x.restore_state(saved);
+        }
         self.rig.chain.restore(c.chain.clone());
         self.rig.stats = c.stats.clone();
         self.counts = c.counts.clone();

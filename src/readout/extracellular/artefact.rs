@@ -34,6 +34,15 @@ pub struct ArtefactWindow {
     pub end_s: f64,
 }
 
+/// The artefacts' residuals and pulses on ([`StimArtefacts::save_state`]).
+#[derive(Debug, Clone)]
+pub struct ArtefactState {
+    residual_self: Vec<f32>,
+    residual_near: Vec<f32>,
+    pulse_from: Vec<Option<(u64, f32)>>,
+    active: bool,
+}
+
 #[derive(Debug, Clone)]
 pub struct StimArtefacts {
     pads: usize,
@@ -251,6 +260,24 @@ impl StimArtefacts {
     }
 
     /// Close the pulses still running at the end of the run (step `t`, the next step).
+    /// The state the next step starts from (the ground truth's windows are not in it: a run
+    /// that keeps them writes files, and cannot go back).
+    pub fn save_state(&self) -> ArtefactState {
+        ArtefactState {
+            residual_self: self.residual_self.clone(),
+            residual_near: self.residual_near.clone(),
+            pulse_from: self.pulse_from.clone(),
+            active: self.active,
+        }
+    }
+
+    pub fn restore_state(&mut self, s: &ArtefactState) {
+        self.residual_self.copy_from_slice(&s.residual_self);
+        self.residual_near.copy_from_slice(&s.residual_near);
+        self.pulse_from.copy_from_slice(&s.pulse_from);
+        self.active = s.active;
+    }
+
     pub fn finish(&mut self, t: u64) {
         self.mark = self.windows.len();
         let closing: Vec<_> = (0..self.pads)

@@ -43,6 +43,19 @@ pub struct TruthSpike {
     pub trough_s: f64,
 }
 
+/// What of an [`Extracellular`] readout changes as it runs, for a checkpoint: the waveforms
+/// still to come, each cell's last spike, the noise's filter states and the artefacts'
+/// residuals ([`Extracellular::save_state`]). The units, couplings and scratch are not in it:
+/// they do not change.
+#[derive(Debug, Clone)]
+pub struct ExtracellularState {
+    ring: Vec<f32>,
+    last_spike: Vec<u64>,
+    last_u: Vec<f32>,
+    noise: noise::NoiseState,
+    artefacts: artefact::ArtefactState,
+}
+
 /// The extracellular readout of one culture.
 #[derive(Clone)]
 pub struct Extracellular {
@@ -172,6 +185,27 @@ impl Extracellular {
     /// The artefacts whose windows are known so far (drained by the caller).
     pub fn artefact_windows(&mut self) -> &mut Vec<ArtefactWindow> {
         &mut self.artefacts.windows
+    }
+
+    /// Its state as it runs, to go back to with [`Extracellular::restore_state`].
+    pub fn save_state(&self) -> ExtracellularState {
+        ExtracellularState {
+            ring: self.ring.clone(),
+            last_spike: self.last_spike.clone(),
+            last_u: self.last_u.clone(),
+            noise: self.noise.save_state(),
+            artefacts: self.artefacts.save_state(),
+        }
+    }
+
+    /// Go back to a state [`Extracellular::save_state`] saved (of this readout: same sizes),
+    /// so that the steps after it render the same samples again.
+    pub fn restore_state(&mut self, s: &ExtracellularState) {
+        self.ring.copy_from_slice(&s.ring);
+        self.last_spike.copy_from_slice(&s.last_spike);
+        self.last_u.copy_from_slice(&s.last_u);
+        self.noise.restore_state(&s.noise);
+        self.artefacts.restore_state(&s.artefacts);
     }
 
     /// Close the pulses still on (the run ends before step `t`).

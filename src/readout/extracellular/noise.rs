@@ -27,6 +27,10 @@ const CORNERS_HZ: [f64; 4] = [40.0, 200.0, 1000.0, 5000.0];
 /// Kernel entries below this are dropped.
 const KERNEL_FLOOR: f64 = 0.05;
 
+/// The background's filter states ([`Noise::save_state`]).
+#[derive(Debug, Clone)]
+pub struct NoiseState([Vec<f32>; 4]);
+
 /// The noise of every electrode.
 #[derive(Debug, Clone)]
 pub struct Noise {
@@ -207,6 +211,18 @@ impl Noise {
                 .copy_from_slice(&odd[p * lanes..(p + 1) * lanes]);
         }
         out.truncate(n * lanes);
+    }
+
+    /// The state the next step starts from (the draws are counter-based: only the
+    /// background's low-passes remember).
+    pub fn save_state(&self) -> NoiseState {
+        NoiseState(self.state.clone())
+    }
+
+    pub fn restore_state(&mut self, s: &NoiseState) {
+        for (st, saved) in self.state.iter_mut().zip(&s.0) {
+            st.copy_from_slice(saved);
+        }
     }
 
     /// Add the noise of the `n` samples of step `t` (`block`: `n × pads`, µV; sample j of step t
