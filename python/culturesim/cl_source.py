@@ -27,8 +27,9 @@ of 0.195 µV):
 - **Causality.** The source simulates ahead of what it has served (a spike needs 49 frames of
   signal after it), saving the culture's state every ``checkpoint_ms``; a pulse for a step
   already simulated but not yet served rolls back to a checkpoint and simulates again. A
-  pulse that arrives after frames (or a served spike's waveform) it would change were handed
-  out acts from the first frame not yet handed out, and is counted as late with its delay.
+  pulse that arrives after its frame was served (*late*), or whose frame a served spike's
+  waveform covers (*held*), acts from the first step past what was handed out; both are
+  counted, with every pulse's delay (``stats``).
 - **Spikes.** A downward crossing of −``threshold_sd`` σ on a recording electrode (σ = median
   absolute deviation / 0.6745 of the electrode's signal over the ``warmup_ms`` simulated before
   frame 0), at most one per ``dead_time_ms``, none within ``blank_all_ms`` of a pulse on any

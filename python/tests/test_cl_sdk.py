@@ -119,10 +119,17 @@ def test_a_pulse_is_reported_and_acts_from_its_frame_on_its_electrode(monkeypatc
         neurons.stim(cl.ChannelSet(STIM_CHANNEL), PULSE)
         res = neurons.read(12500, t0, analysis=True)
         frames = neurons.read(12500, t0)
+        # The reference electrode (channel 4) takes a pulse in the SDK and stimulates nothing.
+        t1 = neurons.timestamp()
+        neurons.stim(cl.ChannelSet(REFERENCE), PULSE)
+        ref = neurons.read(2500, t1, analysis=True)
+        ref_frames = neurons.read(2500, t1)
     assert [(s.timestamp, s.channel) for s in res.stims] == [(t0 + 2, STIM_CHANNEL)]
-    assert stats["pulses"] == 1 and stats["ignored_pulses"] == 0
+    assert [(s.timestamp, s.channel) for s in ref.stims] == [(t1 + 2, REFERENCE)]
+    assert stats["pulses"] == 2 and stats["ignored_pulses"] == 1 and len(stats["delays_frames"]) == 1
+    assert np.abs(ref_frames.astype(np.int32)).max() * UV < 500.0  # no artefact anywhere
     ts = res.stims[0].timestamp
-    (delay,) = stats["delays_frames"]
+    (delay,) = stats["delays_frames"]  # the stimulated pulse's
     act = ts + delay
     assert 0 <= delay and act % 25 == 0 and delay < 75
     x = frames[:, STIM_CHANNEL].astype(np.float64) * UV
