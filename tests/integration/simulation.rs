@@ -126,6 +126,43 @@ fn a_checkpoint_gives_the_same_future() {
 }
 
 #[test]
+fn a_checkpoint_gives_the_same_extracellular_samples() {
+    // The readout keeps state of its own (waveforms still to come, the background noise's
+    // filters, a pulse's artefact residual): a checkpoint taken just after a pulse must bring
+    // it back, or the samples after a restore differ (they did, by up to 8 µV).
+    let mut sim = open(&scene(&["readout.model=\"extracellular\""]), false);
+    run(&mut sim, 300);
+    sim.stimulate(&["44".into()], Some(30.0)).unwrap();
+    run(&mut sim, 1);
+    let cp = sim.save_state().unwrap();
+    let samples = |sim: &mut Simulation| {
+        let mut c = Chunk {
+            want_samples: true,
+            ..Chunk::default()
+        };
+        assert_eq!(sim.advance(40, Some(&mut c)).unwrap(), 40);
+        c.samples
+    };
+    let a = samples(&mut sim);
+    sim.restore_state(&cp).unwrap();
+    let b = samples(&mut sim);
+    assert_eq!(a.len(), 40 * 25 * 60);
+    assert!(
+        a.iter().any(|x| x.abs() > 100.0),
+        "no artefact or spike in the samples"
+    );
+    if let Some(i) = (0..a.len()).find(|&i| a[i] != b[i]) {
+        panic!(
+            "sample {} of electrode {}: {} µV the first time, {} µV after the restore",
+            i / 60,
+            i % 60,
+            a[i],
+            b[i]
+        );
+    }
+}
+
+#[test]
 fn a_simulation_writing_files_cannot_go_back() {
     let dir = tempfile::tempdir().unwrap();
     let mut sim = Simulation::open(
