@@ -53,7 +53,15 @@ import numpy as np
 
 from . import Simulation, load_scene
 
-__all__ = ["CultureSource", "source", "CHANNELS", "FRAMES_PER_STEP", "UV_PER_UNIT"]
+__all__ = [
+    "CHANNELS",
+    "FRAMES_PER_STEP",
+    "UV_PER_UNIT",
+    "CultureSource",
+    "channel_of",
+    "electrode_of",
+    "source",
+]
 
 _log = logging.getLogger("culturesim.cl_source")
 
@@ -96,8 +104,8 @@ def source(**config: Any) -> "CultureSource":
     """The SDK's factory: a :class:`CultureSource` from the JSON config's keys (all optional):
     ``scene`` (path), ``seed``, ``set`` (dotted scene keys to values), ``stim_mv_per_nc``,
     ``threshold_sd``, ``dead_time_ms``, ``blank_ms``, ``blank_all_ms``, ``warmup_ms``,
-    ``checkpoint_ms``, ``engine``, ``stats``. A key not among them, or a value of the wrong
-    type or range, is a ``ValueError`` naming it."""
+    ``checkpoint_ms``, ``engine``, ``stats``; a null is the key left out. A key not among
+    them, or a value of the wrong type or range, is a ``ValueError`` naming it."""
     return CultureSource(**config)
 
 
