@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Every test of the repository: the Rust suite (`cargo test --release`, which also builds the
-# `culturesim` binary the Python tests compare against), then the Python package's. The package
+# `culturesim` binary the Python tests compare against), then the Python package's (pylsl
+# among its test dependencies, as the LSL tests' peer). The package
 # is built once, as one abi3 wheel (target/wheels), and installed in two virtual environments:
 # target/python-venv (python3, with the test dependencies: pytest, pynwb, nwbinspector,
 # spikeinterface, pandas, from the Python registry), where pytest runs over python/tests, the
@@ -8,16 +9,30 @@
 # pytest), where python/tests/test_cl_sdk.py runs culturesim behind the Cortical Labs SDK,
 # which needs 3.12. Where no CPython >= 3.12 is found that file is skipped, with the reason,
 # unless CULTURESIM_REQUIRE_CL=1, which makes it a failure.
+#
+# The LSL tests need liblsl: pylsl's wheel (from the registry) carries one, so pylsl is
+# installed first and CULTURESIM_LIBLSL points at its liblsl for both suites; then
+# CULTURESIM_REQUIRE_LSL=1 makes a liblsl that does not load a failure, not a skip.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-
-cargo test --release
 
 venv=target/python-venv
 if [ ! -x "$venv/bin/python" ]; then
   python3 -m venv "$venv"
 fi
 pip=("$venv/bin/python" -m pip --disable-pip-version-check)
+"${pip[@]}" install --quiet "pylsl>=1.16,<2"
+if [ -z "${CULTURESIM_LIBLSL:-}" ]; then
+  CULTURESIM_LIBLSL=$("$venv/bin/python" -c '
+import importlib.util, pathlib
+lib = pathlib.Path(importlib.util.find_spec("pylsl").submodule_search_locations[0]) / "lib"
+print(sorted(lib.glob("liblsl*.so*"))[0])')
+  export CULTURESIM_LIBLSL
+fi
+export CULTURESIM_REQUIRE_LSL=1
+
+cargo test --release
+
 # The wheel, built once for both interpreters (a stale one must not be picked up).
 rm -f target/wheels/culturesim-*.whl
 "${pip[@]}" wheel --quiet --no-deps ./python -w target/wheels

@@ -594,22 +594,6 @@ pub fn run_live(
     let total = total_steps(duration_s)?;
     let camera = camera::open(&scene.camera, opts.camera.as_deref())?;
     let array = crate::culture::array_for(loaded)?;
-    let mut source =
-        LiveSource::open(stream, scene.lsl.timeout_s, &array, scene.readout.rate_hz())?;
-    notice(&format!(
-        "source: LSL stream {stream}, {} channels at {} Hz{}",
-        source.channels(),
-        source.rate_hz(),
-        if source.ignored.is_empty() {
-            String::new()
-        } else {
-            format!(
-                " ({} channels match no electrode: {})",
-                source.ignored.len(),
-                source.ignored.join(", ")
-            )
-        }
-    ));
     let mut arm_options = opts.arm_options.clone();
     arm_options.realtime = true;
     let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
@@ -652,6 +636,30 @@ pub fn run_live(
     let mut timing = Timing::default();
     // The loop's clock is the stream's: no pacing but the samples' arrival.
     let pacer = Pacer::start(false, opts.stop.clone());
+    // The stream is connected last, once everything else is ready, so that its samples do not
+    // pile up while the rest opens (they would reach the backend late); failing, the arm stops.
+    let mut source =
+        match LiveSource::open(stream, scene.lsl.timeout_s, &array, scene.readout.rate_hz()) {
+            Ok(s) => s,
+            Err(e) => {
+                let _ = chain.finish();
+                return Err(e.into());
+            }
+        };
+    notice(&format!(
+        "source: LSL stream {stream}, {} channels at {} Hz{}",
+        source.channels(),
+        source.rate_hz(),
+        if source.ignored.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " ({} channels match no electrode: {})",
+                source.ignored.len(),
+                source.ignored.join(", ")
+            )
+        }
+    ));
     let started = std::time::Instant::now();
     let pads = array.electrodes.len();
     let mut rows = Vec::new();

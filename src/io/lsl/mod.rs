@@ -253,7 +253,9 @@ impl StreamInfo {
 
 impl std::fmt::Debug for StreamInfo {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("StreamInfo").field("name", &self.name).finish_non_exhaustive()
+        f.debug_struct("StreamInfo")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
     }
 }
 
@@ -523,6 +525,14 @@ impl Inlet {
         timeout_s: f64,
         recover: bool,
     ) -> Result<Inlet, LslError> {
+        let inlet = Inlet::create(info, max_buflen_s, recover)?;
+        inlet.open_stream(timeout_s)?;
+        Ok(inlet)
+    }
+
+    /// [`Inlet::open`] without connecting the data feed yet ([`Inlet::open_stream`]): the
+    /// description and the clock offset can be had first, so that no sample waits meanwhile.
+    pub fn create(info: &StreamInfo, max_buflen_s: u32, recover: bool) -> Result<Inlet, LslError> {
         let a = api()?;
         // SAFETY: a valid info; liblsl copies it.
         let ptr =
@@ -533,16 +543,19 @@ impl Inlet {
                 what: "inlet",
             });
         }
-        let inlet = Inlet {
+        Ok(Inlet {
             a,
             ptr,
             name: info.name.clone(),
-        };
+        })
+    }
+
+    /// Connect the data feed (samples are buffered from now), within `timeout_s`.
+    pub fn open_stream(&self, timeout_s: f64) -> Result<(), LslError> {
         let mut ec = 0;
         // SAFETY: a valid inlet.
-        unsafe { (a.lsl_open_stream)(inlet.ptr, timeout_s, &mut ec) };
-        check(ec, &inlet.name, "opening the stream")?;
-        Ok(inlet)
+        unsafe { (self.a.lsl_open_stream)(self.ptr, timeout_s, &mut ec) };
+        check(ec, &self.name, "opening the stream")
     }
 
     pub fn name(&self) -> &str {

@@ -87,7 +87,7 @@ impl LiveSource {
                 "{rate} Hz is not a whole number of samples per 1 ms step"
             )));
         }
-        let inlet = Inlet::open(&found, 10, timeout_s, false)?;
+        let inlet = Inlet::create(&found, 10, false)?;
         let mut info: StreamInfo = inlet.info(timeout_s)?;
         let labels = info.channel_labels();
         let channels = info.channels();
@@ -135,6 +135,8 @@ impl LiveSource {
             .map(|(_, (l, _))| l.clone())
             .collect();
         let correction = inlet.time_correction(timeout_s).unwrap_or(0.0);
+        // The data feed last: from here every sample is buffered for the loop.
+        inlet.open_stream(timeout_s)?;
         let room = per_step * 64;
         Ok(LiveSource {
             inlet,
