@@ -1,5 +1,6 @@
-//! Property-based fuzzing (proptest) of the four parsers of untrusted input: the scene loader,
-//! the culture-file reader, the LVM reader and the Manus CAN frame decoder. Each target must
+//! Property-based fuzzing (proptest) of the parsers of untrusted input: the scene loader,
+//! the culture-file reader, the LVM reader, the Manus CAN frame decoder and LSL stimulation
+//! commands. Each target must
 //! never panic, and every error must say where: the scene's file (and, for a bad value, its
 //! dotted key, with its line where the file writes it), the culture file, the LVM text and its
 //! line, the CAN id. The suite runs a few
@@ -191,6 +192,72 @@ proptest! {
         for e in [decode_arm(&f, &ids).err(), decode_pc(&f, &ids).err()].into_iter().flatten() {
             let m = e.to_string();
             prop_assert!(m.contains("CAN id") && m.contains(&format!("{id:#x}").trim_start_matches("0x").to_string()), "{m}");
+        }
+    }
+}
+
+/// Stimulation command text made of the real keys with values of every kind, and raw noise.
+fn stim_command() -> impl Strategy<Value = String> {
+    let value = prop_oneof![
+        Just("null".to_string()),
+        any::<i64>().prop_map(|v| v.to_string()),
+        any::<f64>().prop_map(|v| format!("{v:e}")),
+        Just("1e400".to_string()),
+        Just("\"left\"".to_string()),
+        Just("\"44\"".to_string()),
+        Just("[\"44\", \"12\"]".to_string()),
+        Just("[\"99\"]".to_string()),
+        prop::collection::vec(-2000.0f64..2000.0, 0..5).prop_map(|v| format!("{v:?}")),
+        ".{0,8}".prop_map(|s| serde_json::to_string(&s).unwrap()),
+    ];
+    let key = prop_oneof![
+        Just("electrodes"),
+        Just("amplitude_mv"),
+        Just("width_ms"),
+        Just("waveform_mv"),
+        Just("at_ms"),
+        Just("id"),
+        Just("volts"),
+    ];
+    prop_oneof![
+        prop::collection::vec((key, value), 0..6).prop_map(|kv| {
+            let body: Vec<String> = kv.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
+            format!("{{{}}}", body.join(", "))
+        }),
+        ".{0,60}",
+    ]
+}
+
+/// The default scene's array and pulse.
+fn stim_rules() -> &'static culturesim::io::lsl::stim::Rules {
+    static RULES: std::sync::OnceLock<culturesim::io::lsl::stim::Rules> =
+        std::sync::OnceLock::new();
+    RULES.get_or_init(|| {
+        let path = crate::common::root().join("scenes/paper_left_right.toml");
+        let loaded = culturesim::scene::load_scene(Some(&path), &[], None).unwrap();
+        culturesim::io::lsl::stim::Rules {
+            array: culturesim::culture::array_for(&loaded).unwrap(),
+            default_amplitude_mv: 30.0,
+            default_width_ms: 1,
+        }
+    })
+}
+
+proptest! {
+    #![proptest_config(cases(2000))]
+
+    /// An LSL stimulation command never panics; accepted, it is a pulse the dish can take,
+    /// refused, it says why.
+    #[test]
+    fn stimulation_commands_never_panic(text in stim_command(), next in 0u64..1_000_000) {
+        match stim_rules().parse(&text, next, 1.0) {
+            Ok(p) => {
+                prop_assert!(!p.pads.is_empty() && p.pads.iter().all(|&i| i < 60));
+                prop_assert!(!p.waveform.is_empty() && p.waveform.len() <= 10_000);
+                prop_assert!(p.waveform.iter().all(|a| a.is_finite() && a.abs() <= 1000.0));
+                prop_assert!(p.start >= next);
+            }
+            Err((_, reason)) => prop_assert!(!reason.is_empty()),
         }
     }
 }

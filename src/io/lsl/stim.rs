@@ -57,14 +57,17 @@ struct Command {
 
 /// A pulse waiting for, or in, its steps.
 #[derive(Debug, Clone)]
-struct Pulse {
-    id: Value,
-    pads: Vec<usize>,
+pub struct Pulse {
+    /// The command's `id` (null without one).
+    pub id: Value,
+    /// The electrodes (indices into the array).
+    pub pads: Vec<usize>,
     /// mV per step from `start`.
-    waveform: Vec<f32>,
-    start: u64,
+    pub waveform: Vec<f32>,
+    /// Its first step.
+    pub start: u64,
     /// The command's LSL time on this machine's clock, for ASAP commands.
-    sent: Option<f64>,
+    pub sent: Option<f64>,
 }
 
 /// Latencies in ms, kept exactly (at most [`LatencyLog::CAP`] values; then only count and max).
@@ -302,7 +305,9 @@ pub struct Rules {
 }
 
 impl Rules {
-    fn parse(&self, text: &str, next_step: u64, sent: f64) -> Result<Pulse, (Value, String)> {
+    /// A command's text as the pulse it asks for (`next_step`: the first step not computed;
+    /// `sent`: its LSL time), or why it is refused, with its `id` where it has one.
+    pub fn parse(&self, text: &str, next_step: u64, sent: f64) -> Result<Pulse, (Value, String)> {
         let v: Value = serde_json::from_str(text)
             .map_err(|e| (Value::Null, format!("not JSON ({e}): {}", clip(text))))?;
         if !v.is_object() {
