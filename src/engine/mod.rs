@@ -28,6 +28,7 @@ pub mod cpu;
 pub mod decay;
 pub mod gpu;
 pub mod kernels;
+pub mod learn;
 pub mod model;
 pub mod network;
 pub mod rng;
@@ -36,6 +37,7 @@ pub mod single;
 pub mod structs;
 
 pub use kernels::{Kernel, KernelTimes};
+pub use learn::Learning;
 pub use network::{Dynamics, Network, NetworkError};
 pub use structs::*;
 
@@ -105,6 +107,8 @@ pub struct SimState {
     /// The ring: excitatory and inhibitory planes (`ring_slots × n` each), then the direct
     /// input (`n`), fixed point (2⁻¹⁶).
     pub ring: Vec<i32>,
+    /// The learned weights and STDP's traces, where the network has STDP.
+    pub plastic: Option<cpu::Plastic>,
 }
 
 impl SimState {
@@ -125,6 +129,7 @@ impl SimState {
             slow: packed[3 * n..].to_vec(),
             last_spike,
             ring,
+            plastic: None,
         }
     }
 
@@ -237,6 +242,12 @@ pub enum EngineError {
     BatchTooLong { steps: usize, max: usize },
     #[error("a GPU batch needs a culture")]
     EmptyBatch,
+    /// `plasticity.stdp.enabled`: the `learn` stage has no WGSL twin yet.
+    #[error(
+        "GPU: long-term plasticity (plasticity.stdp.enabled = true) runs on the CPU engine only \
+         so far; use --engine cpu"
+    )]
+    LearningOnGpu,
     #[error(
         "a GPU batch of {cultures} cultures has {neurons} neurons; the engines address at most \
          {MAX_NEURONS}"

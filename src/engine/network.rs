@@ -58,6 +58,8 @@ pub struct Network {
     pub excitatory: Vec<bool>,
     /// The slow dynamics, as the engines use them.
     pub dynamics: Dynamics,
+    /// Long-term plasticity (`[plasticity.stdp]`), where it is on.
+    pub learning: Option<super::Learning>,
 }
 
 /// The slow processes of a network: short-term plasticity, the NMDA-like and adaptation
@@ -272,6 +274,7 @@ impl Network {
         }
         let v0 = neurons.iter().map(|_| -65.0f32).collect::<Vec<_>>();
         let u0 = neurons.iter().map(|p| p.b * -65.0).collect();
+        let learning = super::Learning::new(&scene.plasticity.stdp, &s.row_ptr, &syn, &excitatory);
         Ok(Network {
             seed: culture.seed,
             model: nn.model,
@@ -296,6 +299,7 @@ impl Network {
                 nn.adaptation_tau_ms,
                 scene.pharmacology.clone(),
             ),
+            learning,
         })
     }
 
@@ -346,6 +350,7 @@ impl Network {
             }],
             excitatory: vec![true],
             dynamics: Dynamics::none(),
+            learning: None,
         }
     }
 

@@ -22,7 +22,7 @@ pub const COUNTER_FAULTS: usize = 1;
 pub const COUNTER_STEPS: usize = 2;
 /// Most synaptic targets a packed synapse word can name (24 bits), and most delay (8 bits).
 pub const MAX_NEURONS: usize = 1 << 24;
-pub use crate::limits::MAX_DELAY_MS;
+pub use crate::limits::{MAX_DELAY_MS, STDP_WINDOW};
 
 /// Model selector in [`SimParams::model`] (WGSL: `MODEL_LIF`).
 pub const MODEL_IZHIKEVICH: u32 = 0;

@@ -43,6 +43,72 @@ pub struct Plasticity {
     pub ei: Tm,
     pub ie: Tm,
     pub ii: Tm,
+    /// Long-term, spike-timing-dependent plasticity of the excitatory synapses
+    /// (`[plasticity.stdp]`), apart from `enabled` above: off by default.
+    pub stdp: Stdp,
+}
+
+/// How a pre/post spike pair changes a weight: `additive` (Song, Miller & Abbott 2000: a change
+/// independent of the weight, clipped to [0, w_max]) or `multiplicative` (soft bounds as in van
+/// Rossum, Bi & Turrigiano 2000: potentiation scaled by (w_max − w)/w_max, depression by w/w_max).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum StdpRule {
+    #[default]
+    Additive,
+    Multiplicative,
+}
+
+/// Which spike pairs count: `nearest` (each postsynaptic spike pairs with the latest arrival at
+/// the synapse, each arrival with the latest postsynaptic spike: the traces are reset to 1 at a
+/// spike) or `all_to_all` (every earlier partner spike, exponentially weighted: the traces add 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum StdpPairing {
+    #[default]
+    Nearest,
+    AllToAll,
+}
+
+/// Pair-based STDP on every synapse of an excitatory cell, timed at the synapse: a presynaptic
+/// spike counts when it arrives (its step plus the axonal delay). A postsynaptic spike Δ ms
+/// after an arrival adds a_plus·w_max·e^(−Δ/τ+); an arrival Δ ms after a postsynaptic spike
+/// takes a_minus·w_max·e^(−Δ/τ−). Defaults: Song, Miller & Abbott (2000): τ+ = τ− = 20 ms,
+/// A+ = 0.005 of the bound, A− = 1.05·A+ (depression slightly dominant, which keeps the additive
+/// rule from running every weight to the bound); Bi & Poo (1998) measured windows of about
+/// 20 ms on either side in hippocampal cultures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Stdp {
+    /// Off: the weights stay as grown (every number as without STDP).
+    pub enabled: bool,
+    /// Potentiation per pair at Δ = 0, as a fraction of `w_max`.
+    pub a_plus: f64,
+    /// Depression per pair at Δ → 0, as a fraction of `w_max`.
+    pub a_minus: f64,
+    /// Potentiation window, ms.
+    pub tau_plus_ms: f64,
+    /// Depression window, ms.
+    pub tau_minus_ms: f64,
+    /// Upper bound of a plastic weight, in the units of `synapses.weight_exc` (the lower is 0).
+    pub w_max: f64,
+    pub rule: StdpRule,
+    pub pairing: StdpPairing,
+}
+
+impl Default for Stdp {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            a_plus: 0.005,
+            a_minus: 0.00525,
+            tau_plus_ms: 20.0,
+            tau_minus_ms: 20.0,
+            w_max: 42.0,
+            rule: StdpRule::Additive,
+            pairing: StdpPairing::Nearest,
+        }
+    }
 }
 
 impl Default for Plasticity {
@@ -53,6 +119,7 @@ impl Default for Plasticity {
             ei: Tm::new(0.05, 125.0, 1200.0),
             ie: Tm::new(0.25, 700.0, 20.0),
             ii: Tm::new(0.32, 144.0, 60.0),
+            stdp: Stdp::default(),
         }
     }
 }

@@ -59,7 +59,12 @@ const GOLDEN_STATE: u32 = 0x477e_3d12;
 
 /// The uniform scene's network and its stimulus, as the `run` command builds them.
 fn scene_network_and_stimulus() -> (Network, Stimulus) {
-    let loaded = LoadedScene::from_scene(scene_with(&[]));
+    scene_network_and_stimulus_with(&[])
+}
+
+/// As [`scene_network_and_stimulus`], with these keys set.
+fn scene_network_and_stimulus_with(sets: &[&str]) -> (Network, Stimulus) {
+    let loaded = LoadedScene::from_scene(scene_with(sets));
     let c = build(loaded.scene.clone()).culture;
     let net = Network::from_culture(&c, &loaded.scene).expect("network");
     let stimulus = Stimulus::from_scene(&loaded, &c.array).expect("stimulus");
@@ -68,7 +73,8 @@ fn scene_network_and_stimulus() -> (Network, Stimulus) {
 
 /// Run [`STATE_STEPS`] steps with the scene's stimulation and hash, in order: each batch's
 /// spikes (batch step, neuron) and pad voltages (fixed point), then the saved state (step; v,
-/// u, v_out and the slow state as bits; the last spikes; the ring).
+/// u, v_out and the slow state as bits; the last spikes; the ring; where the network learns,
+/// the learned weights).
 fn state_hash(engine: &mut dyn Engine, stimulus: &Stimulus) -> u32 {
     let mut h = crc32fast::Hasher::new();
     let mut amps = Vec::new();
@@ -105,6 +111,11 @@ fn state_hash(engine: &mut dyn Engine, stimulus: &Stimulus) -> u32 {
     for r in &state.ring {
         h.update(&r.to_le_bytes());
     }
+    if let Some(p) = &state.plastic {
+        for w in &p.weights {
+            h.update(&w.to_le_bytes());
+        }
+    }
     h.finalize()
 }
 
@@ -134,5 +145,32 @@ fn strict_gpu_gives_the_pinned_state_hash() {
         "state hash after {STATE_STEPS} steps: strict GPU ({}) {got:#010x}, CPU {cpu:#010x}, \
          pinned {GOLDEN_STATE:#010x}",
         gpu.adapter()
+    );
+}
+
+/// The state hash of [`STATE_STEPS`] steps of the uniform scene with STDP on
+/// (`plasticity.stdp.enabled = true`, every other STDP key at its default), learned weights
+/// included; minted when STDP was added (CPU engine only: the GPU engine has no `learn` yet).
+const GOLDEN_PLASTIC_STATE: u32 = 0x0baf_a07d;
+
+#[test]
+fn plastic_scene_state_after_6000_steps_is_pinned() {
+    let (net, stimulus) = scene_network_and_stimulus_with(&["plasticity.stdp.enabled=true"]);
+    let mut cpu = CpuEngine::new(net, 1 << 20);
+    let got = state_hash(&mut cpu, &stimulus);
+    let state = cpu.save_state().expect("state");
+    let learned = state.plastic.expect("a plastic state");
+    let grown = &cpu.network().weights;
+    let changed = learned
+        .weights
+        .iter()
+        .zip(grown)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(changed > 1000, "only {changed} weights changed");
+    assert_eq!(
+        got, GOLDEN_PLASTIC_STATE,
+        "plastic CPU state hash after {STATE_STEPS} steps: got {got:#010x}, pinned \
+         {GOLDEN_PLASTIC_STATE:#010x}"
     );
 }

@@ -15,6 +15,7 @@ mod deliver;
 mod inject;
 mod integrate;
 mod integrate_one;
+mod learn;
 mod marks;
 mod neuron;
 mod readout;
@@ -26,6 +27,7 @@ pub use deliver::deliver;
 pub use inject::inject;
 pub use integrate::{IntegrateWork, integrate};
 pub use integrate_one::integrate_one;
+pub use learn::{NEVER, Plastic, learn};
 pub use readout::{ReadoutHalves, readout};
 pub use release::{release, sodium};
 
@@ -105,6 +107,8 @@ pub struct CpuEngine {
     /// Which blocks of the ring's slots `deliver` added to, from [`marks::MARKS_MIN`] neurons
     /// (see `marks`).
     marks: Option<marks::RingMarks>,
+    /// The learned weights and STDP's traces, where the network has STDP (`learn`).
+    plastic: Option<Plastic>,
     step: u64,
     /// Accumulated seconds per kernel, kept when `timing` is on.
     kernel_seconds: KernelTimes,
@@ -136,6 +140,10 @@ impl CpuEngine {
             parts: Default::default(),
             marks: (n >= marks::MARKS_MIN)
                 .then(|| marks::RingMarks::new(sim.ring_slots as usize, n)),
+            plastic: net
+                .learning
+                .as_ref()
+                .map(|_| Plastic::new(&net.weights, n, sim.ring_slots)),
             step: 0,
             kernel_seconds: KernelTimes::default(),
             timing,
@@ -232,6 +240,7 @@ impl Engine for CpuEngine {
             halves,
             parts,
             marks,
+            plastic,
             ..
         } = self;
         let marks = marks.as_ref();
@@ -286,10 +295,15 @@ impl Engine for CpuEngine {
                     &net.row_ptr,
                     &net.row_split,
                     &net.syn,
-                    &net.weights,
+                    plastic.as_ref().map_or(&net.weights, |p| &p.weights),
                     state,
                     ring,
                 );
+                // STDP after delivery: this step's spikes went out with the weights before
+                // this step's changes. Its time is counted with deliver's.
+                if let (Some(l), Some(p)) = (&net.learning, plastic.as_mut()) {
+                    learn(sim, &sp, counters, spikes, &net.row_ptr, &net.syn, l, p);
+                }
                 laps.lap(Kernel::Deliver, &mut acc);
                 if halves.is_some() {
                     let pad_out = &mut out.readout[s * pads..(s + 1) * pads];
@@ -352,16 +366,36 @@ impl Engine for CpuEngine {
 
     fn save_state(&mut self) -> Result<SimState, EngineError> {
         self.work.complete_v_out(&mut self.state);
-        Ok(SimState::from_packed(
+        let mut saved = SimState::from_packed(
             self.step,
             &self.state,
             self.last_spike.clone(),
             self.ring.clone(),
-        ))
+        );
+        saved.plastic = self.plastic.clone();
+        Ok(saved)
     }
 
     fn restore_state(&mut self, state: &SimState) -> Result<(), EngineError> {
         let packed = state.packed_for(&self.net)?;
+        // A state with STDP goes back into an engine with STDP of the same network only; a
+        // state without it starts this engine's learning afresh from the grown weights.
+        let plastic = match (&self.plastic, &state.plastic) {
+            (None, None) => None,
+            (Some(_), None) => Some(Plastic::new(
+                &self.net.weights,
+                self.net.neurons(),
+                self.sim.ring_slots,
+            )),
+            (Some(mine), Some(theirs))
+                if mine.weights.len() == theirs.weights.len()
+                    && mine.history.len() == theirs.history.len() =>
+            {
+                Some(theirs.clone())
+            }
+            _ => return Err(EngineError::ForeignState),
+        };
+        self.plastic = plastic;
         self.state.copy_from_slice(&packed);
         self.last_spike.copy_from_slice(&state.last_spike);
         self.ring.copy_from_slice(&state.ring);

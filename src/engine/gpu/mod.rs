@@ -81,6 +81,9 @@ impl GpuBatch {
         if k == 0 {
             return Err(EngineError::EmptyBatch);
         }
+        if nets.iter().any(|n| n.learning.is_some()) {
+            return Err(EngineError::LearningOnGpu);
+        }
         let max_batch = max_batch.max(1);
         let place = Placement::new(&nets, max_batch);
         let ctx = Context::open(float_mode, timing, max_batch)?;

@@ -9,6 +9,15 @@ use crate::scene::{NeuronModel, Scene};
 /// threshold current is a few units; beyond this a value is a typo, not a culture).
 const MAX_CURRENT: f64 = 1000.0;
 
+/// The STDP windows, ms: at least a step, and at most a quarter of the engines' window of
+/// `STDP_WINDOW` steps (pairs farther apart are not counted; e^(−4) ≈ 2 % is where it cuts).
+const MIN_STDP_TAU_MS: f64 = 1.0;
+const MAX_STDP_TAU_MS: f64 = crate::limits::STDP_WINDOW as f64 / 4.0;
+/// The plastic weights' bound, input-current units: above 0, and within the fixed-point range
+/// with room for a spike's sum (2¹⁵ units is 2³¹ in 2⁻¹⁶).
+const MIN_STDP_W_MAX: f64 = 1e-3;
+const MAX_STDP_W_MAX: f64 = 1000.0;
+
 /// A time constant of the shared decay table: 0 (none) to [`MAX_TAU_MS`].
 fn tau(c: &mut Checker, v: &f64, zero_ok: bool) {
     if !c.finite(v) {
@@ -32,6 +41,13 @@ pub(super) fn check_dynamics(c: &mut Checker, s: &Scene) {
         tau(c, &tm.tau_rec_ms, true);
         tau(c, &tm.tau_fac_ms, true);
     }
+    let st = &p.stdp;
+    c.within(&st.a_plus, 0.0, 1.0);
+    c.within(&st.a_minus, 0.0, 1.0);
+    for tau in [&st.tau_plus_ms, &st.tau_minus_ms] {
+        c.within(tau, MIN_STDP_TAU_MS, MAX_STDP_TAU_MS);
+    }
+    c.within(&st.w_max, MIN_STDP_W_MAX, MAX_STDP_W_MAX);
     let sy = &s.synapses;
     if c.finite(&sy.nmda_fraction) && !(0.0..1.0).contains(&sy.nmda_fraction) {
         c.fail(

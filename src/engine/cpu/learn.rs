@@ -1,0 +1,276 @@
+//! The `learn` stage on the CPU: pair-based STDP of the excitatory cells' synapses, timed at
+//! the synapse (see [`crate::engine::learn`] for the rule, its conventions and its numbers).
+//! It runs after `deliver`, in three phases: the arrivals of this step (depression), this
+//! step's postsynaptic spikes (potentiation), then this step's excitatory spikes kept for
+//! their arrivals. It has no WGSL twin yet.
+
+use crate::engine::{Learning, SimParams, StepParams};
+use crate::scene::{StdpPairing, StdpRule};
+
+/// "No spike yet" in the step fields.
+pub const NEVER: u32 = u32::MAX;
+
+/// The state STDP adds to an engine: the learned weights and the traces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plastic {
+    /// Every synapse's weight (the network's at the start), fixed point 2⁻¹⁶.
+    pub weights: Vec<i32>,
+    /// Per synapse: the step of the latest arrival ([`NEVER`] before the first) and the
+    /// presynaptic trace then.
+    pub arrival: Vec<u32>,
+    pub pre_trace: Vec<f32>,
+    /// Per neuron: the step of its latest spike ([`NEVER`] before the first) and the
+    /// postsynaptic trace then.
+    pub last_post: Vec<u32>,
+    pub post_trace: Vec<f32>,
+    /// The excitatory spikes of the last `ring_slots` steps, step t in row t mod ring_slots
+    /// (`n` wide), `history_len` of them each.
+    pub history: Vec<u32>,
+    pub history_len: Vec<u32>,
+}
+
+impl Plastic {
+    /// Nothing learned yet: the grown weights, no spikes.
+    pub fn new(weights: &[i32], n: usize, ring_slots: u32) -> Plastic {
+        Plastic {
+            weights: weights.to_vec(),
+            arrival: vec![NEVER; weights.len()],
+            pre_trace: vec![0.0; weights.len()],
+            last_post: vec![NEVER; n],
+            post_trace: vec![0.0; n],
+            history: vec![0; ring_slots as usize * n],
+            history_len: vec![0; ring_slots as usize],
+        }
+    }
+}
+
+/// A trace last set at step `then` (to `value`), seen at step `t`: decayed by the table, 0
+/// beyond the window or before any spike.
+#[inline(always)]
+fn trace_at(value: f32, then: u32, t: u32, decay: &[f32]) -> f32 {
+    if then == NEVER {
+        return 0.0;
+    }
+    match decay.get(t.wrapping_sub(then) as usize) {
+        Some(&k) => value * k,
+        None => 0.0,
+    }
+}
+
+/// The trace after a spike: reset to 1 (nearest pairs) or 1 added (all pairs).
+#[inline(always)]
+fn bumped(pairing: StdpPairing, seen: f32) -> f32 {
+    match pairing {
+        StdpPairing::Nearest => 1.0,
+        StdpPairing::AllToAll => seen + 1.0,
+    }
+}
+
+/// Depression of weight `w` by a pair with postsynaptic trace `y`.
+#[inline(always)]
+fn depressed(l: &Learning, w: i32, y: f32) -> i32 {
+    let dw = match l.rule {
+        StdpRule::Additive => l.amp_minus * y,
+        StdpRule::Multiplicative => (l.amp_minus * y) * (w as f32 * l.inv_w_max),
+    };
+    w.saturating_sub(dw as i32).clamp(0, l.w_max)
+}
+
+/// Potentiation of weight `w` by a pair with presynaptic trace `x`.
+#[inline(always)]
+fn potentiated(l: &Learning, w: i32, x: f32) -> i32 {
+    let dw = match l.rule {
+        StdpRule::Additive => l.amp_plus * x,
+        StdpRule::Multiplicative => {
+            (l.amp_plus * x) * (l.w_max.saturating_sub(w).max(0) as f32 * l.inv_w_max)
+        }
+    };
+    w.saturating_add(dw as i32).clamp(0, l.w_max)
+}
+
+/// The `learn` stage of one step: this step's arrivals, then its spikes (`spikes`, counted by
+/// `counters[step.list_counter]`), then the record of its excitatory spikes.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the step's inputs as deliver takes them, plus the learning and its state"
+)]
+pub fn learn(
+    sim: &SimParams,
+    step: &StepParams,
+    counters: &[u32],
+    spikes: &[u32],
+    row_ptr: &[u32],
+    syn: &[u32],
+    learning: &Learning,
+    p: &mut Plastic,
+) {
+    let n = sim.n_neurons as usize;
+    let slots = sim.ring_slots;
+    let t = step.step;
+    let l = learning;
+    // 1. Arrivals: the excitatory spikes of step t − d through their synapses of delay d.
+    for d in 1..=l.max_delay.min(t) {
+        let row = ((t - d) % slots) as usize;
+        let len = p.history_len[row] as usize;
+        for &i in &p.history[row * n..row * n + len] {
+            let start = row_ptr[i as usize] as usize;
+            let end = row_ptr[i as usize + 1] as usize;
+            for (k, &td) in (start..end).zip(&syn[start..end]) {
+                if td >> 24 != d {
+                    continue;
+                }
+                let j = (td & 0x00ff_ffff) as usize;
+                let y = trace_at(p.post_trace[j], p.last_post[j], t, &l.decay_minus);
+                if y != 0.0 {
+                    p.weights[k] = depressed(l, p.weights[k], y);
+                }
+                let x = trace_at(p.pre_trace[k], p.arrival[k], t, &l.decay_plus);
+                p.pre_trace[k] = bumped(l.pairing, x);
+                p.arrival[k] = t;
+            }
+        }
+    }
+    // 2. This step's spikes as postsynaptic cells: every plastic synapse into them.
+    let count = counters[step.list_counter as usize] as usize;
+    for &j in &spikes[..count] {
+        let j = j as usize;
+        for &k in &l.in_syn[l.in_ptr[j] as usize..l.in_ptr[j + 1] as usize] {
+            let k = k as usize;
+            let x = trace_at(p.pre_trace[k], p.arrival[k], t, &l.decay_plus);
+            if x != 0.0 {
+                p.weights[k] = potentiated(l, p.weights[k], x);
+            }
+        }
+        let y = trace_at(p.post_trace[j], p.last_post[j], t, &l.decay_minus);
+        p.post_trace[j] = bumped(l.pairing, y);
+        p.last_post[j] = t;
+    }
+    // 3. This step's excitatory spikes, for their arrivals.
+    let row = (t % slots) as usize;
+    let mut len = 0;
+    for &i in &spikes[..count] {
+        if l.plastic[i as usize] {
+            p.history[row * n + len] = i;
+            len += 1;
+        }
+    }
+    p.history_len[row] = len as u32;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::{COUNTER_STEPS, StepGains};
+    use crate::scene::Stdp;
+
+    /// Two excitatory cells, 0 → 1 with a delay of 3 ms, weight `w0` (fixed point); `pre` and
+    /// `post` the steps each fires in. Returns the weight after the last step.
+    fn pair_weight(stdp: &Stdp, w0: i32, pre: &[u32], post: &[u32], steps: u32) -> i32 {
+        let (row_ptr, syn) = (vec![0u32, 1, 1], vec![1u32 | (3 << 24)]);
+        let l = Learning::new(stdp, &row_ptr, &syn, &[true, true]).expect("stdp on");
+        let sim = SimParams {
+            n_neurons: 2,
+            ring_slots: 4,
+            ..bytemuck::Zeroable::zeroed()
+        };
+        let mut p = Plastic::new(&[w0], 2, sim.ring_slots);
+        let gains = StepGains {
+            ampa: 1.0,
+            nmda: 0.0,
+            gaba: 1.0,
+            na: 1.0,
+        };
+        for t in 0..steps {
+            let spikes: Vec<u32> = [(0u32, pre), (1, post)]
+                .iter()
+                .filter(|(_, at)| at.contains(&t))
+                .map(|&(i, _)| i)
+                .collect();
+            let mut counters = vec![0u32; COUNTER_STEPS + 1];
+            counters[COUNTER_STEPS] = spikes.len() as u32;
+            let step = StepParams::new(t, 0, gains);
+            learn(&sim, &step, &counters, &spikes, &row_ptr, &syn, &l, &mut p);
+        }
+        p.weights[0]
+    }
+
+    fn on() -> Stdp {
+        Stdp {
+            enabled: true,
+            w_max: 10.0,
+            ..Stdp::default()
+        }
+    }
+
+    /// A postsynaptic spike Δ ms after the arrival (pre step + delay) adds A+·w_max·e^(−Δ/τ+);
+    /// one Δ ms before it takes A−·w_max·e^(−Δ/τ−); the times are the arrival's, not the
+    /// presynaptic spike's.
+    #[test]
+    fn a_pair_changes_the_weight_by_the_window_at_the_arrival() {
+        let s = on();
+        let w0 = 5 << 16;
+        let unit = s.w_max * 65536.0;
+        for delta in [0u32, 1, 5, 17] {
+            let got = pair_weight(&s, w0, &[10], &[13 + delta], 60) - w0;
+            let want = (s.a_plus * unit * (-(delta as f64) / s.tau_plus_ms).exp()) as f32 as i32;
+            assert!(
+                (got - want).abs() <= 1,
+                "LTP at Δ = {delta}: {got} vs {want}"
+            );
+        }
+        for delta in [1u32, 4, 12] {
+            let got = pair_weight(&s, w0, &[20], &[23 - delta], 60) - w0;
+            let want = -((s.a_minus * unit * (-(delta as f64) / s.tau_minus_ms).exp()) as i32);
+            assert!(
+                (got - want).abs() <= 1,
+                "LTD at Δ = −{delta}: {got} vs {want}"
+            );
+        }
+        // Post fires after the presynaptic spike but before its arrival: depression.
+        assert!(pair_weight(&s, w0, &[20], &[21], 60) < w0);
+        // No pair, no change; a pair beyond the window, no change.
+        assert_eq!(pair_weight(&s, w0, &[10], &[], 60), w0);
+        assert_eq!(pair_weight(&s, w0, &[0], &[300], 310), w0);
+    }
+
+    /// Nearest pairs count the latest arrival only; all pairs add every earlier one; the
+    /// weights stay within [0, w_max]; the multiplicative rule's potentiation vanishes at the
+    /// bound and its depression at 0.
+    #[test]
+    fn pairings_rules_and_bounds() {
+        let w0 = 5 << 16;
+        let nearest = on();
+        let all = Stdp {
+            pairing: StdpPairing::AllToAll,
+            ..on()
+        };
+        let one = pair_weight(&nearest, w0, &[10], &[14], 40);
+        let two_nearest = pair_weight(&nearest, w0, &[5, 10], &[14], 40);
+        let two_all = pair_weight(&all, w0, &[5, 10], &[14], 40);
+        assert_eq!(one, two_nearest);
+        assert!(two_all > one, "{two_all} vs {one}");
+        let strong = Stdp {
+            a_plus: 0.5,
+            a_minus: 0.5,
+            ..on()
+        };
+        let pres: Vec<u32> = (0..20).map(|k| 10 * k).collect();
+        let posts: Vec<u32> = pres.iter().map(|t| t + 3).collect();
+        let w_max = 10 << 16;
+        assert_eq!(pair_weight(&strong, w0, &pres, &posts, 220), w_max);
+        let early: Vec<u32> = pres.iter().map(|t| t + 2).collect();
+        assert_eq!(pair_weight(&strong, w0, &pres, &early, 220), 0);
+        let soft = Stdp {
+            rule: StdpRule::Multiplicative,
+            ..strong
+        };
+        assert_eq!(pair_weight(&soft, w_max, &[10], &[14], 40), w_max);
+        assert_eq!(pair_weight(&soft, 0, &[10], &[12], 40), 0);
+        let up = pair_weight(&soft, w0, &[10], &[14], 40) - w0;
+        let up_additive = pair_weight(&strong, w0, &[10], &[14], 40) - w0;
+        assert!(
+            (2 * up - up_additive).abs() <= 2,
+            "{up} vs {up_additive} / 2"
+        );
+    }
+}

@@ -1,0 +1,105 @@
+//! Long-term plasticity as the engines use it: pair-based spike-timing-dependent plasticity
+//! (STDP) on every synapse of an excitatory cell, built once from `[plasticity.stdp]` and the
+//! network's synapses. The stage that applies it is [`super::cpu::learn`] (CPU); it has no WGSL
+//! twin yet, so the GPU engine refuses a network that has it.
+//!
+//! **Timing at the synapse.** A presynaptic spike of step s counts at the synapse when it
+//! arrives, at step s + d (d: the synapse's axonal delay, ms), the step whose ring slot it was
+//! added to. Each step t, after `deliver`, `learn` first takes the arrivals of step t
+//! (depression against the postsynaptic cell's spikes before t), then the postsynaptic spikes
+//! of step t (potentiation against the arrivals up to t, this step's included: an input that
+//! arrives in the step its target fires took part in the firing, Δ = 0). Pairs Δ ≥
+//! [`STDP_WINDOW`] ms apart are not counted.
+//!
+//! **Numbers.** Traces are f32 and decay by a table of e^(−Δ/τ) for Δ = 0 … window − 1 built
+//! here in f64 and rounded once, so every engine multiplies the same f32 values; a change is
+//! `i32(amplitude · trace [· bound factor])` in the weights' fixed point (2⁻¹⁶ current units,
+//! truncated toward 0), and the weight is clamped to [0, w_max]. Each synapse changes at most
+//! once per phase of a step (one arrival per step, one postsynaptic cell), so the result does
+//! not depend on the order of spikes or synapses, nor on the thread count.
+
+use super::structs::{CURRENT_SCALE, STDP_WINDOW};
+use crate::scene::{Stdp, StdpPairing, StdpRule};
+
+/// STDP of one network, in the engines' units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Learning {
+    pub rule: StdpRule,
+    pub pairing: StdpPairing,
+    /// a_plus · w_max and a_minus · w_max in fixed point (2⁻¹⁶).
+    pub amp_plus: f32,
+    pub amp_minus: f32,
+    /// e^(−Δ/τ+) and e^(−Δ/τ−) for Δ = 0 … [`STDP_WINDOW`] − 1 ms.
+    pub decay_plus: Vec<f32>,
+    pub decay_minus: Vec<f32>,
+    /// The bound in fixed point, and 1 / it (for the multiplicative rule's factors).
+    pub w_max: i32,
+    pub inv_w_max: f32,
+    /// Largest axonal delay of a plastic synapse, ms.
+    pub max_delay: u32,
+    /// Whether each neuron's outgoing synapses are plastic (it is excitatory).
+    pub plastic: Vec<bool>,
+    /// The plastic synapses into each neuron: `in_syn[in_ptr[j]..in_ptr[j + 1]]` are their
+    /// indices in the CSR arrays, in increasing order.
+    pub in_ptr: Vec<u32>,
+    pub in_syn: Vec<u32>,
+}
+
+/// e^(−Δ/τ) for Δ = 0 … [`STDP_WINDOW`] − 1, computed in f64 and rounded once.
+fn decays(tau_ms: f64) -> Vec<f32> {
+    (0..STDP_WINDOW)
+        .map(|d| (-(d as f64) / tau_ms).exp() as f32)
+        .collect()
+}
+
+impl Learning {
+    /// STDP of the network with these synapses (CSR `row_ptr`, `syn` = target | delay << 24)
+    /// and cell kinds, or `None` where `stdp.enabled` is off.
+    pub fn new(stdp: &Stdp, row_ptr: &[u32], syn: &[u32], excitatory: &[bool]) -> Option<Self> {
+        if !stdp.enabled {
+            return None;
+        }
+        let n = excitatory.len();
+        let mut count = vec![0u32; n + 1];
+        let mut max_delay = 0;
+        for (i, &exc) in excitatory.iter().enumerate() {
+            if exc {
+                for &td in &syn[row_ptr[i] as usize..row_ptr[i + 1] as usize] {
+                    count[(td & 0x00ff_ffff) as usize + 1] += 1;
+                    max_delay = max_delay.max(td >> 24);
+                }
+            }
+        }
+        for j in 0..n {
+            count[j + 1] += count[j];
+        }
+        let in_ptr = count.clone();
+        let mut in_syn = vec![0u32; in_ptr[n] as usize];
+        let mut next = count;
+        for (i, &exc) in excitatory.iter().enumerate() {
+            if exc {
+                for k in row_ptr[i]..row_ptr[i + 1] {
+                    let j = (syn[k as usize] & 0x00ff_ffff) as usize;
+                    in_syn[next[j] as usize] = k;
+                    next[j] += 1;
+                }
+            }
+        }
+        let w_max = (stdp.w_max * CURRENT_SCALE as f64).round() as i32;
+        let scale = stdp.w_max * CURRENT_SCALE as f64;
+        Some(Learning {
+            rule: stdp.rule,
+            pairing: stdp.pairing,
+            amp_plus: (stdp.a_plus * scale) as f32,
+            amp_minus: (stdp.a_minus * scale) as f32,
+            decay_plus: decays(stdp.tau_plus_ms),
+            decay_minus: decays(stdp.tau_minus_ms),
+            w_max,
+            inv_w_max: (1.0 / w_max as f64) as f32,
+            max_delay,
+            plastic: excitatory.to_vec(),
+            in_ptr,
+            in_syn,
+        })
+    }
+}
