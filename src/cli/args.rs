@@ -147,6 +147,10 @@ pub struct RunArgs {
     /// NAME-commands (needs liblsl: CULTURESIM_LIBLSL or the system's).
     #[arg(long, value_name = "NAME")]
     pub lsl: Option<String>,
+    /// At the end, write the culture with its weights as they are then (learned under
+    /// plasticity.stdp) to this culture file; --culture FILE goes on from them.
+    #[arg(long, value_name = "FILE")]
+    pub save_culture: Option<PathBuf>,
     #[command(flatten)]
     pub outputs: OutputArgs,
     #[command(flatten)]
@@ -316,6 +320,10 @@ pub struct LoopArgs {
     /// NAME-OUT-markers of --lsl NAME-OUT.
     #[arg(long, value_name = "NAME")]
     pub lsl_stim: Option<String>,
+    /// At the end, write the culture with its weights as they are then (learned under
+    /// plasticity.stdp) to this culture file; --culture FILE goes on from them.
+    #[arg(long, value_name = "FILE")]
+    pub save_culture: Option<PathBuf>,
     /// Where the dish's signal comes from: `sim` (the simulated culture, default) or
     /// `lsl:NAME` (a live multi-channel LSL stream from a real acquisition system, channels
     /// matched to the electrodes by label; the stimulation decisions go out on --lsl's

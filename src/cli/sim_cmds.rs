@@ -96,6 +96,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         record: a.outputs.record.clone(),
         gpu_batch: None,
         lsl: a.lsl,
+        save_culture: a.save_culture,
     };
     let s = run_scene(&loaded, &opts, &mut |line| note(line))?;
     let st = &s.stats;
@@ -215,6 +216,7 @@ pub fn closed_loop(a: LoopArgs) -> Result<ExitCode> {
         gpu_batch: None,
         lsl: a.lsl,
         lsl_stim: a.lsl_stim,
+        save_culture: a.save_culture,
     };
     let source = match a.source.as_str() {
         "sim" => None,

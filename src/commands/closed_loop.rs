@@ -78,6 +78,9 @@ pub struct LoopOptions {
     pub lsl: Option<String>,
     /// Take stimulation commands from the LSL stream of this name (`--lsl-stim`).
     pub lsl_stim: Option<String>,
+    /// Write the culture with its weights at the end (the learned ones under STDP) to this
+    /// culture file (`--save-culture`).
+    pub save_culture: Option<PathBuf>,
 }
 
 /// Most stimulation intervals kept for the plots' shading (bounded memory).
@@ -470,9 +473,15 @@ pub fn run_loop(
         notice,
     );
     let wall = pacer.wall_seconds();
+    // The culture as it ends (learned weights), complete or interrupted.
+    let saved = match (&result, &opts.save_culture) {
+        (Ok(_), Some(path)) => rig.save_culture(path),
+        _ => Ok(()),
+    };
     // Whatever happened, the arm stops and the outputs are finished.
     let (end, finished) = rig.finish();
     let done = result?;
+    saved?;
     finished?;
     stim.close(done);
     let interrupted = done < total;

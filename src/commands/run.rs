@@ -47,6 +47,9 @@ pub struct RunOptions {
     pub nwb: Option<PathBuf>,
     /// Publish the run on LSL under this name (`--lsl`).
     pub lsl: Option<String>,
+    /// Write the culture with its weights at the end (the learned ones under STDP) to this
+    /// culture file (`--save-culture`).
+    pub save_culture: Option<PathBuf>,
 }
 
 /// Run a scene.
@@ -132,6 +135,12 @@ pub fn run(
         bar.set_position(done);
     }
     bar.finish_and_clear();
+    // The culture as it ends (learned weights), complete or interrupted.
+    if result.is_ok()
+        && let Some(path) = &opts.save_culture
+    {
+        result = sim.save_culture(path);
+    }
     // The NWB file holds what ran, complete or interrupted, and is written before the other
     // files are finished (its history is the simulation's).
     if result.is_ok()

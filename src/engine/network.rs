@@ -354,6 +354,32 @@ impl Network {
         }
     }
 
+    /// `culture` (the one this network was built from) with `weights` (this network's
+    /// synapses in its order, fixed point: learned ones) as its synapse weights, in its own
+    /// order; an unchanged weight keeps its value. A changed weight below 256 input-current
+    /// units goes back exactly: f32 holds its 2⁻¹⁶ steps.
+    pub fn culture_with_weights(&self, culture: &Culture, weights: &[i32]) -> Culture {
+        let mut c = culture.clone();
+        let s = &mut c.synapses;
+        let mut m = 0;
+        // The order `from_culture` lists them in: each row's excitatory targets, then the rest.
+        for i in 0..s.row_ptr.len().saturating_sub(1) {
+            let row = s.row_ptr[i] as usize..s.row_ptr[i + 1] as usize;
+            for exc_targets in [true, false] {
+                for k in row.clone() {
+                    if self.excitatory[s.target[k] as usize] == exc_targets {
+                        // An unchanged weight keeps the culture's own value.
+                        if weights[m] != self.weights[m] {
+                            s.weight[k] = weights[m] as f32 / CURRENT_SCALE;
+                        }
+                        m += 1;
+                    }
+                }
+            }
+        }
+        c
+    }
+
     pub fn neurons(&self) -> usize {
         self.neurons.len()
     }

@@ -468,6 +468,24 @@ impl Rig {
         Ok(&self.out)
     }
 
+    /// The culture with the weights it has now: the learned ones where the network has STDP
+    /// (`plasticity.stdp.enabled`), else the culture as it was built or loaded.
+    pub fn learned_culture(&mut self) -> Result<Culture, SessionError> {
+        let state = self.engine.save_state()?;
+        Ok(match &state.plastic {
+            Some(p) => self.net.culture_with_weights(&self.culture, &p.weights),
+            None => self.culture.clone(),
+        })
+    }
+
+    /// Write [`Rig::learned_culture`] as a culture file (`--save-culture`): loaded with
+    /// `--culture`, a run goes on from the learned weights.
+    pub fn save_culture(&mut self, path: &Path) -> Result<(), SessionError> {
+        let c = self.learned_culture()?;
+        file::save(&c, path)?;
+        Ok(())
+    }
+
     /// Stop the arm and finish every output; what the chain recorded, and the first error
     /// finishing the outputs.
     pub fn finish(mut self) -> (RigEnd, Result<(), SessionError>) {

@@ -263,6 +263,16 @@ impl Simulation {
     pub fn network(&self) -> &Network {
         &self.rig.net
     }
+    /// The culture with the weights it has now: the learned ones under STDP
+    /// ([`crate::session::Rig::learned_culture`]).
+    pub fn learned_culture(&mut self) -> Result<Culture, SimulationError> {
+        Ok(self.rig.learned_culture()?)
+    }
+
+    /// Write the culture with the weights it has now as a culture file (`--save-culture`).
+    pub fn save_culture(&mut self, path: &std::path::Path) -> Result<(), SimulationError> {
+        Ok(self.rig.save_culture(path)?)
+    }
 
     /// The electrodes' names, in the order of every per-electrode value.
     pub fn electrode_names(&self) -> Vec<String> {

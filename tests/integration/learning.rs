@@ -125,3 +125,125 @@ fn the_gpu_engine_refuses_stdp_before_opening_a_device() {
         Ok(_) => panic!("the GPU engine opened with STDP on"),
     }
 }
+
+/// `run --save-culture FILE` writes the culture with the weights the run learned: the network
+/// of that file has exactly the learned weights of the same run done here on the CPU engine
+/// (any batch size gives the same bits), and `--culture FILE` runs from them. A run without
+/// STDP saves the culture it ran.
+#[test]
+fn a_saved_culture_holds_the_learned_weights_and_resumes_from_them() {
+    use culturesim::scene::LoadedScene;
+    use culturesim::stimulus::Stimulus;
+    let dir = tempfile::tempdir().unwrap();
+    let trained = dir.path().join("trained.culture");
+    let scene = uniform_scene_path();
+    let set = ["--set", "plasticity.stdp.enabled=true"];
+    let mut args = vec![path_str(&scene), "--engine", "cpu", "--duration", "6"];
+    args.extend(set);
+    args.extend(["--save-culture", path_str(&trained), "--summary"]);
+    let summary = dir.path().join("s.json");
+    args.push(path_str(&summary));
+    let o = culturesim(&[&["run"], &args[..]].concat());
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+
+    let loaded = LoadedScene::from_scene(scene_with(&["plasticity.stdp.enabled=true"]));
+    let c = build(loaded.scene.clone()).culture;
+    let net = Network::from_culture(&c, &loaded.scene).unwrap();
+    let stimulus = Stimulus::from_scene(&loaded, &c.array).unwrap();
+    let mut e = CpuEngine::new(net.clone(), 1 << 20);
+    let mut amps = Vec::new();
+    let mut out = culturesim::engine::BatchOutput::default();
+    while e.step() < 6000 {
+        stimulus.fill(e.step(), 500, &mut amps);
+        e.step_batch(&amps, 500, &mut out).unwrap();
+    }
+    let want = learned(&mut e);
+    let changed = want
+        .iter()
+        .zip(&net.weights)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(changed > 1000, "only {changed} weights learned");
+
+    let saved = culturesim::culture::file::load(&trained).unwrap();
+    let again = Network::from_culture(&saved, &loaded.scene).unwrap();
+    assert!(
+        again.weights == want,
+        "the saved culture's weights are not the learned ones"
+    );
+    assert_eq!(again.syn, net.syn);
+
+    // Resumed with --culture: it runs, from the learned weights (its summary says so).
+    let resumed = dir.path().join("resumed.json");
+    let mut args = vec![path_str(&scene), "--engine", "cpu", "--duration", "1"];
+    args.extend(set);
+    args.extend([
+        "--culture",
+        path_str(&trained),
+        "--summary",
+        path_str(&resumed),
+    ]);
+    let o = culturesim(&[&["run"], &args[..]].concat());
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+
+    // Without STDP the saved culture is the one that ran.
+    let static_file = dir.path().join("static.culture");
+    let o = culturesim(&[
+        "run",
+        path_str(&scene),
+        "--engine",
+        "cpu",
+        "--duration",
+        "1",
+        "--save-culture",
+        path_str(&static_file),
+        "--summary",
+        path_str(&dir.path().join("t.json")),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let same = culturesim::culture::file::load(&static_file).unwrap();
+    assert!(same.synapses.weight == build(scene_with(&[])).culture.synapses.weight);
+}
+
+/// `loop --save-culture FILE` writes the culture it ran, with the weights it learned: the
+/// same cells and synapses, the inhibitory weights as grown, the excitatory ones within the
+/// bound.
+#[test]
+fn the_loop_saves_its_culture_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("loop.culture");
+    let scene = root().join("scenes/closed_loop_tracking.toml");
+    let o = culturesim(&[
+        "loop",
+        path_str(&scene),
+        "--fast",
+        "--duration",
+        "2",
+        "--engine",
+        "cpu",
+        "--set",
+        "plasticity.stdp.enabled=true",
+        "--save-culture",
+        path_str(&file),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let saved = culturesim::culture::file::load(&file).unwrap();
+    let loaded = culturesim::scene::load_scene(Some(&scene), &[], None).unwrap();
+    let grown = build(loaded.scene.clone()).culture;
+    assert_eq!(saved.synapses.target, grown.synapses.target);
+    assert_eq!(saved.cells.kind, grown.cells.kind);
+    let w_max = loaded.scene.plasticity.stdp.w_max as f32;
+    for (k, (&w, &g)) in saved
+        .synapses
+        .weight
+        .iter()
+        .zip(&grown.synapses.weight)
+        .enumerate()
+    {
+        if g < 0.0 {
+            assert_eq!(w, g, "inhibitory weight {k}");
+        } else if w != g {
+            assert!((0.0..=w_max).contains(&w), "weight {k}: {w}");
+        }
+    }
+}
