@@ -35,8 +35,6 @@ pub struct Learning {
     /// The bound in fixed point, and 1 / it (for the multiplicative rule's factors).
     pub w_max: i32,
     pub inv_w_max: f32,
-    /// Largest axonal delay of a plastic synapse, ms.
-    pub max_delay: u32,
     /// Whether each neuron's outgoing synapses are plastic (it is excitatory).
     pub plastic: Vec<bool>,
     /// The plastic synapses into each neuron: `in_syn[in_ptr[j]..in_ptr[j + 1]]` are their
@@ -61,12 +59,10 @@ impl Learning {
         }
         let n = excitatory.len();
         let mut count = vec![0u32; n + 1];
-        let mut max_delay = 0;
         for (i, &exc) in excitatory.iter().enumerate() {
             if exc {
                 for &td in &syn[row_ptr[i] as usize..row_ptr[i + 1] as usize] {
                     count[(td & 0x00ff_ffff) as usize + 1] += 1;
-                    max_delay = max_delay.max(td >> 24);
                 }
             }
         }
@@ -96,7 +92,6 @@ impl Learning {
             decay_minus: decays(stdp.tau_minus_ms),
             w_max,
             inv_w_max: (1.0 / w_max as f64) as f32,
-            max_delay,
             plastic: excitatory.to_vec(),
             in_ptr,
             in_syn,

@@ -1,8 +1,9 @@
 //! The `learn` stage on the CPU: pair-based STDP of the excitatory cells' synapses, timed at
 //! the synapse (see [`crate::engine::learn`] for the rule, its conventions and its numbers).
 //! It runs after `deliver`, in three phases: the arrivals of this step (depression), this
-//! step's postsynaptic spikes (potentiation), then this step's excitatory spikes kept for
-//! their arrivals. It has no WGSL twin yet.
+//! step's postsynaptic spikes (potentiation), then this step's excitatory spikes queued, synapse
+//! by synapse, for the step each will arrive in. Work is proportional to synaptic events, as
+//! `deliver`'s. It has no WGSL twin yet.
 
 use crate::engine::{Learning, SimParams, StepParams};
 use crate::scene::{StdpPairing, StdpRule};
@@ -23,10 +24,9 @@ pub struct Plastic {
     /// postsynaptic trace then.
     pub last_post: Vec<u32>,
     pub post_trace: Vec<f32>,
-    /// The excitatory spikes of the last `ring_slots` steps, step t in row t mod ring_slots
-    /// (`n` wide), `history_len` of them each.
-    pub history: Vec<u32>,
-    pub history_len: Vec<u32>,
+    /// The synapses whose presynaptic spike arrives at step t, in list t mod ring_slots (the
+    /// delays are shorter than the ring), in the order they were queued.
+    pub arrivals: Vec<Vec<u32>>,
 }
 
 impl Plastic {
@@ -38,8 +38,7 @@ impl Plastic {
             pre_trace: vec![0.0; weights.len()],
             last_post: vec![NEVER; n],
             post_trace: vec![0.0; n],
-            history: vec![0; ring_slots as usize * n],
-            history_len: vec![0; ring_slots as usize],
+            arrivals: vec![Vec::new(); ring_slots as usize],
         }
     }
 }
@@ -89,7 +88,7 @@ fn potentiated(l: &Learning, w: i32, x: f32) -> i32 {
 }
 
 /// The `learn` stage of one step: this step's arrivals, then its spikes (`spikes`, counted by
-/// `counters[step.list_counter]`), then the record of its excitatory spikes.
+/// `counters[step.list_counter]`), then its excitatory spikes queued for their arrivals.
 #[allow(
     clippy::too_many_arguments,
     reason = "the step's inputs as deliver takes them, plus the learning and its state"
@@ -104,32 +103,25 @@ pub fn learn(
     learning: &Learning,
     p: &mut Plastic,
 ) {
-    let n = sim.n_neurons as usize;
     let slots = sim.ring_slots;
     let t = step.step;
     let l = learning;
-    // 1. Arrivals: the excitatory spikes of step t − d through their synapses of delay d.
-    for d in 1..=l.max_delay.min(t) {
-        let row = ((t - d) % slots) as usize;
-        let len = p.history_len[row] as usize;
-        for &i in &p.history[row * n..row * n + len] {
-            let start = row_ptr[i as usize] as usize;
-            let end = row_ptr[i as usize + 1] as usize;
-            for (k, &td) in (start..end).zip(&syn[start..end]) {
-                if td >> 24 != d {
-                    continue;
-                }
-                let j = (td & 0x00ff_ffff) as usize;
-                let y = trace_at(p.post_trace[j], p.last_post[j], t, &l.decay_minus);
-                if y != 0.0 {
-                    p.weights[k] = depressed(l, p.weights[k], y);
-                }
-                let x = trace_at(p.pre_trace[k], p.arrival[k], t, &l.decay_plus);
-                p.pre_trace[k] = bumped(l.pairing, x);
-                p.arrival[k] = t;
-            }
+    // 1. Arrivals: the synapses queued for this step.
+    let row = (t % slots) as usize;
+    let mut due = std::mem::take(&mut p.arrivals[row]);
+    for &k in &due {
+        let k = k as usize;
+        let j = (syn[k] & 0x00ff_ffff) as usize;
+        let y = trace_at(p.post_trace[j], p.last_post[j], t, &l.decay_minus);
+        if y != 0.0 {
+            p.weights[k] = depressed(l, p.weights[k], y);
         }
+        let x = trace_at(p.pre_trace[k], p.arrival[k], t, &l.decay_plus);
+        p.pre_trace[k] = bumped(l.pairing, x);
+        p.arrival[k] = t;
     }
+    due.clear();
+    p.arrivals[row] = due;
     // 2. This step's spikes as postsynaptic cells: every plastic synapse into them.
     let count = counters[step.list_counter as usize] as usize;
     for &j in &spikes[..count] {
@@ -145,16 +137,18 @@ pub fn learn(
         p.post_trace[j] = bumped(l.pairing, y);
         p.last_post[j] = t;
     }
-    // 3. This step's excitatory spikes, for their arrivals.
-    let row = (t % slots) as usize;
-    let mut len = 0;
+    // 3. This step's excitatory spikes through every synapse, queued for their arrival.
     for &i in &spikes[..count] {
-        if l.plastic[i as usize] {
-            p.history[row * n + len] = i;
-            len += 1;
+        let i = i as usize;
+        if !l.plastic[i] {
+            continue;
+        }
+        let (start, end) = (row_ptr[i] as usize, row_ptr[i + 1] as usize);
+        for (k, &td) in (start..end).zip(&syn[start..end]) {
+            let at = (t.wrapping_add(td >> 24) % slots) as usize;
+            p.arrivals[at].push(k as u32);
         }
     }
-    p.history_len[row] = len as u32;
 }
 
 #[cfg(test)]

@@ -389,7 +389,7 @@ impl Engine for CpuEngine {
             )),
             (Some(mine), Some(theirs))
                 if mine.weights.len() == theirs.weights.len()
-                    && mine.history.len() == theirs.history.len() =>
+                    && mine.arrivals.len() == theirs.arrivals.len() =>
             {
                 Some(theirs.clone())
             }
