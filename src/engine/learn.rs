@@ -41,6 +41,21 @@ pub struct Learning {
     /// indices in the CSR arrays, in increasing order.
     pub in_ptr: Vec<u32>,
     pub in_syn: Vec<u32>,
+    /// Homeostatic scaling, where it is on.
+    pub scaling: Option<Scaling>,
+}
+
+/// Homeostatic synaptic scaling in the engines' units: every `period` steps, each neuron's
+/// rate r (spikes per step, its count over the period averaged with weight `keep` on the old
+/// value) scales the plastic synapses onto it by 1 + gain·(target − r)/target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scaling {
+    pub period: u32,
+    /// The target rate, spikes per step.
+    pub target: f32,
+    /// e^(−period/τ): the old average's weight.
+    pub keep: f32,
+    pub gain: f32,
 }
 
 /// e^(−Δ/τ) for Δ = 0 … [`STDP_WINDOW`] − 1, computed in f64 and rounded once.
@@ -95,6 +110,15 @@ impl Learning {
             plastic: excitatory.to_vec(),
             in_ptr,
             in_syn,
+            scaling: stdp.scaling.then(|| {
+                let period = (stdp.scaling_period_s * 1000.0).round().max(1.0);
+                Scaling {
+                    period: period as u32,
+                    target: (stdp.scaling_target_hz / 1000.0) as f32,
+                    keep: (-period / (stdp.scaling_tau_s * 1000.0)).exp() as f32,
+                    gain: stdp.scaling_gain as f32,
+                }
+            }),
         })
     }
 }

@@ -94,6 +94,20 @@ pub struct Stdp {
     pub w_max: f64,
     pub rule: StdpRule,
     pub pairing: StdpPairing,
+    /// Homeostatic synaptic scaling of the plastic synapses (Turrigiano et al. 1998: a neuron
+    /// whose firing stays off its target rate scales all its excitatory inputs by one factor):
+    /// every `scaling_period_s`, each cell's rate, averaged over `scaling_tau_s`, sets the factor
+    /// 1 + `scaling_gain`·(target − rate)/target of every plastic synapse onto it. Needs
+    /// `enabled`. Far faster than in a dish (hours to days), so that a run of minutes shows it.
+    pub scaling: bool,
+    /// The target rate, Hz.
+    pub scaling_target_hz: f64,
+    /// The rate's averaging time, s.
+    pub scaling_tau_s: f64,
+    /// How often the weights are scaled, s.
+    pub scaling_period_s: f64,
+    /// The factor's gain per period: the fraction of the relative rate error corrected.
+    pub scaling_gain: f64,
 }
 
 impl Default for Stdp {
@@ -107,6 +121,11 @@ impl Default for Stdp {
             w_max: 42.0,
             rule: StdpRule::Additive,
             pairing: StdpPairing::Nearest,
+            scaling: false,
+            scaling_target_hz: 2.0,
+            scaling_tau_s: 60.0,
+            scaling_period_s: 1.0,
+            scaling_gain: 0.01,
         }
     }
 }

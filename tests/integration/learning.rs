@@ -247,3 +247,40 @@ fn the_loop_saves_its_culture_too() {
         }
     }
 }
+
+/// Homeostatic scaling alone (no pair changes): cells far below a high target have every
+/// plastic input scaled up, far above a low one down; the inhibitory weights stay.
+#[test]
+fn scaling_moves_every_plastic_input_toward_the_target() {
+    let go = |target: &str| {
+        let t = format!("plasticity.stdp.scaling_target_hz={target}");
+        let net = net_with(&[
+            "plasticity.stdp.enabled=true",
+            "plasticity.stdp.a_plus=0",
+            "plasticity.stdp.a_minus=0",
+            "plasticity.stdp.scaling=true",
+            "plasticity.stdp.scaling_period_s=0.1",
+            &t,
+        ]);
+        let mut e = CpuEngine::new(net.clone(), 1 << 20);
+        run(&mut e, 1000, 100, &pulses);
+        let w = learned(&mut e);
+        let sum = |ws: &[i32]| -> i64 {
+            (0..net.neurons())
+                .filter(|&i| net.excitatory[i])
+                .flat_map(|i| net.row_ptr[i] as usize..net.row_ptr[i + 1] as usize)
+                .map(|k| ws[k] as i64)
+                .sum()
+        };
+        let inhibitory_same = (0..net.neurons())
+            .filter(|&i| !net.excitatory[i])
+            .flat_map(|i| net.row_ptr[i] as usize..net.row_ptr[i + 1] as usize)
+            .all(|k| w[k] == net.weights[k]);
+        assert!(inhibitory_same, "an inhibitory weight changed");
+        (sum(&w), sum(&net.weights))
+    };
+    let (up, grown) = go("500");
+    assert!(up > grown, "{up} vs {grown}");
+    let (down, _) = go("0.01");
+    assert!(down < grown, "{down} vs {grown}");
+}

@@ -27,11 +27,16 @@ pub struct Plastic {
     /// The synapses whose presynaptic spike arrives at step t, in list t mod ring_slots (the
     /// delays are shorter than the ring), in the order they were queued.
     pub arrivals: Vec<Vec<u32>>,
+    /// Homeostatic scaling: each neuron's spikes in the current period, and its average rate
+    /// (spikes per step; the target before the first period).
+    pub count: Vec<u32>,
+    pub rate: Vec<f32>,
 }
 
 impl Plastic {
-    /// Nothing learned yet: the grown weights, no spikes.
-    pub fn new(weights: &[i32], n: usize, ring_slots: u32) -> Plastic {
+    /// Nothing learned yet: the grown weights, no spikes, every rate at the scaling's target.
+    pub fn new(learning: &Learning, weights: &[i32], n: usize, ring_slots: u32) -> Plastic {
+        let rate0 = learning.scaling.map_or(0.0, |h| h.target);
         Plastic {
             weights: weights.to_vec(),
             arrival: vec![NEVER; weights.len()],
@@ -39,6 +44,8 @@ impl Plastic {
             last_post: vec![NEVER; n],
             post_trace: vec![0.0; n],
             arrivals: vec![Vec::new(); ring_slots as usize],
+            count: vec![0; n],
+            rate: vec![rate0; n],
         }
     }
 }
@@ -136,6 +143,7 @@ pub fn learn(
         let y = trace_at(p.post_trace[j], p.last_post[j], t, &l.decay_minus);
         p.post_trace[j] = bumped(l.pairing, y);
         p.last_post[j] = t;
+        p.count[j] += 1;
     }
     // 3. This step's excitatory spikes through every synapse, queued for their arrival.
     for &i in &spikes[..count] {
@@ -147,6 +155,30 @@ pub fn learn(
         for (k, &td) in (start..end).zip(&syn[start..end]) {
             let at = (t.wrapping_add(td >> 24) % slots) as usize;
             p.arrivals[at].push(k as u32);
+        }
+    }
+    // 4. At the end of each period, homeostatic scaling.
+    if let Some(h) = l.scaling
+        && t.wrapping_add(1).is_multiple_of(h.period)
+    {
+        scale(l, &h, p);
+    }
+}
+
+/// Homeostatic scaling at the end of a period: each neuron's average rate from its count, then
+/// every plastic synapse onto it scaled by 1 + gain·(target − rate)/target, clamped to
+/// [0, w_max].
+fn scale(l: &Learning, h: &crate::engine::learn::Scaling, p: &mut Plastic) {
+    let period = h.period as f32;
+    for j in 0..p.count.len() {
+        let now = p.count[j] as f32 / period;
+        let r = p.rate[j] * h.keep + now * (1.0 - h.keep);
+        p.rate[j] = r;
+        p.count[j] = 0;
+        let factor = 1.0 + h.gain * ((h.target - r) / h.target);
+        for &k in &l.in_syn[l.in_ptr[j] as usize..l.in_ptr[j + 1] as usize] {
+            let w = &mut p.weights[k as usize];
+            *w = ((*w as f32 * factor) as i32).clamp(0, l.w_max);
         }
     }
 }
@@ -167,7 +199,7 @@ mod tests {
             ring_slots: 4,
             ..bytemuck::Zeroable::zeroed()
         };
-        let mut p = Plastic::new(&[w0], 2, sim.ring_slots);
+        let mut p = Plastic::new(&l, &[w0], 2, sim.ring_slots);
         let gains = StepGains {
             ampa: 1.0,
             nmda: 0.0,
@@ -266,5 +298,32 @@ mod tests {
             (2 * up - up_additive).abs() <= 2,
             "{up} vs {up_additive} / 2"
         );
+    }
+
+    /// Scaling: a cell firing above its target has its plastic inputs scaled down, one below
+    /// it up, by the factor of the rule; off, nothing changes. No pairs here (the presynaptic
+    /// cell is silent), so only the scaling moves the weight.
+    #[test]
+    fn scaling_moves_the_inputs_of_a_cell_toward_its_target_rate() {
+        let w0 = 5 << 16;
+        let scaled = Stdp {
+            scaling: true,
+            scaling_target_hz: 10.0,
+            scaling_period_s: 0.1,
+            scaling_tau_s: 0.1,
+            scaling_gain: 0.1,
+            ..on()
+        };
+        // 5 spikes in 100 ms (50 Hz) and none: one period each.
+        let busy: Vec<u32> = (0..5).map(|k| 10 + 20 * k).collect();
+        let high = pair_weight(&scaled, w0, &[], &busy, 100);
+        let low = pair_weight(&scaled, w0, &[], &[], 100);
+        assert!(high < w0 && low > w0, "{high} {low}");
+        // The first period's average: the target's weight e^(−1), the period's the rest.
+        let keep = (-1.0f64).exp() as f32;
+        let r = (0.01f32 * keep) + (0.0f32 * (1.0 - keep));
+        let factor = 1.0 + 0.1f32 * ((0.01f32 - r) / 0.01f32);
+        assert_eq!(low, (w0 as f32 * factor) as i32);
+        assert_eq!(pair_weight(&on(), w0, &[], &busy, 100), w0);
     }
 }

@@ -143,7 +143,7 @@ impl CpuEngine {
             plastic: net
                 .learning
                 .as_ref()
-                .map(|_| Plastic::new(&net.weights, n, sim.ring_slots)),
+                .map(|l| Plastic::new(l, &net.weights, n, sim.ring_slots)),
             step: 0,
             kernel_seconds: KernelTimes::default(),
             timing,
@@ -383,6 +383,10 @@ impl Engine for CpuEngine {
         let plastic = match (&self.plastic, &state.plastic) {
             (None, None) => None,
             (Some(_), None) => Some(Plastic::new(
+                self.net
+                    .learning
+                    .as_ref()
+                    .expect("an engine with STDP has its learning"),
                 &self.net.weights,
                 self.net.neurons(),
                 self.sim.ring_slots,

@@ -48,6 +48,10 @@ pub(super) fn check_dynamics(c: &mut Checker, s: &Scene) {
         c.within(tau, MIN_STDP_TAU_MS, MAX_STDP_TAU_MS);
     }
     c.within(&st.w_max, MIN_STDP_W_MAX, MAX_STDP_W_MAX);
+    c.within(&st.scaling_target_hz, 0.01, 1000.0);
+    c.within(&st.scaling_tau_s, 0.001, 1e6);
+    c.within(&st.scaling_period_s, 0.001, 1e4);
+    c.within(&st.scaling_gain, 0.0, 1.0);
     let sy = &s.synapses;
     if c.finite(&sy.nmda_fraction) && !(0.0..1.0).contains(&sy.nmda_fraction) {
         c.fail(
