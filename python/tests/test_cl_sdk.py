@@ -256,12 +256,17 @@ def test_a_pulse_evokes_a_network_response_the_sdks_own_simulator_cannot(monkeyp
     assert r_evoked < 1.5 * r_base + 3 * math.sqrt(r_base)  # ... whatever the pulses
 
 
-def test_in_real_time_a_pulse_evokes_a_response_and_the_source_keeps_up(monkeypatch, tmp_path):
+def test_in_real_time_pulses_are_delivered_and_the_source_keeps_up(monkeypatch, tmp_path):
     """(5, real time) Two pulses of the same protocol on the wall clock (6 s): the SDK
     publishes a pulse made outside a loop only once it is due, so the source may hear of it
     after its frame was served; it then acts from the first frame not yet served, and the
-    delay is counted. The response is there all the same, and the source makes its culture
-    faster than real time."""
+    delay is counted. Both pulses are delivered, their delays stay under 100 ms, and the source
+    makes its culture faster than real time.
+
+    The response itself is asserted in accelerated time only (the test above): here the delay
+    depends on the wall clock (8 to 48 frames in seven local runs), the culture's response is
+    all or none and depends on the step a pulse lands in, and in two of those seven runs neither
+    pulse evoked a burst (2 and 4 spikes after, against 96 to 190 in the others)."""
     pulses = 2
     with sdk(monkeypatch, tmp_path, accelerated=False) as (neurons, stats):
         base, evoked = _evoked(neurons, pulses)
@@ -269,8 +274,8 @@ def test_in_real_time_a_pulse_evokes_a_response_and_the_source_keeps_up(monkeypa
         f"real time: {base} before, {evoked} after; source {stats['speed_x_realtime']:.1f}× "
         f"real time, {stats['late_pulses']} late, delays {stats['delays_frames']} frames"
     )
-    assert evoked >= 5 * base + 10 * pulses
     assert stats["pulses"] == pulses
+    assert len(stats["delays_frames"]) == pulses
     assert all(0 <= d < 2500 for d in stats["delays_frames"])  # under 100 ms
     assert stats["speed_x_realtime"] > 1.0  # it keeps up
 
