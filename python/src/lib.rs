@@ -1060,7 +1060,7 @@ fn _live_loop(
     };
     let loaded = &scene.loaded;
     let s = interruptible(py, &stop, move || {
-        culturesim::commands::closed_loop::run_live(loaded, opts, &stream, &mut |_| {})
+        culturesim::commands::live_source::run_live(loaded, opts, &stream, &mut |_| {})
     })?
     .map_err(|e| simulation_err(e.to_string()))?;
     to_json(&s)

@@ -8,7 +8,8 @@ use clap::ValueEnum;
 
 use super::args::{LoopArgs, ReplayArgs, RunArgs, SceneArgs};
 use super::{load, note, stop_on_signal, write_summary};
-use crate::commands::closed_loop::{LoopOptions, run_live, run_loop};
+use crate::commands::closed_loop::{LoopOptions, run_loop};
+use crate::commands::live_source::run_live;
 use crate::commands::replay::{ReplayOptions, replay as replay_lvm};
 use crate::commands::run::{RunOptions, run as run_scene};
 use crate::files::claim::Claims;

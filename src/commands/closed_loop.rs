@@ -28,22 +28,15 @@ use std::sync::atomic::AtomicBool;
 use serde::Serialize;
 
 use crate::analysis::{BurstSummary, EvokedGroup};
-use crate::analysis::{BurstTracker, TrackerSetup};
-use crate::backend::Backend;
 use crate::backend::BackendSummary;
 use crate::camera::{self, Perceived, Perception};
 use crate::drivers::ArmOptions;
-use crate::io::lsl::local_clock;
-use crate::io::lsl::publish::{LslSink, PublishOptions};
-use crate::io::lsl::source::LiveSource;
-use crate::io::lsl::stim::{LatencyLog, LatencyReport, StimInlet, StimSummary};
+use crate::io::lsl::stim::{StimInlet, StimSummary};
 use crate::io::record::Sink;
 use crate::scene::{ArmDriver, LoadedScene, PadSet};
 use crate::session::{
     ArmRecord, Chain, Histogram, Latency, Pacer, Realtime, Rig, RigOptions, SessionError, Stats,
 };
-use crate::session::{Outputs, PlotData};
-use crate::stimulus::Stimulus;
 use crate::stimulus::{ScheduledEpoch, Waveform};
 
 /// How to run the loop.
@@ -144,19 +137,19 @@ pub struct LoopSummary {
 /// What perception has switched on, and since when: the sides of the array (left, right
 /// pads), which are on, each one's onset (its waveform starts afresh), the pads stimulated now,
 /// and the intervals of stimulation so far (for the plots' shading).
-struct Stimulation {
+pub(super) struct Stimulation {
     sides: [Vec<usize>; 2],
     on: [bool; 2],
     onset: [u64; 2],
     /// The pads stimulated now (changes only with a frame's decision).
-    pads: Vec<usize>,
-    intervals: Vec<ScheduledEpoch>,
+    pub(super) pads: Vec<usize>,
+    pub(super) intervals: Vec<ScheduledEpoch>,
     /// The interval in force: its start step and the sides on.
     open: Option<(u64, [bool; 2])>,
 }
 
 impl Stimulation {
-    fn new(sides: [Vec<usize>; 2]) -> Stimulation {
+    pub(super) fn new(sides: [Vec<usize>; 2]) -> Stimulation {
         Stimulation {
             sides,
             on: [false; 2],
@@ -193,7 +186,7 @@ impl Stimulation {
     }
 
     /// Close the interval in force (if any) at step `end`.
-    fn close(&mut self, end: u64) {
+    pub(super) fn close(&mut self, end: u64) {
         if let Some((start, on)) = self.open.take()
             && end > start
             && (on[0] || on[1])
@@ -214,7 +207,14 @@ impl Stimulation {
     }
 
     /// Each pad's stimulus over steps `b0 .. b0 + n` into `amps` (`n × pads`).
-    fn fill(&self, waveform: &Waveform, b0: u64, n: u64, pads: usize, amps: &mut Vec<f32>) {
+    pub(super) fn fill(
+        &self,
+        waveform: &Waveform,
+        b0: u64,
+        n: u64,
+        pads: usize,
+        amps: &mut Vec<f32>,
+    ) {
         amps.clear();
         amps.resize(n as usize * pads, 0.0);
         for s in (0..2).filter(|&s| self.on[s]) {
@@ -232,25 +232,25 @@ impl Stimulation {
 
 /// The camera's frames: when the next is due, how many were taken and how many asked for each
 /// side.
-struct Frames {
-    camera: Box<dyn camera::Camera>,
-    perception: Perception,
-    period_s: f64,
-    next: u64,
-    taken: u64,
-    stimulating: [u64; 2],
+pub(super) struct Frames {
+    pub(super) camera: Box<dyn camera::Camera>,
+    pub(super) perception: Perception,
+    pub(super) period_s: f64,
+    pub(super) next: u64,
+    pub(super) taken: u64,
+    pub(super) stimulating: [u64; 2],
 }
 
 /// The loop's clocks: its latencies, and the camera's azimuth at each decoder instant.
 #[derive(Default)]
-struct Timing {
+pub(super) struct Timing {
     /// A frame whose decision changed the stimulation, waiting for its onset: capture time, ms.
     pending_change: Option<f64>,
     frame_to_stimulation: Histogram,
     spike_to_command: Histogram,
     /// Detected spikes since the last decoder instant, by the loop-clock time they happened.
     spikes_since: Vec<(f64, u64)>,
-    camera_az: Vec<(f64, f64)>,
+    pub(super) camera_az: Vec<(f64, f64)>,
 }
 
 impl Timing {
@@ -277,7 +277,7 @@ impl Timing {
 }
 
 /// The loop's length in steps, from `--duration` or `loop.duration_s`.
-fn total_steps(duration_s: f64) -> Result<u64, SessionError> {
+pub(super) fn total_steps(duration_s: f64) -> Result<u64, SessionError> {
     if !(duration_s > 0.0 && duration_s.is_finite()) {
         return Err(SessionError::Invalid(format!(
             "--duration {duration_s}: must be a positive number of seconds"
@@ -294,7 +294,7 @@ fn total_steps(duration_s: f64) -> Result<u64, SessionError> {
 /// The frames due by the start of the batch at `b0` (simulated time): each is captured,
 /// perceived and recorded, and the latest one decides the stimulation. The stop flag is
 /// honoured per frame: a batch may have many frames due.
-fn take_frames(
+pub(super) fn take_frames(
     f: &mut Frames,
     b0: u64,
     chain: &mut Chain,
@@ -530,215 +530,5 @@ pub fn run_loop(
         backend: end.chain.summary,
         arm_record: end.chain.arm,
         lsl_stimulation: stim_in.map(|s| s.summary()),
-    })
-}
-
-/// The summary JSON of `loop --source lsl:NAME` (a live dish: no culture, no engine).
-#[derive(Debug, Clone, Serialize)]
-pub struct LiveSummary {
-    /// `lsl:NAME`.
-    pub source: String,
-    /// The stream's channels, rate, and the channels no electrode matched.
-    pub stream_channels: usize,
-    pub rate_hz: f64,
-    pub ignored_channels: Vec<String>,
-    pub arm: String,
-    pub camera: String,
-    /// Where the stimulation decisions went (`NAME-markers`) and the commands (`NAME-commands`).
-    pub lsl: String,
-    /// Steps (1 ms of the stream each) and samples taken.
-    pub steps: u64,
-    pub samples: u64,
-    pub seconds: f64,
-    pub wall_seconds: f64,
-    pub frames: u64,
-    pub stimulated_left_fraction: f64,
-    pub stimulated_right_fraction: f64,
-    /// Sample → arm command: from the LSL time of the last sample of a control period (on
-    /// this machine's clock) to the command sent to the arm.
-    pub sample_to_command_ms: LatencyReport,
-    pub target_azimuth_deg: f64,
-    pub final_camera_azimuth_deg: f64,
-    pub tracking_error_deg: f64,
-    pub camera_azimuth_deg: Vec<(f64, f64)>,
-    pub arm_fault: Option<String>,
-    pub interrupted: bool,
-    #[serde(flatten)]
-    pub backend: BackendSummary,
-    #[serde(flatten)]
-    pub arm_record: ArmRecord,
-    pub bursts: BurstSummary,
-}
-
-/// The default name of a live loop's LSL output (its stimulation markers and commands).
-pub const LIVE_LSL_NAME: &str = "culturesim-live";
-
-/// Run the closed loop on a live LSL stream (`--source lsl:NAME`) in place of the simulator:
-/// the backend and the arm on the stream's samples, one 1 ms step as soon as it has arrived;
-/// perception's stimulation decisions go out as markers (`pulse`, `stimulation`) on
-/// `--lsl`'s `NAME-markers` for the rig's stimulator, and are blanked in the backend as in the
-/// simulated loop.
-pub fn run_live(
-    loaded: &LoadedScene,
-    opts: LoopOptions,
-    stream: &str,
-    notice: &mut dyn FnMut(&str),
-) -> Result<LiveSummary, SessionError> {
-    let scene = &loaded.scene;
-    let sim_only = [
-        ("--culture", opts.culture.is_some()),
-        ("--spikes", opts.spikes.is_some()),
-        ("--openephys", opts.openephys.is_some()),
-        ("--ground-truth", opts.ground_truth.is_some()),
-        ("--lsl-stim", opts.lsl_stim.is_some()),
-        ("--fast", opts.fast),
-    ];
-    if let Some((flag, _)) = sim_only.iter().find(|(_, on)| *on) {
-        return Err(SessionError::Invalid(format!(
-            "{flag} needs the simulated culture; a live source (--source lsl:{stream}) is paced \
-             by its stream and has no neurons"
-        )));
-    }
-    let duration_s = opts.duration_s.unwrap_or(scene.closed_loop.duration_s);
-    let total = total_steps(duration_s)?;
-    let camera = camera::open(&scene.camera, opts.camera.as_deref())?;
-    let array = crate::culture::array_for(loaded)?;
-    let mut arm_options = opts.arm_options.clone();
-    arm_options.realtime = true;
-    let arm_choice = opts.arm.unwrap_or(scene.arm.driver);
-    let arm = crate::drivers::open_arm(arm_choice, scene, &arm_options)?;
-    let backend = Backend::new(scene, &array)?;
-    let mut outputs = Outputs::new(None, opts.sinks, array.electrodes.len())?;
-    let out_name = opts
-        .lsl
-        .clone()
-        .unwrap_or_else(|| LIVE_LSL_NAME.to_string());
-    let mut publish = PublishOptions::from_scene(&out_name, scene, scene.run.seed);
-    publish.signal = false;
-    outputs.add_sink(Box::new(LslSink::open(&publish, &array)?));
-    notice(&format!(
-        "lsl: stimulation decisions on {out_name}-markers, commands on {out_name}-commands"
-    ));
-    let tracker = BurstTracker::new(TrackerSetup {
-        array: &array,
-        detect_from_step: scene.detector.window as u64,
-        neurons: None,
-        raster: false,
-    });
-    let mut chain = Chain::new(backend, arm, outputs, tracker);
-    if opts.plots.is_some() {
-        chain = chain.with_plots(PlotData::new(&array)?);
-    }
-    let mut stim = Stimulation::new([
-        array.pads(&PadSet::Named("left".into()), "left")?,
-        array.pads(&PadSet::Named("right".into()), "right")?,
-    ]);
-    let mut frames = Frames {
-        camera,
-        perception: Perception::new(&scene.perception),
-        period_s: 1.0 / scene.camera.fps,
-        next: 0,
-        taken: 0,
-        stimulating: [0; 2],
-    };
-    let waveform = Stimulus::from_scene(loaded, &array)?.waveform;
-    let mut timing = Timing::default();
-    // The loop's clock is the stream's: no pacing but the samples' arrival.
-    let pacer = Pacer::start(false, opts.stop.clone());
-    // The stream is connected last, once everything else is ready, so that its samples do not
-    // pile up while the rest opens (they would reach the backend late); failing, the arm stops.
-    let mut source =
-        match LiveSource::open(stream, scene.lsl.timeout_s, &array, scene.readout.rate_hz()) {
-            Ok(s) => s,
-            Err(e) => {
-                let _ = chain.finish();
-                return Err(e.into());
-            }
-        };
-    notice(&format!(
-        "source: LSL stream {stream}, {} channels at {} Hz{}",
-        source.channels(),
-        source.rate_hz(),
-        if source.ignored.is_empty() {
-            String::new()
-        } else {
-            format!(
-                " ({} channels match no electrode: {})",
-                source.ignored.len(),
-                source.ignored.join(", ")
-            )
-        }
-    ));
-    let started = std::time::Instant::now();
-    let pads = array.electrodes.len();
-    let mut rows = Vec::new();
-    let mut amps = Vec::new();
-    let mut latency = LatencyLog::default();
-    let mut done = 0u64;
-    let mut run = || -> Result<(), SessionError> {
-        while done < total && !pacer.stopped() {
-            let t = done;
-            take_frames(&mut frames, t, &mut chain, &mut stim, &mut timing, &pacer)?;
-            let Some(stamp) = source.next_step(&mut rows, &|| pacer.stopped())? else {
-                break;
-            };
-            stim.fill(&waveform, t, 1, pads, &mut amps);
-            let ev = chain.push(t, &rows, &amps, &stim.pads)?;
-            if let Some((d, arm)) = &ev.decision {
-                if d.command.is_some() {
-                    latency.add((local_clock()? - stamp) * 1000.0);
-                }
-                timing.camera_az.push((d.t_s, arm.camera_azimuth_deg()));
-            }
-            done += 1;
-        }
-        Ok(())
-    };
-    let result = run();
-    let wall = started.elapsed().as_secs_f64();
-    // Whatever happened, the arm stops and the outputs are finished.
-    let (end, finished) = chain.finish();
-    result?;
-    finished?;
-    stim.close(done);
-    let final_az = end.final_arm.camera_azimuth_deg();
-    let target = scene.camera.target_azimuth_deg;
-    if let (Some(dir), Some(data)) = (&opts.plots, &end.plot) {
-        let secs = done as f64 / 1000.0;
-        crate::io::plot::session::write_plots(
-            dir,
-            data,
-            &end.summary,
-            &end.analysis,
-            &stim.intervals,
-            secs,
-        )?;
-        crate::io::plot::session::tracking(dir, &timing.camera_az, target, secs, &stim.intervals)?;
-    }
-    Ok(LiveSummary {
-        source: format!("lsl:{stream}"),
-        stream_channels: source.channels(),
-        rate_hz: source.rate_hz(),
-        ignored_channels: source.ignored.clone(),
-        arm: arm_choice.name().to_string(),
-        camera: frames.camera.describe(),
-        lsl: out_name,
-        steps: done,
-        samples: source.samples,
-        seconds: done as f64 / 1000.0,
-        wall_seconds: wall,
-        frames: frames.taken,
-        stimulated_left_fraction: frames.stimulating[0] as f64 / frames.taken.max(1) as f64,
-        stimulated_right_fraction: frames.stimulating[1] as f64 / frames.taken.max(1) as f64,
-        sample_to_command_ms: latency.report(),
-        target_azimuth_deg: target,
-        final_camera_azimuth_deg: final_az,
-        tracking_error_deg: camera::wrap_deg(target - final_az),
-        camera_azimuth_deg: timing.camera_az,
-        arm_fault: end.arm_fault,
-        interrupted: done < total,
-        bursts: end.analysis.summary(),
-        backend: end.summary,
-        arm_record: end.arm,
     })
 }
