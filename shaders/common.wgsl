@@ -182,3 +182,25 @@ fn rng_normal(k0: u32, k1: u32, neuron: u32, step: u32) -> f32 {
     let z = normal_pair_from_words(w.x, w.y);
     return select(z.x, z.y, (step & 1u) != 0u);
 }
+
+// The learn kernels' parameters. Rust twin: engine::LearnParams (decay: e^(-d/tau+) for
+// d = 0 .. STDP_WINDOW - 1, then e^(-d/tau-), four per vec4).
+struct LearnParams {
+    rule: u32,
+    pairing: u32,
+    w_max: i32,
+    w_max_f: f32,
+    amp_plus: f32,
+    amp_minus: f32,
+    inv_w_max: f32,
+    queue_slots: u32,
+    queue_cap: u32,
+    scale_period: u32,
+    target_rate: f32,
+    inv_target: f32,
+    keep: f32,
+    fresh: f32,
+    gain: f32,
+    inv_period: f32,
+    decay: array<vec4<f32>, 128>,
+}

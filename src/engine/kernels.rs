@@ -1,4 +1,4 @@
-//! The four kernels of a step, named once: each [`Kernel`] has one row in [`KERNELS`] giving its
+//! The kernels of a step, named once: each [`Kernel`] has one row in [`KERNELS`] giving its
 //! name (`shaders/<name>.wgsl`, the CPU twin `cpu::<name>`), its WGSL source and its bind group
 //! layout. The GPU pipelines, the shader checks (`shader.rs`, `tests/integration/shaders.rs`) and
 //! the kernel timers ([`KernelTimes`]) all read this table, so a kernel cannot be misspelt in one
@@ -15,6 +15,18 @@ pub enum Kernel {
     Deliver = 2,
     /// Pad voltages (`shaders/readout.wgsl`).
     Readout = 3,
+    /// STDP: depression at the presynaptic spikes arriving this step
+    /// (`shaders/learn_arrivals.wgsl`). This and the other learn kernels run only where the
+    /// network has `[plasticity.stdp]` on; they change no pad voltage of this step, so they
+    /// follow `readout`.
+    LearnArrivals = 4,
+    /// STDP: potentiation at this step's spikes (`shaders/learn_spikes.wgsl`).
+    LearnSpikes = 5,
+    /// STDP: this step's excitatory spikes queued for their arrival
+    /// (`shaders/learn_queue.wgsl`).
+    LearnQueue = 6,
+    /// Homeostatic scaling, on the last step of each period (`shaders/learn_scale.wgsl`).
+    LearnScale = 7,
 }
 
 /// How a kernel binds a buffer (group 0, binding = index in [`KernelDef::bindings`]).
@@ -41,8 +53,20 @@ pub struct KernelDef {
 
 use Binding::{StorageRead as RO, StorageReadWrite as RW, Uniform as UNI, UniformDynamic as DYN};
 
+/// The WGSL the learn kernels share (their `LearnParams` binding and the rule's functions),
+/// before each one's own.
+macro_rules! learn_source {
+    ($file:literal) => {
+        concat!(
+            include_str!("../../shaders/learn_common.wgsl"),
+            "\n",
+            include_str!(concat!("../../shaders/", $file))
+        )
+    };
+}
+
 /// Every kernel, indexed by `Kernel as usize`.
-pub const KERNELS: [KernelDef; 4] = [
+pub const KERNELS: [KernelDef; 8] = [
     KernelDef {
         kernel: Kernel::Inject,
         name: "inject",
@@ -72,16 +96,54 @@ pub const KERNELS: [KernelDef; 4] = [
         // sim, stp, state, readout_ptr, readout_entries, pad_out
         bindings: &[UNI, DYN, RO, RO, RO, RW],
     },
+    KernelDef {
+        kernel: Kernel::LearnArrivals,
+        name: "learn_arrivals",
+        source: learn_source!("learn_arrivals.wgsl"),
+        // sim, stp, learn, syn, queue_count, queue, post, weights, pre
+        bindings: &[UNI, DYN, UNI, RO, RO, RO, RO, RW, RW],
+    },
+    KernelDef {
+        kernel: Kernel::LearnSpikes,
+        name: "learn_spikes",
+        source: learn_source!("learn_spikes.wgsl"),
+        // sim, stp, learn, counters, spikes, in_ptr, in_syn, pre, weights, post, rate,
+        // queue_count
+        bindings: &[UNI, DYN, UNI, RO, RO, RO, RO, RO, RW, RW, RW, RW],
+    },
+    KernelDef {
+        kernel: Kernel::LearnQueue,
+        name: "learn_queue",
+        source: learn_source!("learn_queue.wgsl"),
+        // sim, stp, learn, counters, spikes, neurons, row_ptr, syn, queue_count, queue
+        bindings: &[UNI, DYN, UNI, RO, RO, RO, RO, RO, RW, RW],
+    },
+    KernelDef {
+        kernel: Kernel::LearnScale,
+        name: "learn_scale",
+        source: learn_source!("learn_scale.wgsl"),
+        // sim, stp, learn, in_ptr, in_syn, weights, rate
+        bindings: &[UNI, DYN, UNI, RO, RO, RW, RW],
+    },
 ];
 
 impl Kernel {
-    /// The four kernels in the order a step runs them.
-    pub const ALL: [Kernel; 4] = [
+    /// Every kernel, in the order a step runs them.
+    pub const ALL: [Kernel; 8] = [
         Kernel::Inject,
         Kernel::Integrate,
         Kernel::Deliver,
         Kernel::Readout,
+        Kernel::LearnArrivals,
+        Kernel::LearnSpikes,
+        Kernel::LearnQueue,
+        Kernel::LearnScale,
     ];
+
+    /// Whether this is one of the learn kernels (run only where the network learns).
+    pub fn learns(self) -> bool {
+        self as usize >= Kernel::LearnArrivals as usize
+    }
 
     /// This kernel's row of [`KERNELS`].
     pub fn def(self) -> &'static KernelDef {
@@ -109,7 +171,10 @@ impl std::fmt::Display for Kernel {
 
 /// A kernel name that is not in the table.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("no kernel `{0}`: the kernels are inject, integrate, deliver and readout")]
+#[error(
+    "no kernel `{0}`: the kernels are inject, integrate, deliver, readout, learn_arrivals, \
+     learn_spikes, learn_queue and learn_scale"
+)]
 pub struct UnknownKernel(pub String);
 
 impl std::str::FromStr for Kernel {
@@ -124,13 +189,14 @@ impl std::str::FromStr for Kernel {
 }
 
 /// Accumulated seconds per kernel: the CPU clock around each kernel function, or GPU timestamps
-/// between dispatches.
+/// between dispatches. The four learn kernels are counted together, as `learn`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct KernelTimes {
     pub inject: f64,
     pub integrate: f64,
     pub deliver: f64,
     pub readout: f64,
+    pub learn: f64,
 }
 
 impl KernelTimes {
@@ -141,6 +207,10 @@ impl KernelTimes {
             Kernel::Integrate => &mut self.integrate,
             Kernel::Deliver => &mut self.deliver,
             Kernel::Readout => &mut self.readout,
+            Kernel::LearnArrivals
+            | Kernel::LearnSpikes
+            | Kernel::LearnQueue
+            | Kernel::LearnScale => &mut self.learn,
         }
     }
 
@@ -150,6 +220,10 @@ impl KernelTimes {
             Kernel::Integrate => self.integrate,
             Kernel::Deliver => self.deliver,
             Kernel::Readout => self.readout,
+            Kernel::LearnArrivals
+            | Kernel::LearnSpikes
+            | Kernel::LearnQueue
+            | Kernel::LearnScale => self.learn,
         }
     }
 

@@ -1,7 +1,11 @@
 //! Long-term plasticity as the engines use it: pair-based spike-timing-dependent plasticity
 //! (STDP) on every synapse of an excitatory cell, built once from `[plasticity.stdp]` and the
-//! network's synapses. The stage that applies it is [`super::cpu::learn`] (CPU); it has no WGSL
-//! twin yet, so the GPU engine refuses a network that has it.
+//! network's synapses. The stage that applies it is four kernels, each a WGSL shader and a CPU
+//! function of the same name (`shaders/learn_*.wgsl`, [`super::cpu::learn`]):
+//! `learn_arrivals` (depression at the presynaptic spikes arriving this step), `learn_spikes`
+//! (potentiation at this step's postsynaptic spikes), `learn_queue` (this step's excitatory
+//! spikes queued, synapse by synapse, for the step each arrives in) and `learn_scale`
+//! (homeostatic scaling, at the end of each period only).
 //!
 //! **Timing at the synapse.** A presynaptic spike of step s counts at the synapse when it
 //! arrives, at step s + d (d: the synapse's axonal delay, ms), the step whose ring slot it was
@@ -16,9 +20,16 @@
 //! `i32(amplitude · trace [· bound factor])` in the weights' fixed point (2⁻¹⁶ current units,
 //! truncated toward 0), and the weight is clamped to [0, w_max]. Each synapse changes at most
 //! once per phase of a step (one arrival per step, one postsynaptic cell), so the result does
-//! not depend on the order of spikes or synapses, nor on the thread count.
+//! not depend on the order of spikes or synapses, nor on the thread count — nor on the order in
+//! which the GPU's atomics queue the arrivals. A change is capped at w_max before it is made an
+//! integer (`min(dw, w_max)`: the same result as an unbounded change, clamped, without an
+//! integer overflow the GPU could not saturate). Scaling multiplies by reciprocals made on the
+//! host (no division, which WGSL does not round exactly).
 
-use super::structs::{CURRENT_SCALE, STDP_WINDOW};
+use super::structs::{
+    CURRENT_SCALE, LearnParams, PAIRING_ALL_TO_ALL, PAIRING_NEAREST, RULE_ADDITIVE,
+    RULE_MULTIPLICATIVE, STDP_WINDOW,
+};
 use crate::scene::{Stdp, StdpPairing, StdpRule};
 
 /// STDP of one network, in the engines' units.
@@ -34,6 +45,7 @@ pub struct Learning {
     pub decay_minus: Vec<f32>,
     /// The bound in fixed point, and 1 / it (for the multiplicative rule's factors).
     pub w_max: i32,
+    pub w_max_f: f32,
     pub inv_w_max: f32,
     /// Whether each neuron's outgoing synapses are plastic (it is excitatory).
     pub plastic: Vec<bool>,
@@ -51,10 +63,14 @@ pub struct Learning {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scaling {
     pub period: u32,
-    /// The target rate, spikes per step.
+    /// 1 / period.
+    pub inv_period: f32,
+    /// The target rate, spikes per step, and 1 / it.
     pub target: f32,
-    /// e^(−period/τ): the old average's weight.
+    pub inv_target: f32,
+    /// e^(−period/τ): the old average's weight, and 1 − it, the new count's.
     pub keep: f32,
+    pub fresh: f32,
     pub gain: f32,
 }
 
@@ -106,19 +122,68 @@ impl Learning {
             decay_plus: decays(stdp.tau_plus_ms),
             decay_minus: decays(stdp.tau_minus_ms),
             w_max,
+            w_max_f: w_max as f32,
             inv_w_max: (1.0 / w_max as f64) as f32,
             plastic: excitatory.to_vec(),
             in_ptr,
             in_syn,
             scaling: stdp.scaling.then(|| {
                 let period = (stdp.scaling_period_s * 1000.0).round().max(1.0);
+                let target = stdp.scaling_target_hz / 1000.0;
+                let keep = (-period / (stdp.scaling_tau_s * 1000.0)).exp() as f32;
                 Scaling {
                     period: period as u32,
-                    target: (stdp.scaling_target_hz / 1000.0) as f32,
-                    keep: (-period / (stdp.scaling_tau_s * 1000.0)).exp() as f32,
+                    inv_period: (1.0 / period) as f32,
+                    target: target as f32,
+                    inv_target: (1.0 / target) as f32,
+                    keep,
+                    fresh: 1.0 - keep,
                     gain: stdp.scaling_gain as f32,
                 }
             }),
         })
+    }
+}
+
+impl Learning {
+    /// Whether step `t` ends a scaling period (`learn_scale` runs after it).
+    pub fn scales_at(&self, t: u32) -> bool {
+        self.scaling
+            .is_some_and(|h| t.wrapping_add(1).is_multiple_of(h.period))
+    }
+
+    /// The learn kernels' uniform, for an arrival queue of `queue_slots` lists of `queue_cap`
+    /// entries.
+    pub fn params(&self, queue_slots: u32, queue_cap: u32) -> LearnParams {
+        let mut decay = [[0f32; 4]; STDP_WINDOW / 2];
+        for (k, &x) in self.decay_plus.iter().chain(&self.decay_minus).enumerate() {
+            decay[k / 4][k % 4] = x;
+        }
+        let h = self.scaling;
+        LearnParams {
+            rule: match self.rule {
+                StdpRule::Additive => RULE_ADDITIVE,
+                StdpRule::Multiplicative => RULE_MULTIPLICATIVE,
+            },
+            pairing: match self.pairing {
+                StdpPairing::Nearest => PAIRING_NEAREST,
+                StdpPairing::AllToAll => PAIRING_ALL_TO_ALL,
+            },
+            w_max: self.w_max,
+            w_max_f: self.w_max_f,
+            amp_plus: self.amp_plus,
+            amp_minus: self.amp_minus,
+            inv_w_max: self.inv_w_max,
+            queue_slots,
+            queue_cap,
+            scale_period: h.map_or(0, |h| h.period),
+            target_rate: h.map_or(0.0, |h| h.target),
+            inv_target: h.map_or(0.0, |h| h.inv_target),
+            keep: h.map_or(0.0, |h| h.keep),
+            fresh: h.map_or(0.0, |h| h.fresh),
+            gain: h.map_or(0.0, |h| h.gain),
+            inv_period: h.map_or(0.0, |h| h.inv_period),
+            decay,
+        }
     }
 }

@@ -242,12 +242,19 @@ pub enum EngineError {
     BatchTooLong { steps: usize, max: usize },
     #[error("a GPU batch needs a culture")]
     EmptyBatch,
-    /// `plasticity.stdp.enabled`: the `learn` stage has no WGSL twin yet.
+    /// `plasticity.stdp.enabled` in a GPU batch of several cultures.
     #[error(
-        "GPU: long-term plasticity (plasticity.stdp.enabled = true) runs on the CPU engine only \
-         so far; use --engine cpu"
+        "GPU: long-term plasticity (plasticity.stdp.enabled = true) runs in GPU batches of one \
+         culture only so far, not {cultures}; use gpu_batch = 1 or --engine cpu"
     )]
-    LearningOnGpu,
+    LearningInBatch { cultures: usize },
+    /// The GPU's STDP arrival queue is full (a culture too large for the device's largest
+    /// binding, in a step with more arrivals than it holds).
+    #[error(
+        "GPU: more STDP arrivals in one step than the arrival queue's {capacity} per step (the \
+         device's largest binding bounds it); run this culture with --engine cpu"
+    )]
+    LearnQueueFull { capacity: u32 },
     #[error(
         "a GPU batch of {cultures} cultures has {neurons} neurons; the engines address at most \
          {MAX_NEURONS}"

@@ -27,7 +27,7 @@ use super::rng::{self, consts as rc};
 use super::{
     COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, CURRENT_SCALE, IZH_K0, IZH_K1, IZH_K2, IZH_VMIN,
     KIND_CULTURE_SHIFT, MODEL_LIF, READOUT_SCALE, S_ADAPT, S_EFF_E, S_EFF_I, S_NMDA, S_X_E,
-    SLOW_FLOOR, STATE_LIMIT, V_PEAK, WORKGROUP,
+    SLOW_FLOOR, STATE_LIMIT, STDP_WINDOW, V_PEAK, WORKGROUP,
 };
 
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
@@ -80,6 +80,7 @@ pub fn prelude() -> String {
     u(&mut s, "DECAY_LO_MASK", DECAY_LO_MASK);
     u(&mut s, "DECAY_SLOT_LEN", DECAY_SLOT_LEN);
     u(&mut s, "DECAY_SPAN", DECAY_SPAN);
+    u(&mut s, "STDP_WINDOW", STDP_WINDOW as u32);
     f(&mut s, "CURRENT_SCALE", CURRENT_SCALE);
     f(&mut s, "INV_CURRENT_SCALE", 1.0 / CURRENT_SCALE);
     f(&mut s, "READOUT_SCALE", READOUT_SCALE);

@@ -227,3 +227,41 @@ pub struct ReadoutEntry {
     pub neuron: u32,
     pub weight: f32,
 }
+
+/// The STDP rules in [`LearnParams::rule`] and pairings in [`LearnParams::pairing`].
+pub const RULE_ADDITIVE: u32 = 0;
+pub const RULE_MULTIPLICATIVE: u32 = 1;
+pub const PAIRING_NEAREST: u32 = 0;
+pub const PAIRING_ALL_TO_ALL: u32 = 1;
+
+/// The learn kernels' parameters (uniform; see [`crate::engine::learn`]). WGSL twin:
+/// `LearnParams` in `shaders/common.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct LearnParams {
+    /// [`RULE_ADDITIVE`] or [`RULE_MULTIPLICATIVE`].
+    pub rule: u32,
+    /// [`PAIRING_NEAREST`] or [`PAIRING_ALL_TO_ALL`].
+    pub pairing: u32,
+    /// The bound, fixed point (2⁻¹⁶), and as an f32.
+    pub w_max: i32,
+    pub w_max_f: f32,
+    /// a_plus · w_max and a_minus · w_max, fixed point.
+    pub amp_plus: f32,
+    pub amp_minus: f32,
+    pub inv_w_max: f32,
+    /// Lists of the arrival queue (the ring's slots) and entries per list.
+    pub queue_slots: u32,
+    pub queue_cap: u32,
+    /// Homeostatic scaling: its period in steps (0: off), target rate (spikes per step) and
+    /// 1 / it, the old average's weight and the new one's (1 − keep), the gain, 1 / period.
+    pub scale_period: u32,
+    pub target_rate: f32,
+    pub inv_target: f32,
+    pub keep: f32,
+    pub fresh: f32,
+    pub gain: f32,
+    pub inv_period: f32,
+    /// e^(−Δ/τ+) for Δ = 0 … [`STDP_WINDOW`] − 1, then e^(−Δ/τ−) (four per `vec4`).
+    pub decay: [[f32; 4]; STDP_WINDOW / 2],
+}

@@ -1,16 +1,15 @@
 //! Long-term plasticity (`[plasticity.stdp]`) on the CPU engine: off by default (the static
 //! golden hashes in `regression` pin that nothing changes); on, the excitatory weights learn
 //! within [0, w_max] and the inhibitory ones stay; the same bits on one thread and two, in any
-//! batch size, and after a save and restore; the GPU engine refuses it (no WGSL `learn` yet).
+//! batch size, and after a save and restore; the strict GPU engine learns the same bits.
 //! Everything here is compared exactly (weights are integers).
 
 use culturesim::engine::cpu::CpuEngine;
-use culturesim::engine::gpu::GpuEngine;
 use culturesim::engine::{Engine, EngineError, Network};
 use culturesim::scene::GpuFloat;
 
 use crate::common::*;
-use crate::parity::run;
+use crate::parity::{gpu_engine, run};
 
 /// The paper's uniform culture with these keys set.
 fn net_with(sets: &[&str]) -> Network {
@@ -117,12 +116,84 @@ fn save_and_restore_resume_learning_exactly() {
     ));
 }
 
+/// The strict GPU engine learns what the CPU engine learns, bit for bit: every batch's spikes,
+/// pad voltages and counts, and the final state with its learned weights, traces and arrival
+/// queue (in canonical order). Both rules and pairings; scaling on a short period, so that
+/// `learn_scale` runs several times. llvmpipe in CI.
 #[test]
-fn the_gpu_engine_refuses_stdp_before_opening_a_device() {
-    match GpuEngine::new(plastic(), GpuFloat::Strict, 100, 1 << 20) {
-        Err(EngineError::LearningOnGpu) => {}
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
+fn the_strict_gpu_learns_the_cpu_weights_bit_for_bit() {
+    for sets in [
+        &["plasticity.stdp.enabled=true"][..],
+        &[
+            "plasticity.stdp.enabled=true",
+            "plasticity.stdp.rule=\"multiplicative\"",
+            "plasticity.stdp.pairing=\"all_to_all\"",
+            "plasticity.stdp.scaling=true",
+            "plasticity.stdp.scaling_period_s=0.2",
+            "plasticity.stdp.scaling_target_hz=2",
+        ][..],
+    ] {
+        let net = net_with(sets);
+        let mut cpu = CpuEngine::new(net.clone(), 1 << 20);
+        let mut gpu = gpu_engine(net.clone(), GpuFloat::Strict, 100);
+        let a = run(&mut cpu, 1000, 100, &pulses);
+        let b = run(&mut gpu, 1000, 100, &pulses);
+        assert!(a == b, "{sets:?}: the GPU's outputs differ from the CPU's");
+        let (sa, sb) = (cpu.save_state().unwrap(), gpu.save_state().unwrap());
+        let (pa, pb) = (sa.plastic.as_ref().unwrap(), sb.plastic.as_ref().unwrap());
+        let changed = pa
+            .weights
+            .iter()
+            .zip(&net.weights)
+            .filter(|(x, y)| x != y)
+            .count();
+        assert!(changed > 100, "{sets:?}: only {changed} weights learned");
+        assert!(pa == pb, "{sets:?}: the learned state differs");
+        assert!(sa == sb, "{sets:?}: the saved states differ");
+    }
+}
+
+/// A GPU state with STDP resumes on the GPU and on the CPU as the uninterrupted run goes on; a
+/// CPU state resumes on the GPU; a batch of several learning cultures is refused with the
+/// reason, before any work.
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
+fn gpu_learning_saves_and_resumes_on_either_engine() {
+    let net = plastic();
+    let mut a = gpu_engine(net.clone(), GpuFloat::Strict, 100);
+    run(&mut a, 733, 100, &pulses);
+    let saved = a.save_state().unwrap();
+    let cont = run(&mut a, 400, 100, &pulses);
+    let end = a.save_state().unwrap();
+    let mut b = gpu_engine(net.clone(), GpuFloat::Strict, 100);
+    b.restore_state(&saved).unwrap();
+    assert!(run(&mut b, 400, 100, &pulses) == cont, "GPU → GPU");
+    assert!(b.save_state().unwrap() == end);
+    let mut c = CpuEngine::new(net.clone(), 1 << 20);
+    c.restore_state(&saved).unwrap();
+    assert!(run(&mut c, 400, 100, &pulses) == cont, "GPU → CPU");
+    let mut d = CpuEngine::new(net.clone(), 1 << 20);
+    run(&mut d, 733, 100, &pulses);
+    let mut e = gpu_engine(net.clone(), GpuFloat::Strict, 100);
+    e.restore_state(&d.save_state().unwrap()).unwrap();
+    assert!(run(&mut e, 400, 100, &pulses) == cont, "CPU → GPU");
+    match culturesim::engine::gpu::GpuBatch::new(
+        vec![net.clone(), net],
+        GpuFloat::Strict,
+        10,
+        1 << 16,
+        false,
+    ) {
+        Err(EngineError::LearningInBatch { cultures: 2 }) => {}
         Err(e) => panic!("another error: {e}"),
-        Ok(_) => panic!("the GPU engine opened with STDP on"),
+        Ok(_) => panic!("a batch of two learning cultures opened"),
     }
 }
 

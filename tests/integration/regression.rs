@@ -150,8 +150,27 @@ fn strict_gpu_gives_the_pinned_state_hash() {
 
 /// The state hash of [`STATE_STEPS`] steps of the uniform scene with STDP on
 /// (`plasticity.stdp.enabled = true`, every other STDP key at its default), learned weights
-/// included; minted when STDP was added (CPU engine only: the GPU engine has no `learn` yet).
+/// included; minted when STDP was added on the CPU engine, and the strict GPU engine's since
+/// its learn kernels.
 const GOLDEN_PLASTIC_STATE: u32 = 0x0baf_a07d;
+
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
+fn strict_gpu_gives_the_pinned_plastic_state_hash() {
+    let (net, stimulus) = scene_network_and_stimulus_with(&["plasticity.stdp.enabled=true"]);
+    let mut gpu = gpu_engine(net, GpuFloat::Strict, STATE_BATCH);
+    let got = state_hash(&mut gpu, &stimulus);
+    assert_eq!(
+        got,
+        GOLDEN_PLASTIC_STATE,
+        "plastic state hash after {STATE_STEPS} steps: strict GPU ({}) {got:#010x}, pinned \
+         {GOLDEN_PLASTIC_STATE:#010x}",
+        gpu.adapter()
+    );
+}
 
 #[test]
 fn plastic_scene_state_after_6000_steps_is_pinned() {

@@ -8,7 +8,7 @@ use std::mem::{offset_of, size_of};
 use culturesim::engine::kernels::{Binding, Kernel};
 use culturesim::engine::shader;
 use culturesim::engine::{
-    CultureParams, NeuronParams, ReadoutEntry, SimParams, StepParams, StimEntry,
+    CultureParams, LearnParams, NeuronParams, ReadoutEntry, SimParams, StepParams, StimEntry,
 };
 
 #[test]
@@ -130,6 +130,20 @@ fn shared_structs_match_the_rust_side() {
             ("weight", offset_of!(ReadoutEntry, weight)),
         ],
     );
+    let (learn_module, _) = shader::validate(Kernel::LearnScale).unwrap();
+    let (span, members) = struct_layout(&learn_module, "LearnParams").expect("LearnParams");
+    assert_eq!(span as usize, size_of::<LearnParams>(), "LearnParams size");
+    for (field, off) in [
+        ("rule", offset_of!(LearnParams, rule)),
+        ("w_max_f", offset_of!(LearnParams, w_max_f)),
+        ("queue_cap", offset_of!(LearnParams, queue_cap)),
+        ("target_rate", offset_of!(LearnParams, target_rate)),
+        ("inv_period", offset_of!(LearnParams, inv_period)),
+        ("decay", offset_of!(LearnParams, decay)),
+    ] {
+        let wgsl = members.iter().find(|(m, _)| m == field);
+        assert_eq!(wgsl.map(|m| m.1 as usize), Some(off), "LearnParams.{field}");
+    }
 }
 
 #[test]

@@ -1,9 +1,10 @@
 //! The `learn` stage on the CPU: pair-based STDP of the excitatory cells' synapses, timed at
 //! the synapse (see [`crate::engine::learn`] for the rule, its conventions and its numbers).
-//! It runs after `deliver`, in three phases: the arrivals of this step (depression), this
-//! step's postsynaptic spikes (potentiation), then this step's excitatory spikes queued, synapse
-//! by synapse, for the step each will arrive in. Work is proportional to synaptic events, as
-//! `deliver`'s. It has no WGSL twin yet.
+//! It runs after `deliver`, as four kernels, each the twin of `shaders/<name>.wgsl`: the
+//! arrivals of this step (depression, [`learn_arrivals`]), this step's postsynaptic spikes
+//! (potentiation, [`learn_spikes`]), this step's excitatory spikes queued, synapse by synapse,
+//! for the step each will arrive in ([`learn_queue`]), and at the end of each scaling period
+//! [`learn_scale`]. Work is proportional to synaptic events, as `deliver`'s.
 
 use crate::engine::{Learning, SimParams, StepParams};
 use crate::scene::{StdpPairing, StdpRule};
@@ -50,6 +51,19 @@ impl Plastic {
     }
 }
 
+impl Plastic {
+    /// This state with each arrival list in increasing synapse order: the lists' order does
+    /// not change what is learned (each synapse arrives at most once per step), and a saved
+    /// state is then the same whichever engine, thread count or queue order made it.
+    pub fn canonical(&self) -> Plastic {
+        let mut c = self.clone();
+        for list in &mut c.arrivals {
+            list.sort_unstable();
+        }
+        c
+    }
+}
+
 /// A trace last set at step `then` (to `value`), seen at step `t`: decayed by the table, 0
 /// beyond the window or before any spike.
 #[inline(always)]
@@ -79,7 +93,7 @@ fn depressed(l: &Learning, w: i32, y: f32) -> i32 {
         StdpRule::Additive => l.amp_minus * y,
         StdpRule::Multiplicative => (l.amp_minus * y) * (w as f32 * l.inv_w_max),
     };
-    w.saturating_sub(dw as i32).clamp(0, l.w_max)
+    w.saturating_sub(dw.min(l.w_max_f) as i32).clamp(0, l.w_max)
 }
 
 /// Potentiation of weight `w` by a pair with presynaptic trace `x`.
@@ -91,11 +105,11 @@ fn potentiated(l: &Learning, w: i32, x: f32) -> i32 {
             (l.amp_plus * x) * (l.w_max.saturating_sub(w).max(0) as f32 * l.inv_w_max)
         }
     };
-    w.saturating_add(dw as i32).clamp(0, l.w_max)
+    w.saturating_add(dw.min(l.w_max_f) as i32).clamp(0, l.w_max)
 }
 
-/// The `learn` stage of one step: this step's arrivals, then its spikes (`spikes`, counted by
-/// `counters[step.list_counter]`), then its excitatory spikes queued for their arrivals.
+/// The whole stage of one step: [`learn_arrivals`], [`learn_spikes`], [`learn_queue`], and
+/// [`learn_scale`] where the step ends a scaling period (the order the engines run them in).
 #[allow(
     clippy::too_many_arguments,
     reason = "the step's inputs as deliver takes them, plus the learning and its state"
@@ -110,11 +124,26 @@ pub fn learn(
     learning: &Learning,
     p: &mut Plastic,
 ) {
-    let slots = sim.ring_slots;
+    learn_arrivals(sim, step, syn, learning, p);
+    learn_spikes(step, counters, spikes, learning, p);
+    learn_queue(sim, step, counters, spikes, row_ptr, syn, learning, p);
+    if learning.scales_at(step.step) {
+        learn_scale(learning, p);
+    }
+}
+
+/// Kernel `learn_arrivals`: the presynaptic spikes arriving this step (the synapses queued
+/// for it), each depressed against its target's latest spike before this step, then its
+/// presynaptic trace bumped.
+pub fn learn_arrivals(
+    sim: &SimParams,
+    step: &StepParams,
+    syn: &[u32],
+    l: &Learning,
+    p: &mut Plastic,
+) {
     let t = step.step;
-    let l = learning;
-    // 1. Arrivals: the synapses queued for this step.
-    let row = (t % slots) as usize;
+    let row = (t % sim.ring_slots) as usize;
     let mut due = std::mem::take(&mut p.arrivals[row]);
     for &k in &due {
         let k = k as usize;
@@ -129,7 +158,20 @@ pub fn learn(
     }
     due.clear();
     p.arrivals[row] = due;
-    // 2. This step's spikes as postsynaptic cells: every plastic synapse into them.
+}
+
+/// Kernel `learn_spikes`: this step's spikes (`spikes`, counted by
+/// `counters[step.list_counter]`) as postsynaptic cells: every plastic synapse into them
+/// potentiated against its latest arrival up to this step, then the cell's trace bumped and
+/// its spike counted for scaling.
+pub fn learn_spikes(
+    step: &StepParams,
+    counters: &[u32],
+    spikes: &[u32],
+    l: &Learning,
+    p: &mut Plastic,
+) {
+    let t = step.step;
     let count = counters[step.list_counter as usize] as usize;
     for &j in &spikes[..count] {
         let j = j as usize;
@@ -143,9 +185,28 @@ pub fn learn(
         let y = trace_at(p.post_trace[j], p.last_post[j], t, &l.decay_minus);
         p.post_trace[j] = bumped(l.pairing, y);
         p.last_post[j] = t;
-        p.count[j] += 1;
+        p.count[j] = p.count[j].wrapping_add(1);
     }
-    // 3. This step's excitatory spikes through every synapse, queued for their arrival.
+}
+
+/// Kernel `learn_queue`: this step's excitatory spikes through every synapse, queued for the
+/// step each arrives in (list (t + delay) mod ring slots).
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the step's spikes and synapses as deliver takes them, plus the learning and its state"
+)]
+pub fn learn_queue(
+    sim: &SimParams,
+    step: &StepParams,
+    counters: &[u32],
+    spikes: &[u32],
+    row_ptr: &[u32],
+    syn: &[u32],
+    l: &Learning,
+    p: &mut Plastic,
+) {
+    let (slots, t) = (sim.ring_slots, step.step);
+    let count = counters[step.list_counter as usize] as usize;
     for &i in &spikes[..count] {
         let i = i as usize;
         if !l.plastic[i] {
@@ -157,25 +218,19 @@ pub fn learn(
             p.arrivals[at].push(k as u32);
         }
     }
-    // 4. At the end of each period, homeostatic scaling.
-    if let Some(h) = l.scaling
-        && t.wrapping_add(1).is_multiple_of(h.period)
-    {
-        scale(l, &h, p);
-    }
 }
 
-/// Homeostatic scaling at the end of a period: each neuron's average rate from its count, then
-/// every plastic synapse onto it scaled by 1 + gain·(target − rate)/target, clamped to
-/// [0, w_max].
-fn scale(l: &Learning, h: &crate::engine::learn::Scaling, p: &mut Plastic) {
-    let period = h.period as f32;
+/// Kernel `learn_scale`, at the end of a period: each neuron's average rate from its count,
+/// then every plastic synapse onto it scaled by 1 + gain·(target − rate)/target, clamped to
+/// [0, w_max]. Without scaling it does nothing.
+pub fn learn_scale(l: &Learning, p: &mut Plastic) {
+    let Some(h) = l.scaling else { return };
     for j in 0..p.count.len() {
-        let now = p.count[j] as f32 / period;
-        let r = p.rate[j] * h.keep + now * (1.0 - h.keep);
+        let now = p.count[j] as f32 * h.inv_period;
+        let r = p.rate[j] * h.keep + now * h.fresh;
         p.rate[j] = r;
         p.count[j] = 0;
-        let factor = 1.0 + h.gain * ((h.target - r) / h.target);
+        let factor = 1.0 + h.gain * ((h.target - r) * h.inv_target);
         for &k in &l.in_syn[l.in_ptr[j] as usize..l.in_ptr[j + 1] as usize] {
             let w = &mut p.weights[k as usize];
             *w = ((*w as f32 * factor) as i32).clamp(0, l.w_max);
@@ -322,7 +377,7 @@ mod tests {
         // The first period's average: the target's weight e^(−1), the period's the rest.
         let keep = (-1.0f64).exp() as f32;
         let r = (0.01f32 * keep) + (0.0f32 * (1.0 - keep));
-        let factor = 1.0 + 0.1f32 * ((0.01f32 - r) / 0.01f32);
+        let factor = 1.0 + 0.1f32 * ((0.01f32 - r) * (1.0f64 / 0.01) as f32);
         assert_eq!(low, (w0 as f32 * factor) as i32);
         assert_eq!(pair_weight(&on(), w0, &[], &busy, 100), w0);
     }

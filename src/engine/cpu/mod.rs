@@ -27,7 +27,7 @@ pub use deliver::deliver;
 pub use inject::inject;
 pub use integrate::{IntegrateWork, integrate};
 pub use integrate_one::integrate_one;
-pub use learn::{NEVER, Plastic, learn};
+pub use learn::{NEVER, Plastic, learn, learn_arrivals, learn_queue, learn_scale, learn_spikes};
 pub use readout::{ReadoutHalves, readout};
 pub use release::{release, sodium};
 
@@ -299,12 +299,22 @@ impl Engine for CpuEngine {
                     state,
                     ring,
                 );
-                // STDP after delivery: this step's spikes went out with the weights before
-                // this step's changes. Its time is counted with deliver's.
-                if let (Some(l), Some(p)) = (&net.learning, plastic.as_mut()) {
-                    learn(sim, &sp, counters, spikes, &net.row_ptr, &net.syn, l, p);
-                }
                 laps.lap(Kernel::Deliver, &mut acc);
+                // STDP after delivery: this step's spikes went out with the weights before
+                // this step's changes (the GPU runs these kernels after readout, which reads
+                // none of their state).
+                if let (Some(l), Some(p)) = (&net.learning, plastic.as_mut()) {
+                    learn_arrivals(sim, &sp, &net.syn, l, p);
+                    laps.lap(Kernel::LearnArrivals, &mut acc);
+                    learn_spikes(&sp, counters, spikes, l, p);
+                    laps.lap(Kernel::LearnSpikes, &mut acc);
+                    learn_queue(sim, &sp, counters, spikes, &net.row_ptr, &net.syn, l, p);
+                    laps.lap(Kernel::LearnQueue, &mut acc);
+                    if l.scales_at(sp.step) {
+                        learn_scale(l, p);
+                    }
+                    laps.lap(Kernel::LearnScale, &mut acc);
+                }
                 if halves.is_some() {
                     let pad_out = &mut out.readout[s * pads..(s + 1) * pads];
                     for (p, o) in pad_out.iter_mut().enumerate() {
@@ -372,7 +382,7 @@ impl Engine for CpuEngine {
             self.last_spike.clone(),
             self.ring.clone(),
         );
-        saved.plastic = self.plastic.clone();
+        saved.plastic = self.plastic.as_ref().map(Plastic::canonical);
         Ok(saved)
     }
 

@@ -8,11 +8,12 @@ use std::borrow::Cow;
 
 use wgpu::util::DeviceExt;
 
+use super::learn::{LearnBuffers, LearnSizes};
 use super::pack::{Packed, Placement};
 use crate::engine::{EngineError, STATE_SECTIONS, STEP_PARAMS_STRIDE};
 
-/// Timestamps per step when timing: before inject, integrate, deliver, readout, and after.
-pub(super) const STAMPS: u32 = 5;
+/// Timestamps per step when timing: before the first kernel, and after each.
+pub(super) const STAMPS: u32 = crate::engine::Kernel::ALL.len() as u32 + 1;
 
 /// Raster entries read back with every batch (more take a second copy).
 pub(super) const INLINE_RASTER: u32 = 1 << 16;
@@ -32,6 +33,8 @@ pub(super) struct Sizes {
     pub raster: u64,
     /// The resolved timestamps of a full batch (0 when not timing).
     pub stamps: u64,
+    /// Where the culture learns: its learn buffers' shape.
+    pub learn: Option<LearnSizes>,
 }
 
 impl Sizes {
@@ -45,20 +48,24 @@ impl Sizes {
             pad_out: batch * place.pads() as u64 * 4,
             raster: 2 * raster_capacity as u64 * place.cultures() as u64 * 4,
             stamps: if timing { batch * STAMPS as u64 * 8 } else { 0 },
+            learn: None,
         }
     }
 
     /// The staging buffer holds the largest read-back: a batch's outputs (counters, pad
     /// voltages, raster, timestamps) or a saved state (the state sections, last spikes and the
-    /// ring); their sum is enough for either.
+    /// ring); their sum is enough for either. Where the culture learns, a batch also reads the
+    /// arrival queue's overflow count, and a saved state reads the learn buffers one by one.
     pub fn staging(&self) -> u64 {
-        self.stamps
+        let sum = self.stamps
             + self.counters
             + self.pad_out
             + self.raster
             + self.state
             + self.ring
             + self.state / STATE_SECTIONS as u64
+            + self.learn.map_or(0, |_| 4);
+        sum.max(self.learn.map_or(0, |l| l.largest()))
     }
 
     /// Every buffer against the device's largest binding and buffer (`synapses`: the batch's).
@@ -89,6 +96,9 @@ impl Sizes {
                     cultures: 1,
                 });
             }
+        }
+        if let Some(l) = &self.learn {
+            l.check(limit)?;
         }
         Ok(())
     }
@@ -127,6 +137,8 @@ pub(super) struct Buffers {
     pub staging: wgpu::Buffer,
     /// Query set and resolve buffer when timing kernels.
     pub queries: Option<(wgpu::QuerySet, wgpu::Buffer)>,
+    /// The learn kernels' buffers, where the culture learns.
+    pub learn: Option<LearnBuffers>,
 }
 
 impl Buffers {
@@ -231,6 +243,7 @@ impl Buffers {
                 wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             ),
             queries,
+            learn: None,
         }
     }
 }

@@ -1,6 +1,6 @@
 //! The GPU engine on wgpu: device, pipelines, buffers and bind groups are created once
 //! (`context`, `buffers`, `pipelines`); a batch of steps is recorded into one command buffer
-//! (four dispatches per step, in the order of [`KERNELS`](crate::engine::kernels::KERNELS),
+//! (a dispatch per kernel per step, in the order of [`KERNELS`](crate::engine::kernels::KERNELS),
 //! per-step parameters by dynamic uniform offset), submitted once, and read back once (pad
 //! voltages, spike counts, raster) — never a round trip per step. Shaders: `shaders/*.wgsl`.
 //!
@@ -15,9 +15,11 @@
 
 mod buffers;
 mod context;
+mod learn;
 mod one;
 mod pack;
 mod pipelines;
+mod state;
 
 pub mod lanes;
 
@@ -28,12 +30,14 @@ use bytemuck::Pod;
 
 use buffers::{Buffers, INLINE_RASTER, STAMPS, Sizes};
 use context::Context;
+use learn::{LearnBuffers, LearnSizes};
 use pack::Placement;
 use pipelines::Pipelines;
 
+use super::cpu::Plastic;
 use super::{
     BatchOutput, COUNTER_FAULTS, COUNTER_RASTER, COUNTER_STEPS, EngineError, Kernel, KernelTimes,
-    Network, STATE_SECTIONS, STEP_PARAMS_STRIDE, SimState, StepParams, WORKGROUP,
+    Network, STEP_PARAMS_STRIDE, StepParams, WORKGROUP,
 };
 use crate::scene::GpuFloat;
 
@@ -81,13 +85,26 @@ impl GpuBatch {
         if k == 0 {
             return Err(EngineError::EmptyBatch);
         }
-        if nets.iter().any(|n| n.learning.is_some()) {
-            return Err(EngineError::LearningOnGpu);
+        if k > 1 && nets.iter().any(|n| n.learning.is_some()) {
+            return Err(EngineError::LearningInBatch { cultures: k });
         }
         let max_batch = max_batch.max(1);
         let place = Placement::new(&nets, max_batch);
         let ctx = Context::open(float_mode, timing, max_batch)?;
-        let sizes = Sizes::new(&place, raster_capacity, ctx.timing);
+        let mut sizes = Sizes::new(&place, raster_capacity, ctx.timing);
+        let limit = ctx
+            .limits
+            .max_storage_buffer_binding_size
+            .min(ctx.limits.max_buffer_size);
+        sizes.learn = nets[0].learning.as_ref().map(|l| {
+            LearnSizes::new(
+                l,
+                nets[0].neurons(),
+                nets[0].syn.len(),
+                place.ring_slots,
+                limit,
+            )
+        });
         let synapses = nets.iter().map(|n| n.syn.len() as u64).sum();
         sizes
             .check(&place, synapses, &ctx.limits)
@@ -106,8 +123,15 @@ impl GpuBatch {
                 e => e,
             })?;
         let packed = pack::pack(&nets, &place, raster_capacity)?;
-        let buffers = Buffers::create(&ctx.device, &packed, &place, &sizes);
+        let mut buffers = Buffers::create(&ctx.device, &packed, &place, &sizes);
         drop(packed);
+        if let (Some(l), Some(ls)) = (&nets[0].learning, sizes.learn) {
+            let lb = LearnBuffers::create(&ctx.device, l, ls);
+            let net = &nets[0];
+            let fresh = Plastic::new(l, &net.weights, net.neurons(), place.ring_slots);
+            lb.write(&ctx.queue, &buffers.weights, &fresh)?;
+            buffers.learn = Some(lb);
+        }
         let pipelines = Pipelines::create(&ctx.device, float_mode, &buffers)?;
         let info = &ctx.info;
         let adapter_name = format!(
@@ -181,14 +205,21 @@ impl GpuBatch {
     }
 
     /// Invocations of a kernel per step: one per stimulation entry, neuron, spike-list stride
-    /// slot, or pad (of the whole batch).
+    /// slot, or pad (of the whole batch); the arrivals' stride over the queue's list is as
+    /// wide as four per neuron (at most the list's length and deliver's width).
     fn invocations(&self, kernel: Kernel) -> u32 {
         let n = self.place.neurons() as u32;
         match kernel {
             Kernel::Inject => self.nets.iter().map(|x| x.stim_entries.len() as u32).sum(),
-            Kernel::Integrate => n,
-            Kernel::Deliver => n.min(DELIVER_INVOCATIONS),
+            Kernel::Integrate | Kernel::LearnScale => n,
+            Kernel::Deliver | Kernel::LearnSpikes | Kernel::LearnQueue => {
+                n.min(DELIVER_INVOCATIONS)
+            }
             Kernel::Readout => self.place.pads() as u32,
+            Kernel::LearnArrivals => {
+                let cap = self.buffers.learn.as_ref().map_or(0, |l| l.sizes.cap);
+                cap.min(n.saturating_mul(4)).min(DELIVER_INVOCATIONS)
+            }
         }
     }
     /// Record copies of `(buffer, source offset, length)` ranges into the staging buffer, one
@@ -276,11 +307,17 @@ impl GpuBatch {
             let offset = [(s as u64 * STEP_PARAMS_STRIDE) as u32];
             let stimulated = p.stimulated != 0;
             stamp(&mut pass, s, 0);
+            let scales = self.nets[0]
+                .learning
+                .as_ref()
+                .is_some_and(|l| l.scales_at(p.step));
             for kernel in Kernel::ALL {
-                let skip = kernel == Kernel::Inject
-                    && !(stimulated && self.invocations(Kernel::Inject) > 0);
-                if !skip {
-                    let p = self.pipelines.get(kernel);
+                let skip = match kernel {
+                    Kernel::Inject => !(stimulated && self.invocations(Kernel::Inject) > 0),
+                    Kernel::LearnScale => !scales,
+                    _ => false,
+                };
+                if !skip && let Some(p) = self.pipelines.get(kernel) {
                     let (x, y) = grids[kernel as usize];
                     pass.set_pipeline(&p.pipeline);
                     pass.set_bind_group(0, &p.bind_group, &offset);
@@ -384,10 +421,22 @@ impl GpuBatch {
         }
         let resolve = b.queries.as_ref().map(|q| &q.1).unwrap_or(&b.counters);
         copies.push((resolve, 0, stamps_len));
+        // Where the culture learns, the arrival queue's overflow count.
+        if let Some(l) = &b.learn {
+            copies.push((&l.queue_count, l.sizes.slots as u64 * 4, 4));
+        }
         let (total, ranges) = self.copy_to_staging(&mut enc, &copies);
         queue.submit([enc.finish()]);
         let parts = self.map_staging(total, &ranges)?;
         self.ctx.take_errors()?;
+        if let Some(l) = &self.buffers.learn {
+            let overflow: Vec<u32> = cast_vec(&parts[3 + k]);
+            if overflow.first().is_some_and(|&o| o > 0) {
+                return Err(EngineError::LearnQueueFull {
+                    capacity: l.sizes.cap,
+                });
+            }
+        }
         let counters: Vec<u32> = cast_vec(&parts[0]);
         let readout: Vec<i32> = cast_vec(&parts[1]);
         // Rasters larger than what came back inline: one more read-back for all of them.
@@ -447,73 +496,6 @@ impl GpuBatch {
             }
         }
         self.step += steps as u64;
-        Ok(())
-    }
-
-    /// Culture c's state, as its own single run would save it.
-    pub fn save_state(&mut self, c: usize) -> Result<SimState, EngineError> {
-        let net = self.culture(c)?;
-        let slots = net.ring_slots;
-        let n = self.place.neurons() as u64;
-        let ring_len = self.place.ring_len() as u64 * 4;
-        let parts = self.read_back(&[
-            (&self.buffers.state, 0, STATE_SECTIONS as u64 * n * 4),
-            (&self.buffers.last_spike, 0, n * 4),
-            (&self.buffers.ring, 0, ring_len),
-        ])?;
-        let r = self.place.neuron_range(c);
-        let state = pack::state_of(&self.place, c, &cast_vec::<f32>(&parts[0]));
-        let last: Vec<u32> = cast_vec(&parts[1]);
-        let ring = pack::ring_to_culture(&self.place, c, slots, self.step, &cast_vec(&parts[2]));
-        Ok(SimState::from_packed(
-            self.step,
-            &state,
-            last[r].to_vec(),
-            ring,
-        ))
-    }
-
-    /// Put culture c in `state`. In a batch of several cultures the state must be at the
-    /// batch's step (they all step together); a batch of one takes the state's step.
-    pub fn restore_state(&mut self, c: usize, state: &SimState) -> Result<(), EngineError> {
-        let net = self.culture(c)?;
-        let packed = state.packed_for(net)?;
-        if self.cultures() > 1 && state.step != self.step {
-            return Err(EngineError::StateStep {
-                state_step: state.step,
-                cultures: self.cultures(),
-                step: self.step,
-            });
-        }
-        let slots = net.ring_slots;
-        let (place, queue) = (&self.place, &self.ctx.queue);
-        let n = place.neurons();
-        let r = place.neuron_range(c);
-        for s in 0..STATE_SECTIONS {
-            let m = r.len();
-            let at = ((s * n + r.start) * 4) as u64;
-            queue.write_buffer(
-                &self.buffers.state,
-                at,
-                bytemuck::cast_slice(&packed[s * m..(s + 1) * m]),
-            );
-        }
-        queue.write_buffer(
-            &self.buffers.last_spike,
-            (r.start * 4) as u64,
-            bytemuck::cast_slice(&state.last_spike),
-        );
-        let ring = if self.cultures() == 1 && slots == place.ring_slots {
-            state.ring.clone()
-        } else {
-            let mut batch: Vec<i32> = cast_vec(
-                &self.read_back(&[(&self.buffers.ring, 0, place.ring_len() as u64 * 4)])?[0],
-            );
-            pack::ring_from_culture(place, c, slots, state.step, &state.ring, &mut batch);
-            batch
-        };
-        queue.write_buffer(&self.buffers.ring, 0, bytemuck::cast_slice(&ring));
-        self.step = state.step;
         Ok(())
     }
 

@@ -16,8 +16,9 @@ pub(super) struct KernelPipeline {
     pub bind_group: wgpu::BindGroup,
 }
 
-/// The four kernels' pipelines, indexed by `Kernel as usize`.
-pub(super) struct Pipelines(Vec<KernelPipeline>);
+/// The kernels' pipelines, indexed by `Kernel as usize` (the learn kernels' only where the
+/// culture learns).
+pub(super) struct Pipelines(Vec<Option<KernelPipeline>>);
 
 impl Pipelines {
     /// Every kernel's pipeline and bind group; a validation error of any is returned.
@@ -29,7 +30,10 @@ impl Pipelines {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let kernels = KERNELS
             .iter()
-            .map(|d| make(device, float_mode, d.kernel, buffers))
+            .map(|d| match kernel_buffers(d.kernel, buffers) {
+                Some(bound) => make(device, float_mode, d.kernel, buffers, bound).map(Some),
+                None => Ok(None),
+            })
             .collect::<Result<Vec<_>, _>>();
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(EngineError::Pipeline(e));
@@ -37,15 +41,53 @@ impl Pipelines {
         Ok(Pipelines(kernels?))
     }
 
-    pub fn get(&self, kernel: Kernel) -> &KernelPipeline {
-        &self.0[kernel as usize]
+    /// A kernel's pipeline; `None` for a learn kernel where the culture does not learn.
+    pub fn get(&self, kernel: Kernel) -> Option<&KernelPipeline> {
+        self.0[kernel as usize].as_ref()
     }
 }
 
 /// The buffers a kernel binds from binding 2 on (0 is `sim`, 1 the per-step block), in its
-/// shader's declaration order.
-fn kernel_buffers(kernel: Kernel, b: &Buffers) -> Vec<&wgpu::Buffer> {
-    match kernel {
+/// shader's declaration order; `None` for a learn kernel where the culture does not learn.
+fn kernel_buffers(kernel: Kernel, b: &Buffers) -> Option<Vec<&wgpu::Buffer>> {
+    if kernel.learns() {
+        let l = b.learn.as_ref()?;
+        return Some(match kernel {
+            Kernel::LearnArrivals => vec![
+                &l.params,
+                &b.syn,
+                &l.queue_count,
+                &l.queue,
+                &l.post,
+                &b.weights,
+                &l.pre,
+            ],
+            Kernel::LearnSpikes => vec![
+                &l.params,
+                &b.counters,
+                &b.spikes,
+                &l.in_ptr,
+                &l.in_syn,
+                &l.pre,
+                &b.weights,
+                &l.post,
+                &l.rate,
+                &l.queue_count,
+            ],
+            Kernel::LearnQueue => vec![
+                &l.params,
+                &b.counters,
+                &b.spikes,
+                &b.neurons,
+                &b.row_ptr,
+                &b.syn,
+                &l.queue_count,
+                &l.queue,
+            ],
+            _ => vec![&l.params, &l.in_ptr, &l.in_syn, &b.weights, &l.rate],
+        });
+    }
+    Some(match kernel {
         Kernel::Inject => vec![&b.stim_amp, &b.stim_entries, &b.ring],
         Kernel::Integrate => vec![
             &b.neurons,
@@ -69,8 +111,8 @@ fn kernel_buffers(kernel: Kernel, b: &Buffers) -> Vec<&wgpu::Buffer> {
             &b.state,
             &b.ring,
         ],
-        Kernel::Readout => vec![&b.state, &b.readout_ptr, &b.readout_entries, &b.pad_out],
-    }
+        _ => vec![&b.state, &b.readout_ptr, &b.readout_entries, &b.pad_out],
+    })
 }
 
 fn layout_entry(binding: u32, b: Binding) -> wgpu::BindGroupLayoutEntry {
@@ -128,10 +170,10 @@ fn make(
     float_mode: GpuFloat,
     kernel: Kernel,
     buffers: &Buffers,
+    bound: Vec<&wgpu::Buffer>,
 ) -> Result<KernelPipeline, EngineError> {
     let name = kernel.name();
     let bindings = kernel.bindings();
-    let bound = kernel_buffers(kernel, buffers);
     if bound.len() + 2 != bindings.len() {
         return Err(EngineError::Bindings {
             kernel,
