@@ -153,9 +153,14 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
 
 /// The table's line of seconds per simulated second in each kernel.
 fn kernel_line(s: &crate::engine::KernelTimes) -> String {
+    let learn = if s.learn > 0.0 {
+        format!(", learn {:.4} s", s.learn)
+    } else {
+        String::new()
+    };
     format!(
         "       per simulated s: inject {:.4} s, integrate {:.4} s, deliver {:.4} s, readout \
-         {:.4} s\n",
+         {:.4} s{learn}\n",
         s.inject, s.integrate, s.deliver, s.readout
     )
 }

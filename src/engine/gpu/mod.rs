@@ -205,21 +205,17 @@ impl GpuBatch {
     }
 
     /// Invocations of a kernel per step: one per stimulation entry, neuron, spike-list stride
-    /// slot, or pad (of the whole batch); the arrivals' stride over the queue's list is as
-    /// wide as four per neuron (at most the list's length and deliver's width).
+    /// slot, or pad (of the whole batch); the arrivals stride over the queue's list as widely
+    /// as deliver over the spike list.
     fn invocations(&self, kernel: Kernel) -> u32 {
         let n = self.place.neurons() as u32;
         match kernel {
             Kernel::Inject => self.nets.iter().map(|x| x.stim_entries.len() as u32).sum(),
             Kernel::Integrate | Kernel::LearnScale => n,
-            Kernel::Deliver | Kernel::LearnSpikes | Kernel::LearnQueue => {
+            Kernel::Deliver | Kernel::LearnArrivals | Kernel::LearnSpikes | Kernel::LearnQueue => {
                 n.min(DELIVER_INVOCATIONS)
             }
             Kernel::Readout => self.place.pads() as u32,
-            Kernel::LearnArrivals => {
-                let cap = self.buffers.learn.as_ref().map_or(0, |l| l.sizes.cap);
-                cap.min(n.saturating_mul(4)).min(DELIVER_INVOCATIONS)
-            }
         }
     }
     /// Record copies of `(buffer, source offset, length)` ranges into the staging buffer, one
