@@ -146,6 +146,15 @@ pub fn bench(a: BenchArgs) -> Result<ExitCode> {
         if let Some(s) = &r.kernel_seconds_per_bio_s {
             t.push_str(&kernel_line(s));
         }
+        if let Some(g) = r.integrate_gbytes_per_s {
+            let triad = r.triad_gbytes_per_s.map_or(String::new(), |m| {
+                format!(" against a triad of {m:.1} GB/s")
+            });
+            t.push_str(&format!(
+                "       integrate moves {} bytes per neuron-step: {g:.1} GB/s{triad}\n",
+                r.integrate_bytes_per_neuron_step
+            ));
+        }
     }
     stdout(&t)?;
     Ok(ExitCode::SUCCESS)

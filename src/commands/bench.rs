@@ -29,21 +29,69 @@ pub struct BenchRow {
     /// Seconds per simulated second in each kernel: CPU clock around each kernel function; GPU
     /// timestamps between dispatches, where the adapter has them (absent otherwise).
     pub kernel_seconds_per_bio_s: Option<KernelTimes>,
-    /// GPU: `integrate`'s memory traffic per second of its own time, GB/s
-    /// ([`INTEGRATE_BYTES_PER_NEURON_STEP`](crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP)
-    /// per neuron-step; against the card's bandwidth, the kernel's share of its roofline).
+    /// `integrate`'s memory traffic per second of its own time, GB/s (its counted bytes per
+    /// neuron-step, [`BenchRow::integrate_bytes_per_neuron_step`], × neurons × steps ÷ its
+    /// seconds; against the machine's bandwidth, the kernel's share of its roofline).
     pub integrate_gbytes_per_s: Option<f64>,
+    /// The bytes `integrate` moves per neuron-step, counted from the code
+    /// ([`cpu::INTEGRATE_BYTES_PER_NEURON_STEP`](crate::engine::cpu::INTEGRATE_BYTES_PER_NEURON_STEP),
+    /// [`gpu::INTEGRATE_BYTES_PER_NEURON_STEP`](crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP)).
+    pub integrate_bytes_per_neuron_step: u64,
+    /// CPU rows: this machine's memory bandwidth in the same run, a STREAM-like triad on every
+    /// thread of the engine's pool ([`triad_gbytes_per_s`]); absent for the GPU.
+    pub triad_gbytes_per_s: Option<f64>,
 }
 
-/// `integrate`'s GB/s on the GPU, from its seconds per simulated second.
+/// The bytes `integrate` moves per neuron-step on an engine.
+fn integrate_bytes(kind: EngineKind) -> u64 {
+    match kind {
+        EngineKind::Cpu => crate::engine::cpu::INTEGRATE_BYTES_PER_NEURON_STEP,
+        EngineKind::Gpu => crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP,
+    }
+}
+
+/// `integrate`'s GB/s, from its seconds per simulated second.
 fn integrate_gbytes_per_s(
     kind: EngineKind,
     neurons: usize,
     s: Option<&KernelTimes>,
 ) -> Option<f64> {
-    let s = s.filter(|s| kind == EngineKind::Gpu && s.integrate > 0.0)?;
-    let bytes = crate::engine::gpu::INTEGRATE_BYTES_PER_NEURON_STEP as f64;
+    let s = s.filter(|s| s.integrate > 0.0)?;
+    let bytes = integrate_bytes(kind) as f64;
     Some(bytes * neurons as f64 * 1000.0 / s.integrate / 1e9)
+}
+
+/// Elements of each array of the triad: 3 × 160 MB, far beyond any cache.
+const TRIAD_LEN: usize = 20 << 20;
+
+/// The machine's memory bandwidth as STREAM's triad measures it (McCalpin 1995): a = b + s·c
+/// over f64 arrays of [`TRIAD_LEN`], split over every thread of rayon's pool (the CPU engine's
+/// threads), best of five passes after one untimed pass (which also maps the pages); 24 bytes
+/// per element, as STREAM counts (the write-allocate read of `a` is not counted).
+pub fn triad_gbytes_per_s() -> f64 {
+    use rayon::prelude::*;
+    let mut a = vec![0f64; TRIAD_LEN];
+    let b = vec![1f64; TRIAD_LEN];
+    let c = vec![2f64; TRIAD_LEN];
+    let chunk = TRIAD_LEN.div_ceil(rayon::current_num_threads().max(1));
+    let mut best = f64::INFINITY;
+    for pass in 0..6 {
+        let s = 3.0 + pass as f64;
+        let t = Instant::now();
+        a.par_chunks_mut(chunk)
+            .zip(b.par_chunks(chunk).zip(c.par_chunks(chunk)))
+            .for_each(|(a, (b, c))| {
+                for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+                    *a = b + s * c;
+                }
+            });
+        let dt = t.elapsed().as_secs_f64();
+        std::hint::black_box(&a);
+        if pass > 0 {
+            best = best.min(dt);
+        }
+    }
+    (24 * TRIAD_LEN) as f64 / best / 1e9
 }
 
 pub use crate::engine::KernelTimes;
@@ -199,6 +247,8 @@ fn measure(
             net.neurons(),
             kernel.as_ref(),
         ),
+        integrate_bytes_per_neuron_step: integrate_bytes(engine.kind()),
+        triad_gbytes_per_s: (engine.kind() == EngineKind::Cpu).then(triad_gbytes_per_s),
         kernel_seconds_per_bio_s: kernel,
     })
 }

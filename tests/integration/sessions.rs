@@ -274,6 +274,16 @@ fn bench_with_a_biological_warmup_measures_the_same_window_every_time() {
     for r in &rows {
         assert_eq!(r["warmup_bio_seconds"], 0.25, "{r}");
         assert!(r["mean_rate_hz"].as_f64().unwrap() > 0.0, "{r}");
+        // The memory figures: the counted bytes, integrate's bandwidth from them, and the
+        // machine's triad measured in the same run (a real measurement: positive, finite, and
+        // below anything a 2026 machine reaches).
+        assert_eq!(r["integrate_bytes_per_neuron_step"], 62, "{r}");
+        let gbs = r["integrate_gbytes_per_s"]
+            .as_f64()
+            .expect("integrate GB/s");
+        let triad = r["triad_gbytes_per_s"].as_f64().expect("triad GB/s");
+        assert!(gbs > 0.0 && gbs.is_finite(), "{r}");
+        assert!(triad > 0.1 && triad < 5000.0, "{r}");
     }
     assert_eq!(rows[0]["mean_rate_hz"], rows[1]["mean_rate_hz"]);
     let o = culturesim(&["bench", "--neurons", "3000", "--warmup", "1e9"]);

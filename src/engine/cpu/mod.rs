@@ -49,6 +49,16 @@ use super::{
     Kernel, KernelTimes, Network, S_ADAPT, S_NMDA, SimParams, SimState,
 };
 
+/// Bytes the CPU engine's `integrate` moves per neuron on an unstimulated step where the neuron
+/// does not spike and its ring block has input, with the slow currents live (the default
+/// culture), counted from `neuron.rs`, `chunk.rs` and `spikes.rs`: the excitatory and inhibitory
+/// ring cells read and cleared (16), a, b and the noise scale read (12), v, u, the adaptation
+/// and NMDA-like currents read and written (32), the spike flag written and scanned (2). The
+/// noise itself is computed, not loaded; `deliver`'s writes go per synaptic event, not per
+/// neuron. `bench` turns it into `integrate_gbytes_per_s`, the number to hold against the
+/// machine's memory bandwidth (`triad_gbytes_per_s`).
+pub const INTEGRATE_BYTES_PER_NEURON_STEP: u64 = 62;
+
 /// Neuron parameters as a structure of arrays.
 #[derive(Debug, Clone, Default)]
 pub struct NeuronSoa {
