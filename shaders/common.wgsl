@@ -183,9 +183,13 @@ fn rng_normal(k0: u32, k1: u32, neuron: u32, step: u32) -> f32 {
     return select(z.x, z.y, (step & 1u) != 0u);
 }
 
-// The learn kernels' parameters. Rust twin: engine::LearnParams (decay: e^(-d/tau+) for
-// d = 0 .. STDP_WINDOW - 1, then e^(-d/tau-), four per vec4).
+// The learn kernels' parameters, one per culture of a batch. Rust twin: engine::LearnParams
+// (decay: e^(-d/tau+) for d = 0 .. STDP_WINDOW - 1, then e^(-d/tau-), four per vec4).
 struct LearnParams {
+    enabled: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
     rule: u32,
     pairing: u32,
     w_max: i32,

@@ -18,21 +18,25 @@
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let t = stp.step;
     let count = counters[stp.list_counter];
+    let slots = queue_slots();
+    let cap = queue_cap();
     let stride = nwg.x * nwg.y * WORKGROUP;
     for (var s = global_index(gid, nwg); s < count; s += stride) {
         let i = spikes[s];
-        // Only excitatory cells' synapses are plastic (Learning::plastic).
-        if (neurons[i].kind & 1u) != 0u {
+        // Only excitatory cells' synapses are plastic (Learning::plastic), and only in a
+        // culture that learns.
+        let kind = neurons[i].kind;
+        if (kind & 1u) != 0u || !learns(culture_of(kind)) {
             continue;
         }
         let end = row_ptr[i + 1u];
         for (var k = row_ptr[i]; k < end; k++) {
-            let list = (t + (syn[k] >> 24u)) % lp.queue_slots;
+            let list = (t + (syn[k] >> 24u)) % slots;
             let e = atomicAdd(&queue_count[list], 1u);
-            if e < lp.queue_cap {
-                queue[list * lp.queue_cap + e] = k;
+            if e < cap {
+                queue[list * cap + e] = k;
             } else {
-                atomicAdd(&queue_count[lp.queue_slots], 1u);
+                atomicAdd(&queue_count[slots], 1u);
             }
         }
     }

@@ -100,30 +100,30 @@ pub const KERNELS: [KernelDef; 8] = [
         kernel: Kernel::LearnArrivals,
         name: "learn_arrivals",
         source: learn_source!("learn_arrivals.wgsl"),
-        // sim, stp, learn, syn, queue_count, queue, post, weights, pre
-        bindings: &[UNI, DYN, UNI, RO, RO, RO, RO, RW, RW],
+        // sim, stp, learn, neurons, syn, queue_count, queue, post, weights, pre
+        bindings: &[UNI, DYN, RO, RO, RO, RO, RO, RO, RW, RW],
     },
     KernelDef {
         kernel: Kernel::LearnSpikes,
         name: "learn_spikes",
         source: learn_source!("learn_spikes.wgsl"),
-        // sim, stp, learn, counters, spikes, in_ptr, in_syn, pre, weights, post, rate,
-        // queue_count
-        bindings: &[UNI, DYN, UNI, RO, RO, RO, RO, RO, RW, RW, RW, RW],
+        // sim, stp, learn, neurons, counters, spikes, in_ptr, in_syn, pre, weights, post,
+        // rate, queue_count
+        bindings: &[UNI, DYN, RO, RO, RO, RO, RO, RO, RO, RW, RW, RW, RW],
     },
     KernelDef {
         kernel: Kernel::LearnQueue,
         name: "learn_queue",
         source: learn_source!("learn_queue.wgsl"),
         // sim, stp, learn, counters, spikes, neurons, row_ptr, syn, queue_count, queue
-        bindings: &[UNI, DYN, UNI, RO, RO, RO, RO, RO, RW, RW],
+        bindings: &[UNI, DYN, RO, RO, RO, RO, RO, RO, RW, RW],
     },
     KernelDef {
         kernel: Kernel::LearnScale,
         name: "learn_scale",
         source: learn_source!("learn_scale.wgsl"),
-        // sim, stp, learn, in_ptr, in_syn, weights, rate
-        bindings: &[UNI, DYN, UNI, RO, RO, RW, RW],
+        // sim, stp, learn, neurons, in_ptr, in_syn, weights, rate
+        bindings: &[UNI, DYN, RO, RO, RO, RO, RW, RW],
     },
 ];
 

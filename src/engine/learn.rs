@@ -152,7 +152,7 @@ impl Learning {
             .is_some_and(|h| t.wrapping_add(1).is_multiple_of(h.period))
     }
 
-    /// The learn kernels' uniform, for an arrival queue of `queue_slots` lists of `queue_cap`
+    /// The learn kernels' parameters of this culture, for an arrival queue of `queue_slots` lists of `queue_cap`
     /// entries.
     pub fn params(&self, queue_slots: u32, queue_cap: u32) -> LearnParams {
         let mut decay = [[0f32; 4]; STDP_WINDOW / 2];
@@ -161,6 +161,8 @@ impl Learning {
         }
         let h = self.scaling;
         LearnParams {
+            enabled: 1,
+            _pad: [0; 3],
             rule: match self.rule {
                 StdpRule::Additive => RULE_ADDITIVE,
                 StdpRule::Multiplicative => RULE_MULTIPLICATIVE,

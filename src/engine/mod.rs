@@ -242,12 +242,6 @@ pub enum EngineError {
     BatchTooLong { steps: usize, max: usize },
     #[error("a GPU batch needs a culture")]
     EmptyBatch,
-    /// `plasticity.stdp.enabled` in a GPU batch of several cultures.
-    #[error(
-        "GPU: long-term plasticity (plasticity.stdp.enabled = true) runs in GPU batches of one \
-         culture only so far, not {cultures}; use gpu_batch = 1 or --engine cpu"
-    )]
-    LearningInBatch { cultures: usize },
     /// The GPU's STDP arrival queue is full (a culture too large for the device's largest
     /// binding, in a step with more arrivals than it holds).
     #[error(

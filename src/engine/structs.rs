@@ -234,11 +234,16 @@ pub const RULE_MULTIPLICATIVE: u32 = 1;
 pub const PAIRING_NEAREST: u32 = 0;
 pub const PAIRING_ALL_TO_ALL: u32 = 1;
 
-/// The learn kernels' parameters (uniform; see [`crate::engine::learn`]). WGSL twin:
+/// The learn kernels' parameters, one per culture of a GPU batch (see
+/// [`crate::engine::learn`]). WGSL twin:
 /// `LearnParams` in `shaders/common.wgsl`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct LearnParams {
+    /// 1 where the culture learns; 0 for a culture of a GPU batch that does not (the learn
+    /// kernels leave its cells alone).
+    pub enabled: u32,
+    pub _pad: [u32; 3],
     /// [`RULE_ADDITIVE`] or [`RULE_MULTIPLICATIVE`].
     pub rule: u32,
     /// [`PAIRING_NEAREST`] or [`PAIRING_ALL_TO_ALL`].

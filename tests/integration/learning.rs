@@ -158,8 +158,7 @@ fn the_strict_gpu_learns_the_cpu_weights_bit_for_bit() {
 }
 
 /// A GPU state with STDP resumes on the GPU and on the CPU as the uninterrupted run goes on; a
-/// CPU state resumes on the GPU; a batch of several learning cultures is refused with the
-/// reason, before any work.
+/// CPU state resumes on the GPU.
 #[test]
 #[cfg_attr(
     not(gpu_tests),
@@ -184,16 +183,91 @@ fn gpu_learning_saves_and_resumes_on_either_engine() {
     let mut e = gpu_engine(net.clone(), GpuFloat::Strict, 100);
     e.restore_state(&d.save_state().unwrap()).unwrap();
     assert!(run(&mut e, 400, 100, &pulses) == cont, "CPU → GPU");
-    match culturesim::engine::gpu::GpuBatch::new(
-        vec![net.clone(), net],
-        GpuFloat::Strict,
-        10,
-        1 << 16,
-        false,
-    ) {
-        Err(EngineError::LearningInBatch { cultures: 2 }) => {}
-        Err(e) => panic!("another error: {e}"),
-        Ok(_) => panic!("a batch of two learning cultures opened"),
+}
+
+/// A GPU batch of three cultures, two that learn (other seeds, other rules) and one that does
+/// not: each culture's outputs and saved state are bit for bit its own CPU run's; a culture's
+/// state goes back into the batch (the others' arrivals kept) and the batch goes on as before.
+#[test]
+#[cfg_attr(
+    not(gpu_tests),
+    ignore = "no Vulkan driver found at build time: apt-get install mesa-vulkan-drivers"
+)]
+fn each_learning_culture_of_a_gpu_batch_is_its_own_cpu_run() {
+    use culturesim::engine::BatchOutput;
+    use culturesim::engine::gpu::GpuBatch;
+    let nets = vec![
+        plastic(),
+        net_with(&[]),
+        net_with(&[
+            "plasticity.stdp.enabled=true",
+            "run.seed=2",
+            "plasticity.stdp.rule=\"multiplicative\"",
+            "plasticity.stdp.scaling=true",
+            "plasticity.stdp.scaling_period_s=0.2",
+        ]),
+    ];
+    let steps = 600;
+    let mut batch = GpuBatch::new(nets.clone(), GpuFloat::Strict, 100, 1 << 20, false).unwrap();
+    let amps = |net: &Network, first: u64, b: usize| -> Vec<f32> {
+        let pads = net.pads();
+        (0..b * pads)
+            .map(|k| pulses(first + (k / pads) as u64, k % pads))
+            .collect()
+    };
+    let mut got: Vec<Vec<BatchOutput>> = vec![Vec::new(); nets.len()];
+    let mut saved = None;
+    for s in 0..steps / 100 {
+        let stims: Vec<Vec<f32>> = nets.iter().map(|n| amps(n, s as u64 * 100, 100)).collect();
+        let refs: Vec<&[f32]> = stims.iter().map(|v| v.as_slice()).collect();
+        let mut outs = vec![BatchOutput::default(); nets.len()];
+        batch.step_cultures(&refs, 100, &mut outs).unwrap();
+        for (g, o) in got.iter_mut().zip(outs) {
+            g.push(o);
+        }
+        if s == 2 {
+            saved = Some(batch.save_state(2).unwrap());
+        }
+    }
+    for (c, net) in nets.iter().enumerate() {
+        let mut cpu = CpuEngine::new(net.clone(), 1 << 20);
+        let want = run(&mut cpu, steps, 100, &pulses);
+        assert!(
+            got[c] == want,
+            "culture {c}: the batch's outputs differ from its CPU run"
+        );
+        let (a, b) = (cpu.save_state().unwrap(), batch.save_state(c).unwrap());
+        assert_eq!(a.plastic.is_some(), net.learning.is_some(), "culture {c}");
+        assert!(a == b, "culture {c}: the saved states differ");
+    }
+    // A fresh batch in which culture 2 was not stimulated (so learned otherwise) for 300
+    // steps; its state saved at step 300 put back, every culture goes on as in the first batch.
+    let mut again = GpuBatch::new(nets.clone(), GpuFloat::Strict, 100, 1 << 20, false).unwrap();
+    for s in 0..3 {
+        let mut stims: Vec<Vec<f32>> = nets.iter().map(|n| amps(n, s * 100, 100)).collect();
+        stims[2].iter_mut().for_each(|a| *a = 0.0);
+        let refs: Vec<&[f32]> = stims.iter().map(|v| v.as_slice()).collect();
+        let mut outs = vec![BatchOutput::default(); nets.len()];
+        again.step_cultures(&refs, 100, &mut outs).unwrap();
+        if s == 2 {
+            assert!(
+                outs[2] != got[2][2],
+                "the unstimulated culture did not diverge"
+            );
+        }
+    }
+    again.restore_state(2, saved.as_ref().unwrap()).unwrap();
+    for s in 3..6 {
+        let stims: Vec<Vec<f32>> = nets.iter().map(|n| amps(n, s * 100, 100)).collect();
+        let refs: Vec<&[f32]> = stims.iter().map(|v| v.as_slice()).collect();
+        let mut outs = vec![BatchOutput::default(); nets.len()];
+        again.step_cultures(&refs, 100, &mut outs).unwrap();
+        for (c, o) in outs.into_iter().enumerate() {
+            assert!(
+                o == got[c][s as usize],
+                "culture {c}, batch {s} after the restore"
+            );
+        }
     }
 }
 

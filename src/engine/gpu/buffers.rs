@@ -24,7 +24,7 @@ const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
     .union(wgpu::BufferUsages::COPY_SRC);
 
 /// Byte sizes of the buffers that depend on the culture and the batch.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(super) struct Sizes {
     pub ring: u64,
     pub state: u64,
@@ -64,8 +64,8 @@ impl Sizes {
             + self.state
             + self.ring
             + self.state / STATE_SECTIONS as u64
-            + self.learn.map_or(0, |_| 4);
-        sum.max(self.learn.map_or(0, |l| l.largest()))
+            + self.learn.as_ref().map_or(0, |_| 4);
+        sum.max(self.learn.as_ref().map_or(0, |l| l.largest()))
     }
 
     /// Every buffer against the device's largest binding and buffer (`synapses`: the batch's).

@@ -85,9 +85,6 @@ impl GpuBatch {
         if k == 0 {
             return Err(EngineError::EmptyBatch);
         }
-        if k > 1 && nets.iter().any(|n| n.learning.is_some()) {
-            return Err(EngineError::LearningInBatch { cultures: k });
-        }
         let max_batch = max_batch.max(1);
         let place = Placement::new(&nets, max_batch);
         let ctx = Context::open(float_mode, timing, max_batch)?;
@@ -96,15 +93,8 @@ impl GpuBatch {
             .limits
             .max_storage_buffer_binding_size
             .min(ctx.limits.max_buffer_size);
-        sizes.learn = nets[0].learning.as_ref().map(|l| {
-            LearnSizes::new(
-                l,
-                nets[0].neurons(),
-                nets[0].syn.len(),
-                place.ring_slots,
-                limit,
-            )
-        });
+        let learns = nets.iter().any(|n| n.learning.is_some());
+        sizes.learn = learns.then(|| LearnSizes::new(&nets, place.ring_slots, limit));
         let synapses = nets.iter().map(|n| n.syn.len() as u64).sum();
         sizes
             .check(&place, synapses, &ctx.limits)
@@ -125,11 +115,15 @@ impl GpuBatch {
         let packed = pack::pack(&nets, &place, raster_capacity)?;
         let mut buffers = Buffers::create(&ctx.device, &packed, &place, &sizes);
         drop(packed);
-        if let (Some(l), Some(ls)) = (&nets[0].learning, sizes.learn) {
-            let lb = LearnBuffers::create(&ctx.device, l, ls);
-            let net = &nets[0];
-            let fresh = Plastic::new(l, &net.weights, net.neurons(), place.ring_slots);
-            lb.write(&ctx.queue, &buffers.weights, &fresh)?;
+        if let Some(ls) = sizes.learn.clone() {
+            let lb = LearnBuffers::create(&ctx.device, &nets, ls);
+            // Nothing learned yet: each learning culture's traces from scratch, no arrivals.
+            for (c, net) in nets.iter().enumerate() {
+                if let Some(l) = &net.learning {
+                    let fresh = Plastic::new(l, &net.weights, net.neurons(), net.ring_slots);
+                    lb.write(&ctx.queue, &buffers.weights, c, &fresh, &lb.empty());
+                }
+            }
             buffers.learn = Some(lb);
         }
         let pipelines = Pipelines::create(&ctx.device, float_mode, &buffers)?;
@@ -303,10 +297,10 @@ impl GpuBatch {
             let offset = [(s as u64 * STEP_PARAMS_STRIDE) as u32];
             let stimulated = p.stimulated != 0;
             stamp(&mut pass, s, 0);
-            let scales = self.nets[0]
-                .learning
-                .as_ref()
-                .is_some_and(|l| l.scales_at(p.step));
+            let scales = self
+                .nets
+                .iter()
+                .any(|n| n.learning.as_ref().is_some_and(|l| l.scales_at(p.step)));
             for kernel in Kernel::ALL {
                 let skip = match kernel {
                     Kernel::Inject => !(stimulated && self.invocations(Kernel::Inject) > 0),

@@ -55,6 +55,7 @@ fn kernel_buffers(kernel: Kernel, b: &Buffers) -> Option<Vec<&wgpu::Buffer>> {
         return Some(match kernel {
             Kernel::LearnArrivals => vec![
                 &l.params,
+                &b.neurons,
                 &b.syn,
                 &l.queue_count,
                 &l.queue,
@@ -64,6 +65,7 @@ fn kernel_buffers(kernel: Kernel, b: &Buffers) -> Option<Vec<&wgpu::Buffer>> {
             ],
             Kernel::LearnSpikes => vec![
                 &l.params,
+                &b.neurons,
                 &b.counters,
                 &b.spikes,
                 &l.in_ptr,
@@ -84,7 +86,9 @@ fn kernel_buffers(kernel: Kernel, b: &Buffers) -> Option<Vec<&wgpu::Buffer>> {
                 &l.queue_count,
                 &l.queue,
             ],
-            _ => vec![&l.params, &l.in_ptr, &l.in_syn, &b.weights, &l.rate],
+            _ => vec![
+                &l.params, &b.neurons, &l.in_ptr, &l.in_syn, &b.weights, &l.rate,
+            ],
         });
     }
     Some(match kernel {

@@ -2,6 +2,7 @@
 //! spikes and ring (mapped between the batch's layout and the culture's own), and where it
 //! learns, the learned state of [`super::learn`].
 
+use super::learn::LearnBuffers;
 use super::{GpuBatch, Plastic, cast_vec, pack};
 use crate::engine::{EngineError, STATE_SECTIONS, SimState};
 
@@ -22,16 +23,21 @@ impl GpuBatch {
         let last: Vec<u32> = cast_vec(&parts[1]);
         let ring = pack::ring_to_culture(&self.place, c, slots, self.step, &cast_vec(&parts[2]));
         let mut saved = SimState::from_packed(self.step, &state, last[r].to_vec(), ring);
-        if let Some(l) = &self.buffers.learn {
-            // One learn buffer per read-back (the staging buffer holds the largest).
-            let parts = l
-                .reads(&self.buffers.weights)
-                .into_iter()
-                .map(|(buf, len)| Ok(self.read_back(&[(buf, 0, len)])?.remove(0)))
-                .collect::<Result<Vec<_>, EngineError>>()?;
-            saved.plastic = Some(l.plastic(&parts)?);
+        if let (Some(l), Some(_)) = (&self.buffers.learn, &net.learning) {
+            let parts = self.learn_parts(l, 6)?;
+            saved.plastic = Some(l.plastic(c, &parts, slots, self.step)?);
         }
         Ok(saved)
+    }
+
+    /// The first `count` parts of [`LearnBuffers::reads`], one learn buffer per read-back
+    /// (the staging buffer holds the largest).
+    fn learn_parts(&self, l: &LearnBuffers, count: usize) -> Result<Vec<Vec<u8>>, EngineError> {
+        l.reads(&self.buffers.weights)
+            .into_iter()
+            .take(count)
+            .map(|(buf, len)| Ok(self.read_back(&[(buf, 0, len)])?.remove(0)))
+            .collect()
     }
 
     /// Put culture c in `state`. In a batch of several cultures the state must be at the
@@ -51,18 +57,21 @@ impl GpuBatch {
         // state without it starts this engine's learning afresh from the grown weights (as on
         // the CPU). Checked before anything is written.
         let plastic = match (&self.buffers.learn, &state.plastic, &net.learning) {
-            (None, None, _) => None,
-            (Some(l), Some(p), _) => {
-                l.fits(p)?;
-                Some(std::borrow::Cow::Borrowed(p))
-            }
-            (Some(_), None, Some(learning)) => Some(std::borrow::Cow::Owned(Plastic::new(
-                learning,
-                &net.weights,
-                net.neurons(),
-                slots,
-            ))),
+            (_, None, None) => None,
+            (Some(l), Some(p), Some(_)) => Some((l, std::borrow::Cow::Borrowed(p))),
+            (Some(l), None, Some(learning)) => Some((
+                l,
+                std::borrow::Cow::Owned(Plastic::new(learning, &net.weights, net.neurons(), slots)),
+            )),
             _ => return Err(EngineError::ForeignState),
+        };
+        // The batch's queue with this culture's entries replaced, before anything is written.
+        let merged = match &plastic {
+            Some((l, p)) => {
+                let lists = l.queue_of(&self.learn_parts(l, 2)?)?;
+                Some(l.merged(c, p, slots, state.step, lists)?)
+            }
+            None => None,
         };
         let (place, queue) = (&self.place, &self.ctx.queue);
         let n = place.neurons();
@@ -91,8 +100,8 @@ impl GpuBatch {
             batch
         };
         queue.write_buffer(&self.buffers.ring, 0, bytemuck::cast_slice(&ring));
-        if let (Some(l), Some(p)) = (&self.buffers.learn, plastic) {
-            l.write(queue, &self.buffers.weights, &p)?;
+        if let (Some((l, p)), Some(lists)) = (&plastic, &merged) {
+            l.write(queue, &self.buffers.weights, c, p, lists);
         }
         self.step = state.step;
         Ok(())
