@@ -59,10 +59,17 @@ pub fn run(
     notice: &mut dyn FnMut(&str),
 ) -> Result<RunSummary, SimulationError> {
     let scene = &loaded.scene;
-    let duration_s = opts
-        .duration_s
-        .or(scene.run.duration_s)
-        .unwrap_or_else(|| scene.stimulus.schedule_s());
+    // With a `[training]` protocol and no length given, the run ends with the protocol (at
+    // most the protocol's longest, every cycle at its most stimuli).
+    let until_trained =
+        scene.training.is_some() && opts.duration_s.is_none() && scene.run.duration_s.is_none();
+    let duration_s =
+        opts.duration_s
+            .or(scene.run.duration_s)
+            .unwrap_or_else(|| match &scene.training {
+                Some(t) => t.longest_s().max(scene.stimulus.schedule_s()),
+                None => scene.stimulus.schedule_s(),
+            });
     if !(duration_s > 0.0 && duration_s.is_finite()) {
         return Err(SessionError::Invalid(
             "the run has no length: give --duration SECONDS or stimulus epochs".into(),
@@ -123,7 +130,8 @@ pub fn run(
     let mut done = 0u64;
     let mut result = Ok(());
     // The simulation watches the stop flag (Ctrl-C, SIGTERM) between its batches.
-    while done < total_steps && !sim.interrupted() {
+    let trained = |sim: &Simulation| until_trained && sim.training_done() == Some(true);
+    while done < total_steps && !sim.interrupted() && !trained(&sim) {
         let steps = (total_steps - done).min(batch);
         match sim.advance(steps, None) {
             Ok(n) => done += n,
@@ -135,6 +143,7 @@ pub fn run(
         bar.set_position(done);
     }
     bar.finish_and_clear();
+    let finished_training = trained(&sim);
     // The culture as it ends (learned weights), complete or interrupted.
     if result.is_ok()
         && let Some(path) = &opts.save_culture
@@ -153,7 +162,7 @@ pub fn run(
     result?;
     closed?;
     let Finished { mut summary, end } = finished;
-    summary.interrupted = done < total_steps;
+    summary.interrupted = done < total_steps && !finished_training;
     if let (Some(dir), Some(data)) = (&opts.plots, &end.chain.plot) {
         crate::io::plot::session::write_plots(
             dir,

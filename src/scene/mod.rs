@@ -1,5 +1,5 @@
 //! Scenes: one TOML file describes one experiment (dish, plating, growth, neurons, electrodes,
-//! pharmacology, stimulus schedule, backend, control, arm, camera, run).
+//! pharmacology, stimulus schedule, backend, control, arm, camera, training, run).
 //!
 //! The structs here are plain serde data with `deny_unknown_fields`; every field has a default,
 //! and [`Scene::default`] is the paper's culture and run (Shultz et al. 2014). Units are in the key
@@ -15,6 +15,7 @@ pub mod memory;
 mod pharmacology;
 mod stage;
 mod stimulation;
+mod training;
 pub mod validate;
 
 pub use closed_loop::*;
@@ -24,6 +25,7 @@ pub use dynamics::*;
 pub use load::{LoadedScene, SceneError, load_scene, load_scene_text, parse_scene_text};
 pub use pharmacology::*;
 pub use stimulation::*;
+pub use training::*;
 pub use validate::Invalid;
 
 use serde::{Deserialize, Serialize};
@@ -71,6 +73,8 @@ pub struct Scene {
     #[serde(rename = "loop")]
     pub closed_loop: ClosedLoop,
     pub lsl: Lsl,
+    /// A training protocol run on top of the schedule (absent: none).
+    pub training: Option<Training>,
     pub run: Run,
 }
 /// Engine choice (`run.engine`, `--engine`).

@@ -14,6 +14,7 @@ mod checkpoint;
 mod history;
 pub mod report;
 mod stimulation;
+pub mod training;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -139,6 +140,8 @@ pub struct Simulation {
     lsl_markers: Option<crate::io::lsl::publish::Markers>,
     /// `lsl_stimulation`'s inlet: commands polled at each batch.
     stim_in: Option<crate::io::lsl::stim::StimInlet>,
+    /// The scene's `[training]` protocol in progress.
+    training: Option<training::Trainer>,
 }
 
 impl Simulation {
@@ -186,6 +189,18 @@ impl Simulation {
         let near = near_sets(&rig.net, &rig.culture);
         let counts = vec![EpochCounts::default(); rig.stimulus.epochs.len()];
         let engine_options = rig.engine_options.clone();
+        let training = match &loaded.scene.training {
+            Some(t) => Some(
+                training::Trainer::new(
+                    t,
+                    &rig.culture.array,
+                    loaded.scene.stimulus.amplitude_mv,
+                    loaded.scene.stimulus.pulse_width_ms.round().max(1.0) as u64,
+                )
+                .map_err(|e| SimulationError::Invalid(e.to_string()))?,
+            ),
+            None => None,
+        };
         Ok(Simulation {
             loaded,
             rig,
@@ -203,6 +218,7 @@ impl Simulation {
             files,
             lsl_markers: None,
             stim_in: None,
+            training,
         })
     }
 
@@ -333,12 +349,27 @@ impl Simulation {
                 self.interrupted = true;
                 break;
             }
-            let n = (steps - done).min(batch) as usize;
+            let mut n = (steps - done).min(batch);
+            // The protocol's stimulus due now goes out, and the batch ends before the next
+            // (the protocol judges each response before it decides on the next stimulus).
+            if self.training.is_some() {
+                let now = self.rig.engine.step();
+                while let Some(p) = self.training.as_mut().and_then(|t| t.pulse(now)) {
+                    self.push_pulse(now, &p.pads, p.amplitude_mv, p.width);
+                }
+                if let Some(next) = self.training.as_ref().and_then(|t| t.next_pulse()) {
+                    n = n.min(next.saturating_sub(now).max(1));
+                }
+            }
+            let n = n as usize;
             if let Err(e) = self.batch(n, chunk.as_deref_mut()) {
                 result = Err(e);
                 break;
             }
             done += n as u64;
+            if let Some(tr) = self.training.as_mut() {
+                tr.settle(self.rig.engine.step());
+            }
         }
         self.wall_seconds += started.elapsed().as_secs_f64();
         result.map(|()| done)
@@ -371,10 +402,16 @@ impl Simulation {
                 .position(|e| e.start <= t && t < e.end)
         };
         let (counts, near) = (&mut self.counts, &self.near);
+        let mut trainer = self.training.as_mut();
         let mut history = self.history.as_mut();
         let mut failed: Option<NwbError> = None;
         let mut c = chunk.as_deref_mut();
         let out = self.rig.advance(&self.amps, n, &pads_at, &mut |ev| {
+            if let Some(tr) = trainer.as_deref_mut()
+                && !ev.detected.is_empty()
+            {
+                tr.detected(ev.t, ev.detected);
+            }
             if let Some(k) = epoch_of(ev.t) {
                 for &c in ev.detected {
                     counts[k].detected_left += near.left_pads[c] as u64;
@@ -439,6 +476,16 @@ impl Simulation {
         Ok(())
     }
 
+    /// What the scene's `[training]` protocol has measured so far (`None` without one).
+    pub fn training(&self) -> Option<training::TrainingReport> {
+        self.training.as_ref().map(|t| t.report())
+    }
+
+    /// Whether the scene's `[training]` protocol has run to its end (`None` without one).
+    pub fn training_done(&self) -> Option<bool> {
+        self.training.as_ref().map(|t| t.done())
+    }
+
     /// The summary of what has run (the keys of `culturesim run --summary`).
     pub fn summary(&self) -> RunSummary {
         let (backend, arm, analysis) = self.rig.chain.records();
@@ -458,6 +505,7 @@ impl Simulation {
             lvm: self.lvm.as_deref(),
             interrupted: self.interrupted,
             wall_seconds: self.wall_seconds,
+            training: self.training(),
         })
     }
 
@@ -472,6 +520,7 @@ impl Simulation {
             lvm,
             wall_seconds,
             interrupted,
+            training,
             ..
         } = self;
         let done = rig.engine.step();
@@ -492,6 +541,7 @@ impl Simulation {
             lvm: lvm.as_deref(),
             interrupted,
             wall_seconds,
+            training: training.as_ref().map(|t| t.report()),
         });
         (Finished { summary, end }, finished)
     }

@@ -62,6 +62,9 @@ pub struct RunSummary {
     /// Responses to single pulses, per stimulated pad set (absent without pulses).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub evoked: Vec<EvokedGroup>,
+    /// What the `[training]` protocol measured (absent without one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub training: Option<super::training::TrainingReport>,
 }
 
 /// Spike counts of one epoch: all neurons, those near the left/right pads; detected spikes on
@@ -168,6 +171,7 @@ pub(super) struct Parts<'a> {
     pub(super) lvm: Option<&'a Path>,
     pub(super) interrupted: bool,
     pub(super) wall_seconds: f64,
+    pub(super) training: Option<super::training::TrainingReport>,
 }
 
 pub(super) fn summarize(p: Parts<'_>) -> RunSummary {
@@ -195,5 +199,6 @@ pub(super) fn summarize(p: Parts<'_>) -> RunSummary {
         evoked: p.analysis.evoked(),
         backend: p.backend,
         arm: p.arm,
+        training: p.training,
     }
 }

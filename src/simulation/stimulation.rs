@@ -103,6 +103,27 @@ impl Simulation {
         Ok(())
     }
 
+    /// A pulse of `width` steps at `amplitude_mv` on the pads `idx` from step `t0` (the
+    /// training protocol's stimuli), recorded as the caller's stimulation is.
+    pub(super) fn push_pulse(&mut self, t0: u64, idx: &[usize], amplitude_mv: f32, width: u64) {
+        self.user.push(Segment {
+            start: t0,
+            pads: idx.to_vec(),
+            columns: 1,
+            values: vec![amplitude_mv; width as usize],
+        });
+        for &p in idx {
+            self.user_rows.push(UserRow {
+                pad: p,
+                start: t0,
+                stop: t0 + width,
+                amplitude_mv: amplitude_mv as f64,
+                pulse_width_ms: width as f64,
+                pulse_rate_hz: 0.0,
+            });
+        }
+    }
+
     /// Any per-step waveform on `pads` from the next step: `waveform` holds `steps × columns`
     /// amplitudes (mV), `columns` 1 (the same on every pad) or one per pad.
     pub fn set_stimulus(

@@ -8,6 +8,7 @@ mod pads;
 mod pharmacology;
 mod plating;
 mod readout;
+mod training;
 
 use super::{ArrayKind, PadSet, Scene, StimulusSource};
 pub use keys::Keys;
@@ -216,6 +217,7 @@ pub fn validate(scene: &Scene) -> Vec<Invalid> {
     // Pharmacology.
     pharmacology::check_pharmacology(&mut c, &s.pharmacology);
     dynamics::check_dynamics(&mut c, s);
+    training::check_training(&mut c, s);
 
     // Electrodes.
     c.positive(&s.electrodes.pitch_um);
