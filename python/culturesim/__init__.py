@@ -218,6 +218,23 @@ class Simulation(_culturesim.Simulation):
             yield tick(step, realtime, due, tick_ms)
             k += 1
 
+    def train(self, chunk_ms: int = 10_000, max_ms: Optional[int] = None) -> Optional[Dict[str, Any]]:
+        """Run the scene's ``[training]`` protocol to its end, ``chunk_ms`` at a time (at most
+        ``max_ms`` more, when given), as ``culturesim run`` does on such a scene with no
+        duration; returns :meth:`training` (None for a scene without ``[training]``). The
+        protocol stimulates at its own steps whatever the chunks, so the numbers do not depend
+        on ``chunk_ms``."""
+        if isinstance(chunk_ms, bool) or not isinstance(chunk_ms, int) or chunk_ms < 1:
+            raise ValueError(f"chunk_ms: {chunk_ms!r} must be a whole number of ms ≥ 1")
+        if self.training_done() is None:
+            return None
+        ran = 0
+        while not self.training_done() and (max_ms is None or ran < max_ms):
+            step = chunk_ms if max_ms is None else min(chunk_ms, max_ms - ran)
+            self.run(step)
+            ran += step
+        return self.training()
+
     def write_nwb(self, path: PathLike, overwrite: bool = False) -> _Path:
         """Write what has run as an NWB 2 file (pynwb must be installed): electrodes, the pad
         signal, every neuron as a unit (simulated ground truth), the stimulation, the drugs and

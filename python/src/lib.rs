@@ -859,6 +859,27 @@ impl Simulation {
             .map_err(sim_err)
     }
 
+    /// What the scene's `[training]` protocol has measured so far (the summary's `training`
+    /// section: per-cycle stimuli to criterion and response ratio, or the tetanus's pathways),
+    /// or None for a scene without one.
+    fn training<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let t = self.lock()?.training();
+        json_to_py(py, &to_json(&t)?)
+    }
+
+    /// Whether the scene's `[training]` protocol has run to its end (None without one).
+    fn training_done(&self) -> PyResult<Option<bool>> {
+        Ok(self.lock()?.training_done())
+    }
+
+    /// Write the culture with the weights it has now (the learned ones under
+    /// `plasticity.stdp`) as a culture file, as `culturesim run --save-culture FILE` does;
+    /// `Culture.load(path)` (or `culturesim run --culture FILE`) goes on from them.
+    fn save_culture(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let mut sim = self.lock()?;
+        py.detach(|| sim.save_culture(&path)).map_err(sim_err)
+    }
+
     /// The summary of what has run: the keys `culturesim run --summary` writes.
     fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let s = self.lock()?.summary();

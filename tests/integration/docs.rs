@@ -34,6 +34,10 @@ command = "left"
 pads = "left"
 value = 1.0
 
+[training]
+amplitude_mv = 30.0
+probe = ["44"]
+
 [[camera.distractors]]
 azimuth_deg = 10.0
 elevation_deg = 0.0

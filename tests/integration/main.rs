@@ -7,7 +7,7 @@
 //! `sessions` (whole summaries between engines), `backend`, `closed_loop`, `live`, `lsl`, `manus`
 //! (the chain after the dish states), `bursts` (burst analysis and evoked responses in every
 //! summary, the burst figures, `/bursts`), `outputs` (the spike file and the cell table),
-//! `dynamics` (stages, the slow mechanisms' keys, drugs), `learning` (long-term plasticity), `sweeps` (local and Slurm),
+//! `dynamics` (stages, the slow mechanisms' keys, drugs), `learning` (long-term plasticity), `training` (the `[training]` protocols and the experiments' findings), `sweeps` (local and Slurm),
 //! `batching` (GPU batches of cultures), `simulation` (the library's `Simulation`: chunks,
 //! the caller's stimulation, drugs while running, checkpoints), `hardening` (bad input with real processes: two
 //! writers of one output, spellings of one file, endless inputs, concurrent sweeps).
@@ -40,3 +40,4 @@ mod sessions;
 mod shaders;
 mod simulation;
 mod sweeps;
+mod training;

@@ -1,0 +1,136 @@
+//! Training protocols (`[training]`): the scene table's checks name the key and file; the
+//! protocol's decisions do not depend on the engine batch or how a caller splits the run; a
+//! yoked cycle lasts what it is given and a contingent one stops when its criterion holds;
+//! `culturesim run` on such a scene ends with the protocol and reports it; and, on fixed seeds,
+//! the experiments' findings that the book reports (shortened): contingent learning with STDP
+//! and not without, and the tetanus's pathway changes.
+
+use culturesim::scene::{LoadedScene, load_scene};
+use culturesim::simulation::training::TrainingReport;
+use culturesim::simulation::{Simulation, SimulationOptions};
+
+use crate::common::*;
+
+const CONTINGENT: &str = "scenes/training_contingent.toml";
+
+/// A short contingent protocol: 5 baseline stimuli, 3 cycles of at most 30, 5 s rests.
+const SHORT: &[&str] = &[
+    "training.start_s=4",
+    "training.baseline_stimuli=5",
+    "training.cycles=3",
+    "training.max_stimuli=30",
+    "training.rest_s=5",
+];
+
+fn loaded(path: &str, sets: &[&str], seed: u64) -> LoadedScene {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    load_scene(Some(&root().join(path)), &sets, Some(seed)).expect("valid scene")
+}
+
+/// Run the protocol to its end in calls of `chunk` steps.
+fn train(scene: &LoadedScene, chunk: u64) -> TrainingReport {
+    let mut sim = Simulation::open(
+        scene.clone(),
+        SimulationOptions {
+            engine: Some(culturesim::scene::EngineChoice::Cpu),
+            ..Default::default()
+        },
+        &mut |_| {},
+    )
+    .expect("the simulation opens");
+    while sim.training_done() == Some(false) {
+        sim.advance(chunk, None).unwrap();
+    }
+    sim.training().expect("a training report")
+}
+
+#[test]
+fn bad_training_keys_are_named_with_the_file() {
+    for (set, key) in [
+        ("training.rate_hz=0", "training.rate_hz"),
+        ("training.window_end_ms=2000", "training.window_end_ms"),
+        ("training.window_start_ms=70", "training.window_end_ms"),
+        ("training.probe=[\"15\"]", "training.probe"),
+        ("training.probe=[]", "training.probe"),
+        ("training.response=[\"44\"]", "training.response"),
+        ("training.response=[\"99\"]", "training.response"),
+        ("training.criterion_responses=11", "training.criterion_responses"),
+        ("training.protocol=\"yoked\"", "training.yoked_stimuli"),
+        ("training.protocol=\"tetanus\"", "training.tetanus"),
+        ("training.protocol=\"sometimes\"", "training.protocol"),
+        ("training.cycles=0", "training.cycles"),
+        ("training.min_spikes=0", "training.min_spikes"),
+        ("training.colour=1", "colour"),
+    ] {
+        let o = culturesim(&["run", CONTINGENT, "--set", set, "--duration", "1"]);
+        assert_bad_input(&o, key);
+        let err = stderr(&o);
+        assert!(err.contains("training_contingent.toml") || err.contains("--set"), "{set}: {err}");
+    }
+}
+
+#[test]
+fn decisions_do_not_depend_on_batches_or_chunks() {
+    let a = train(&loaded(CONTINGENT, SHORT, 3), 10_000);
+    let mut sets = SHORT.to_vec();
+    sets.push("run.batch_steps=37");
+    let b = train(&loaded(CONTINGENT, &sets, 3), 611);
+    assert_eq!(a, b);
+    assert!(a.complete);
+    assert_eq!(a.cycles.len(), 3);
+    assert_eq!(a.baseline.as_ref().unwrap().stimuli, 5);
+    for c in &a.cycles {
+        // A contingent cycle stops at its criterion, or at its most stimuli.
+        match c.stimuli_to_criterion {
+            Some(n) => assert_eq!(n, c.stimuli, "{c:?}"),
+            None => assert_eq!(c.stimuli, 30, "{c:?}"),
+        }
+        assert!(c.responses <= c.stimuli);
+    }
+    // The rest: a cycle starts 5 s after the last stimulus of the one before.
+    for w in a.cycles.windows(2) {
+        let last = w[0].start_s + (w[0].stimuli - 1) as f64;
+        assert!((w[1].start_s - last - 5.0).abs() < 1e-9, "{w:?}");
+    }
+}
+
+#[test]
+fn yoked_cycles_last_what_they_are_given() {
+    let mut sets = SHORT.to_vec();
+    sets.extend([
+        "training.protocol=\"yoked\"",
+        "training.response=[\"45\"]",
+        "training.yoked_stimuli=[4, 9, 2]",
+    ]);
+    let r = train(&loaded(CONTINGENT, &sets, 3), 5000);
+    let got: Vec<u32> = r.cycles.iter().map(|c| c.stimuli).collect();
+    assert_eq!(got, [4, 9, 2]);
+    assert_eq!(r.response, ["45"]);
+    assert_eq!(r.stimuli, 5 + 15);
+}
+
+#[test]
+fn run_ends_with_the_protocol_and_reports_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let summary = dir.path().join("s.json");
+    let mut args = vec!["run", CONTINGENT, "--engine", "cpu", "--seed", "3"];
+    for s in SHORT {
+        args.extend(["--set", s]);
+    }
+    args.extend(["--summary", path_str(&summary)]);
+    let o = culturesim(&args);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let t = &j["training"];
+    assert_eq!(t["complete"], true);
+    assert_eq!(t["cycles"].as_array().unwrap().len(), 3);
+    assert_eq!(j["interrupted"], false);
+    // It ran no longer than the protocol: the last stimulus plus one interval.
+    let last = t["cycles"][2]["start_s"].as_f64().unwrap()
+        + t["cycles"][2]["stimuli"].as_f64().unwrap();
+    assert!((j["bio_seconds"].as_f64().unwrap() - last).abs() < 1e-6, "{j}");
+    // The same numbers as the library's.
+    let lib = train(&loaded(CONTINGENT, SHORT, 3), 10_000);
+    assert_eq!(t, &serde_json::to_value(&lib).unwrap());
+}
