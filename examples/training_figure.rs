@@ -176,7 +176,10 @@ fn main() {
     let (dir, out) = (PathBuf::from(dir), PathBuf::from(out));
     let mut failed = false;
     for (name, f) in [
-        ("learning curves", learning_curves as fn(&Path, &Path) -> Result<(), String>),
+        (
+            "learning curves",
+            learning_curves as fn(&Path, &Path) -> Result<(), String>,
+        ),
         ("tetanus", tetanus),
         ("figure 3", figure3),
     ] {

@@ -14,24 +14,38 @@ what=${*:-shahaf jimbo figure3 figures}
 run() { "$bin" run --engine cpu "$@" >/dev/null 2>&1; }
 
 # Shahaf and Marom 2001, shortened: 15 cycles, 2 min rests (not 5), at most 300 stimuli (5 min)
-# per cycle. Controls on the same seed: yoked (the contingent run's cycle lengths replayed,
-# response electrode as chosen there) and the same contingent protocol with STDP off.
+# per cycle. Controls: the same contingent protocol with STDP off (same seed), and yoked: the
+# cycle lengths of the next seed's contingent run replayed on this seed's culture (the same
+# seed's would replay its own stimulation exactly, and the run with it: a simulation is
+# deterministic), its response electrode chosen from its own baseline.
 sm="--set training.cycles=15 --set training.rest_s=120 --set training.max_stimuli=300"
 case " $what " in *" shahaf "*)
     for s in $seeds; do
         # shellcheck disable=SC2086
         run scenes/training_contingent.toml --seed "$s" $sm --summary "$out/sm_contingent_$s.json"
-        lengths=$(python3 scripts/training_report.py lengths "$out/sm_contingent_$s.json")
-        response=$(python3 scripts/training_report.py response "$out/sm_contingent_$s.json")
-        # shellcheck disable=SC2086
-        run scenes/training_contingent.toml --seed "$s" $sm --set training.protocol=yoked \
-            --set "training.yoked_stimuli=$lengths" --set "training.response=$response" \
-            --summary "$out/sm_yoked_$s.json"
         # shellcheck disable=SC2086
         run scenes/training_contingent.toml --seed "$s" $sm --set plasticity.stdp.enabled=false \
             --summary "$out/sm_nostdp_$s.json"
         echo "shahaf: seed $s done" >&2
     done
+esac
+case " $what " in *" shahaf "*|*" yoked "*)
+    first=""; prev=""
+    for s in $seeds $seeds; do
+        if [ -z "$first" ]; then first=$s; elif [ "$s" = "$first" ]; then break; fi
+        if [ -n "$prev" ]; then
+            lengths=$(python3 scripts/training_report.py lengths "$out/sm_contingent_$s.json")
+            # shellcheck disable=SC2086
+            run scenes/training_contingent.toml --seed "$prev" $sm --set training.protocol=yoked \
+                --set "training.yoked_stimuli=$lengths" --summary "$out/sm_yoked_$prev.json"
+            echo "yoked: seed $prev on seed $s's cycle lengths done" >&2
+        fi
+        prev=$s
+    done
+    lengths=$(python3 scripts/training_report.py lengths "$out/sm_contingent_$first.json")
+    # shellcheck disable=SC2086
+    run scenes/training_contingent.toml --seed "$prev" $sm --set training.protocol=yoked \
+        --set "training.yoked_stimuli=$lengths" --summary "$out/sm_yoked_$prev.json"
     python3 scripts/training_report.py shahaf "$out"
 esac
 

@@ -219,9 +219,9 @@ class Simulation(_culturesim.Simulation):
             k += 1
 
     def train(self, chunk_ms: int = 10_000, max_ms: Optional[int] = None) -> Optional[Dict[str, Any]]:
-        """Run the scene's ``[training]`` protocol to its end, ``chunk_ms`` at a time (at most
-        ``max_ms`` more, when given), as ``culturesim run`` does on such a scene with no
-        duration; returns :meth:`training` (None for a scene without ``[training]``). The
+        """Run the scene's ``[training]`` protocol to its end (the step ``culturesim run`` stops
+        at on such a scene with no duration), ``chunk_ms`` at a time (at most ``max_ms`` more,
+        when given); returns :meth:`training` (None for a scene without ``[training]``). The
         protocol stimulates at its own steps whatever the chunks, so the numbers do not depend
         on ``chunk_ms``."""
         if isinstance(chunk_ms, bool) or not isinstance(chunk_ms, int) or chunk_ms < 1:
@@ -231,8 +231,10 @@ class Simulation(_culturesim.Simulation):
         ran = 0
         while not self.training_done() and (max_ms is None or ran < max_ms):
             step = chunk_ms if max_ms is None else min(chunk_ms, max_ms - ran)
-            self.run(step)
-            ran += step
+            got = self._train(step)
+            ran += got
+            if got < step and not self.training_done():
+                break  # stopped early (the simulation's stop flag)
         return self.training()
 
     def write_nwb(self, path: PathLike, overwrite: bool = False) -> _Path:

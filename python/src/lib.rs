@@ -867,6 +867,25 @@ impl Simulation {
         json_to_py(py, &to_json(&t)?)
     }
 
+    /// Run at most `ms` steps, an engine batch at a time, stopping at the step the scene's
+    /// `[training]` protocol ends (as `culturesim run` stops); returns the steps run.
+    fn _train(&self, py: Python<'_>, ms: u64) -> PyResult<u64> {
+        let mut done = 0;
+        while done < ms {
+            let n = (ms - done).min(self.batch);
+            let mut guard = self.lock()?;
+            let sim: &mut simulation::Simulation = &mut guard;
+            let ran = py.detach(|| sim.train(n)).map_err(sim_err)?;
+            drop(guard);
+            done += ran;
+            py.check_signals()?;
+            if ran < n {
+                break;
+            }
+        }
+        Ok(done)
+    }
+
     /// Whether the scene's `[training]` protocol has run to its end (None without one).
     fn training_done(&self) -> PyResult<Option<bool>> {
         Ok(self.lock()?.training_done())
@@ -876,7 +895,8 @@ impl Simulation {
     /// `plasticity.stdp`) as a culture file, as `culturesim run --save-culture FILE` does;
     /// `Culture.load(path)` (or `culturesim run --culture FILE`) goes on from them.
     fn save_culture(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
-        let mut sim = self.lock()?;
+        let mut guard = self.lock()?;
+        let sim: &mut simulation::Simulation = &mut guard;
         py.detach(|| sim.save_culture(&path)).map_err(sim_err)
     }
 

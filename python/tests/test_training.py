@@ -33,7 +33,7 @@ def cli_binary():
 
 
 def test_training_from_python_equals_the_cli(tmp_path):
-    scene = cs.load_scene(CONTINGENT, sets=SHORT, seed=2)
+    scene = cs.load_scene(CONTINGENT, set=SHORT, seed=2)
     sim = cs.Simulation(scene, engine="cpu", history=False)
     assert sim.training_done() is False
     got = sim.train(chunk_ms=777)
@@ -73,20 +73,20 @@ def test_no_training_section_without_the_table():
 )
 def test_bad_training_keys_are_named(sets, key):
     with pytest.raises(cs.SceneError) as e:
-        cs.load_scene(CONTINGENT, sets=sets)
+        cs.load_scene(CONTINGENT, set=sets)
     assert key in str(e.value)
 
 
 def test_save_culture_resumes_with_learned_weights(tmp_path):
-    scene = cs.load_scene(CONTINGENT, sets=SHORT + ["training.cycles=1"], seed=4)
+    scene = cs.load_scene(CONTINGENT, set=SHORT + ["training.cycles=1"], seed=4)
     built = cs.build(scene)
     sim = cs.Simulation(scene, culture=built, engine="cpu", history=False)
     sim.train()
     path = tmp_path / "trained.culture"
     sim.save_culture(str(path))
     trained = cs.Culture.load(str(path))
-    before = built.synapses()["weight"]
-    after = trained.synapses()["weight"]
+    before = built.synapses["weight"]
+    after = trained.synapses["weight"]
     assert after.shape == before.shape
     assert np.count_nonzero(after != before) > 0, "STDP changed no weight"
 
@@ -96,13 +96,13 @@ def test_save_culture_resumes_with_learned_weights(tmp_path):
     for s in SHORT + ["training.cycles=1"]:
         args += ["--set", s]
     subprocess.run([*args, "--save-culture", str(cli)], check=True, capture_output=True)
-    assert np.array_equal(cs.Culture.load(str(cli)).synapses()["weight"], after)
+    assert np.array_equal(cs.Culture.load(str(cli)).synapses["weight"], after)
 
     # Resumed from the file, the culture starts from the learned weights (not the built ones).
     again = cs.Simulation(scene, culture=trained, engine="cpu", history=False)
     again.run(1)
     resumed = tmp_path / "resumed.culture"
     again.save_culture(str(resumed))
-    w = cs.Culture.load(str(resumed)).synapses()["weight"]
+    w = cs.Culture.load(str(resumed)).synapses["weight"]
     assert np.abs(w - after).max() < np.abs(w - before).max()
     assert np.allclose(w, after, atol=1e-3)

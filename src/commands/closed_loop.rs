@@ -381,6 +381,11 @@ pub fn run_loop(
     for late in scene.pharmacology.late_applications(duration_s) {
         notice(&late);
     }
+    if scene.training.is_some() {
+        notice(
+            "training: `loop` runs the camera's stimulation; [training] runs in `run` and Python",
+        );
+    }
     let camera = camera::open(&scene.camera, opts.camera.as_deref())?;
     let mut arm_options = opts.arm_options.clone();
     arm_options.realtime = !opts.fast;

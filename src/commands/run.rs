@@ -133,7 +133,12 @@ pub fn run(
     let trained = |sim: &Simulation| until_trained && sim.training_done() == Some(true);
     while done < total_steps && !sim.interrupted() && !trained(&sim) {
         let steps = (total_steps - done).min(batch);
-        match sim.advance(steps, None) {
+        let ran = if until_trained {
+            sim.train(steps)
+        } else {
+            sim.advance(steps, None)
+        };
+        match ran {
             Ok(n) => done += n,
             Err(e) => {
                 result = Err(e);

@@ -11,7 +11,7 @@
 //!   (pathways) before and after a high-frequency train at one of them.
 //!
 //! Times in s or ms as the key says; amplitudes in mV added at the pad centre, as
-//! `[stimulus]`'s. What is measured is in [`crate::simulation::training`].
+//! `[stimulus]`'s. What is measured is in the simulation's `training` module.
 
 use serde::{Deserialize, Serialize};
 

@@ -481,6 +481,29 @@ impl Simulation {
         self.training.as_ref().map(|t| t.report())
     }
 
+    /// Run at most `max_steps` steps, stopping at the step the scene's `[training]` protocol
+    /// ends (its last window judged), whatever the calls' sizes; returns the steps run (0
+    /// without a protocol, or once it has ended).
+    pub fn train(&mut self, max_steps: u64) -> Result<u64, SimulationError> {
+        let batch = self.loaded.scene.run.batch_steps.max(1) as u64;
+        let mut ran = 0;
+        while ran < max_steps && self.training_done() == Some(false) && !self.interrupted {
+            let now = self.time_ms();
+            let mut n = (max_steps - ran).min(batch);
+            if let Some(next) = self.training.as_ref().and_then(|t| t.next_pulse())
+                && next > now
+            {
+                n = n.min(next - now);
+            }
+            let got = self.advance(n, None)?;
+            ran += got;
+            if got < n {
+                break;
+            }
+        }
+        Ok(ran)
+    }
+
     /// Whether the scene's `[training]` protocol has run to its end (`None` without one).
     pub fn training_done(&self) -> Option<bool> {
         self.training.as_ref().map(|t| t.done())

@@ -12,6 +12,7 @@ use culturesim::simulation::{Simulation, SimulationOptions};
 use crate::common::*;
 
 const CONTINGENT: &str = "scenes/training_contingent.toml";
+const TETANUS: &str = "scenes/training_tetanus.toml";
 
 /// A short contingent protocol: 5 baseline stimuli, 3 cycles of at most 30, 5 s rests.
 const SHORT: &[&str] = &[
@@ -54,7 +55,10 @@ fn bad_training_keys_are_named_with_the_file() {
         ("training.probe=[]", "training.probe"),
         ("training.response=[\"44\"]", "training.response"),
         ("training.response=[\"99\"]", "training.response"),
-        ("training.criterion_responses=11", "training.criterion_responses"),
+        (
+            "training.criterion_responses=11",
+            "training.criterion_responses",
+        ),
         ("training.protocol=\"yoked\"", "training.yoked_stimuli"),
         ("training.protocol=\"tetanus\"", "training.tetanus"),
         ("training.protocol=\"sometimes\"", "training.protocol"),
@@ -65,7 +69,10 @@ fn bad_training_keys_are_named_with_the_file() {
         let o = culturesim(&["run", CONTINGENT, "--set", set, "--duration", "1"]);
         assert_bad_input(&o, key);
         let err = stderr(&o);
-        assert!(err.contains("training_contingent.toml") || err.contains("--set"), "{set}: {err}");
+        assert!(
+            err.contains("training_contingent.toml") || err.contains("--set"),
+            "{set}: {err}"
+        );
     }
 }
 
@@ -127,10 +134,99 @@ fn run_ends_with_the_protocol_and_reports_it() {
     assert_eq!(t["cycles"].as_array().unwrap().len(), 3);
     assert_eq!(j["interrupted"], false);
     // It ran no longer than the protocol: the last stimulus plus one interval.
-    let last = t["cycles"][2]["start_s"].as_f64().unwrap()
-        + t["cycles"][2]["stimuli"].as_f64().unwrap();
-    assert!((j["bio_seconds"].as_f64().unwrap() - last).abs() < 1e-6, "{j}");
+    let last =
+        t["cycles"][2]["start_s"].as_f64().unwrap() + t["cycles"][2]["stimuli"].as_f64().unwrap();
+    assert!(
+        (j["bio_seconds"].as_f64().unwrap() - last).abs() < 1e-6,
+        "{j}"
+    );
     // The same numbers as the library's.
     let lib = train(&loaded(CONTINGENT, SHORT, 3), 10_000);
     assert_eq!(t, &serde_json::to_value(&lib).unwrap());
+}
+
+/// Summary of a `culturesim run` of `scene` with `sets`, on the CPU engine.
+fn run_summary(scene: &str, seed: u64, sets: &[&str]) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let summary = dir.path().join("s.json");
+    let seed = seed.to_string();
+    let mut args = vec!["run", scene, "--engine", "cpu", "--seed", &seed];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    args.extend(["--summary", path_str(&summary)]);
+    let o = culturesim(&args);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap()
+}
+
+/// Shahaf and Marom, shortened (8 cycles, 30 s rests, at most 150 stimuli), seed 1: with STDP
+/// the stimuli to criterion fall (slope < 0) and faster than with STDP off, whose first cycle
+/// is the same (126 stimuli: at this time scale STDP changes the responses only slowly). This
+/// pins seed 1 only: over seeds 1–5 at full size the book finds no consistent difference
+/// between STDP on and off ([Training experiments], `scripts/training_experiments.sh`).
+#[test]
+fn contingent_seed_1_learns_with_stdp_and_not_without() {
+    let short = [
+        "training.cycles=8",
+        "training.rest_s=30",
+        "training.max_stimuli=150",
+    ];
+    let on = run_summary(CONTINGENT, 1, &short);
+    let mut off_sets = short.to_vec();
+    off_sets.push("plasticity.stdp.enabled=false");
+    let off = run_summary(CONTINGENT, 1, &off_sets);
+    let slope = |j: &serde_json::Value| {
+        j["training"]["learning"]["slope_per_cycle"]
+            .as_f64()
+            .unwrap()
+    };
+    let first = |j: &serde_json::Value| j["training"]["cycles"][0]["stimuli"].as_u64().unwrap();
+    assert_eq!(first(&on), first(&off));
+    assert!(
+        slope(&on) < 0.0 && slope(&on) < slope(&off) - 5.0,
+        "slope with STDP {} against {} without: {} / {}",
+        slope(&on),
+        slope(&off),
+        on["training"]["cycles"],
+        off["training"]["cycles"]
+    );
+}
+
+/// Jimbo et al.'s tetanus, shortened (10 test pulses per site, not 20), seed 1: the pathways'
+/// responses fall by about a third whether or not the tetanus came, and with STDP off too: the
+/// change is the culture's drift over the run, not the tetanus's (the book's finding over seeds
+/// 1–5, [Training experiments]). The test fails if the tetanus comes to make a difference of
+/// more than 0.15 in the mean relative change, or the drift goes.
+#[test]
+fn tetanus_seed_1_changes_no_more_than_without_it() {
+    let short = ["training.baseline_stimuli=10"];
+    let mean_change = |j: &serde_json::Value| {
+        let p = j["training"]["tetanus"]["pathways"].as_array().unwrap();
+        let c: Vec<f64> = p.iter().filter_map(|p| p["change"].as_f64()).collect();
+        c.iter().sum::<f64>() / c.len() as f64
+    };
+    let tetanus = run_summary(TETANUS, 1, &short);
+    let none = run_summary(
+        TETANUS,
+        1,
+        &[short[0], "training.tetanus_bursts=0", "training.rest_s=110"],
+    );
+    let off = run_summary(TETANUS, 1, &[short[0], "plasticity.stdp.enabled=false"]);
+    let (t, n, o) = (mean_change(&tetanus), mean_change(&none), mean_change(&off));
+    assert_eq!(
+        tetanus["training"]["tetanus"]["pathways"]
+            .as_array()
+            .unwrap()
+            .len(),
+        12
+    );
+    assert!(
+        (t - n).abs() < 0.15,
+        "tetanus {t:+.2}, none {n:+.2}, STDP off {o:+.2}"
+    );
+    assert!(
+        t < -0.15 && n < -0.15 && o < -0.15,
+        "tetanus {t:+.2}, none {n:+.2}, STDP off {o:+.2}"
+    );
 }
