@@ -72,11 +72,7 @@ fn mean_by_index(curves: &[Vec<f64>]) -> Vec<(f64, f64)> {
 }
 
 fn learning_curves(dir: &Path, out: &Path) -> Result<(), String> {
-    let mut p = LinePlot::new(
-        "Contingent stimulation (Shahaf & Marom 2001), mean over seeds",
-        "cycle",
-        "stimuli to criterion",
-    );
+    let mut p = LinePlot::new("Stimuli to criterion", "cycle", "stimuli to criterion");
     for (label, stem) in [
         ("contingent, STDP on", "sm_contingent"),
         ("yoked, STDP on", "sm_yoked"),
@@ -95,7 +91,7 @@ fn learning_curves(dir: &Path, out: &Path) -> Result<(), String> {
 
 fn tetanus(dir: &Path, out: &Path) -> Result<(), String> {
     let mut p = LinePlot::new(
-        "Tetanus (Jimbo et al. 1999): change by prior correlation, pooled seeds",
+        "Change after the tetanus",
         "prior correlation with the tetanized pathway (quintile mean)",
         "relative change of the pathway's response",
     );
@@ -136,11 +132,7 @@ fn tetanus(dir: &Path, out: &Path) -> Result<(), String> {
 }
 
 fn figure3(dir: &Path, out: &Path) -> Result<(), String> {
-    let mut p = LinePlot::new(
-        "Figure 3 with and without STDP, mean over seeds",
-        "time (s)",
-        "total motion",
-    );
+    let mut p = LinePlot::new("Figure 3, mean", "time (s)", "total motion");
     p.bands = vec![
         (5.0, 25.0, Rgb([255, 228, 228]), "stim left".into()),
         (35.0, 55.0, Rgb([225, 235, 255]), "stim right".into()),

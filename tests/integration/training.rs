@@ -193,27 +193,26 @@ fn contingent_seed_1_learns_with_stdp_and_not_without() {
     );
 }
 
-/// Jimbo et al.'s tetanus, shortened (10 test pulses per site, not 20), seed 1: the pathways'
-/// responses fall by about a third whether or not the tetanus came, and with STDP off too: the
-/// change is the culture's drift over the run, not the tetanus's (the book's finding over seeds
-/// 1–5, [Training experiments]). The test fails if the tetanus comes to make a difference of
-/// more than 0.15 in the mean relative change, or the drift goes.
+/// Jimbo et al.'s tetanus (`scenes/training_tetanus.toml`), seed 1: a share of the pathways
+/// goes up and another down, as after Jimbo's tetanus, but the same shares without the tetanus
+/// (4 and 4 of 11 against 3 and 4; mean relative change +0.09 against −0.01): the changes are
+/// the culture's fluctuation, not the tetanus's (the book's finding over seeds 1–5,
+/// [Training experiments]). It fails if the tetanus comes to differ from no tetanus by more
+/// than one pathway up or down, or by 0.15 in the mean change.
 #[test]
 fn tetanus_seed_1_changes_no_more_than_without_it() {
-    let short = ["training.baseline_stimuli=10"];
     let mean_change = |j: &serde_json::Value| {
         let p = j["training"]["tetanus"]["pathways"].as_array().unwrap();
         let c: Vec<f64> = p.iter().filter_map(|p| p["change"].as_f64()).collect();
         c.iter().sum::<f64>() / c.len() as f64
     };
-    let tetanus = run_summary(TETANUS, 1, &short);
+    let count = |j: &serde_json::Value, k: &str| j["training"]["tetanus"][k].as_i64().unwrap();
+    let tetanus = run_summary(TETANUS, 1, &[]);
     let none = run_summary(
         TETANUS,
         1,
-        &[short[0], "training.tetanus_bursts=0", "training.rest_s=110"],
+        &["training.tetanus_bursts=0", "training.rest_s=110"],
     );
-    let off = run_summary(TETANUS, 1, &[short[0], "plasticity.stdp.enabled=false"]);
-    let (t, n, o) = (mean_change(&tetanus), mean_change(&none), mean_change(&off));
     assert_eq!(
         tetanus["training"]["tetanus"]["pathways"]
             .as_array()
@@ -221,12 +220,53 @@ fn tetanus_seed_1_changes_no_more_than_without_it() {
             .len(),
         12
     );
-    assert!(
-        (t - n).abs() < 0.15,
-        "tetanus {t:+.2}, none {n:+.2}, STDP off {o:+.2}"
+    assert_eq!(tetanus["bio_seconds"], none["bio_seconds"]);
+    let (t, n) = (mean_change(&tetanus), mean_change(&none));
+    let show = format!(
+        "tetanus {t:+.2} ({} up, {} down), none {n:+.2} ({} up, {} down)",
+        count(&tetanus, "potentiated"),
+        count(&tetanus, "depressed"),
+        count(&none, "potentiated"),
+        count(&none, "depressed")
     );
     assert!(
-        t < -0.15 && n < -0.15 && o < -0.15,
-        "tetanus {t:+.2}, none {n:+.2}, STDP off {o:+.2}"
+        count(&tetanus, "potentiated") >= 1 && count(&tetanus, "depressed") >= 1,
+        "{show}"
     );
+    for k in ["potentiated", "depressed"] {
+        assert!((count(&tetanus, k) - count(&none, k)).abs() <= 1, "{show}");
+    }
+    assert!((t - n).abs() < 0.15, "{show}");
+}
+
+/// The paper's Figure 3 with STDP on, seed 1: the arm still moves left then right, and the
+/// rightward move is not the slower one (10.6 s to +50 against 12.0 s to −50; over seeds 1–5
+/// the right move is the slower on 2, as with STDP off: the book's Figure 3 question).
+#[test]
+fn figure3_with_stdp_moves_both_ways_and_right_is_not_slower() {
+    let j = run_summary(
+        "scenes/paper_left_right.toml",
+        1,
+        &["plasticity.stdp.enabled=true"],
+    );
+    let tm: Vec<(f64, f64)> = j["total_motion"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .collect();
+    let at = |t: f64| tm.iter().rfind(|p| p.0 <= t).map_or(0.0, |p| p.1);
+    // Seconds from `start` until the motion since then reaches `target` (±).
+    let time_to = |start: f64, target: f64| {
+        let base = at(start);
+        tm.iter()
+            .find(|p| {
+                p.0 > start && p.0 <= start + 20.0 && (p.1 - base) * target.signum() >= target.abs()
+            })
+            .map(|p| p.0 - start)
+    };
+    let (left, right) = (at(25.0) - at(5.0), at(55.0) - at(35.0));
+    assert!(left < -50.0 && right > 50.0, "left {left}, right {right}");
+    let (tl, tr) = (time_to(5.0, -50.0).unwrap(), time_to(35.0, 50.0).unwrap());
+    assert!(tr <= tl, "right took {tr} s to +50, left {tl} s to −50");
 }

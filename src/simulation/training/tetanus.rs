@@ -37,7 +37,7 @@ pub struct TetanusReport {
     pub recorded_electrodes: usize,
     pub pathways: Vec<PathwayReport>,
     /// Pathways (not the tetanized one) whose response rose, or fell, by more than
-    /// [`CHANGE_THRESHOLD`] of its size before.
+    /// 20 % of its size before (`CHANGE_THRESHOLD`).
     pub potentiated: usize,
     pub depressed: usize,
     /// Pearson correlation, across the other pathways, of the prior correlation with the change.
