@@ -8,6 +8,8 @@ use crate::scene::{ArrayKind, PadSet, Scene, Training, TrainingProtocol};
 /// Most stimuli of one cycle, cycles, baseline stimuli or yoked entries: beyond these a value is
 /// a typo (a million stimuli at 1 Hz is 11 days).
 const MAX_COUNT: u32 = 1_000_000;
+/// Most pulses the tetanus protocol schedules (test pulses and tetanus pulses).
+const MAX_EVENTS: u64 = 10_000_000;
 /// Highest stimulation rate, Hz: one stimulus per 1 ms step.
 const MAX_RATE_HZ: f64 = 1000.0;
 
@@ -106,6 +108,22 @@ fn tetanus(c: &mut Checker, s: &Scene, t: &Training) {
     c.count(&t.tetanus_pulses, 1, 10_000, " pulses");
     c.within(&t.tetanus_burst_rate_hz, 0.001, MAX_RATE_HZ);
     c.within(&t.tetanus_pulse_rate_hz, 0.001, MAX_RATE_HZ);
+    // The schedule is made beforehand: its events must fit in memory.
+    let sites = match &t.probe {
+        PadSet::List(l) => l.len() as u64,
+        PadSet::Named(_) => 0,
+    };
+    let events =
+        2 * t.baseline_stimuli as u64 * sites + t.tetanus_bursts as u64 * t.tetanus_pulses as u64;
+    if events > MAX_EVENTS {
+        c.fail(
+            &t.tetanus_bursts,
+            format!(
+                "{events} test and tetanus pulses are more than the {MAX_EVENTS} the tetanus \
+                 protocol schedules"
+            ),
+        );
+    }
     if c.errors.is_empty() {
         let burst_ms = t.tetanus_pulses as f64 * (1000.0 / t.tetanus_pulse_rate_hz).round();
         let period_ms = (1000.0 / t.tetanus_burst_rate_hz).round();
