@@ -65,7 +65,7 @@ fn integrate_gbytes_per_s(
 const TRIAD_LEN: usize = 20 << 20;
 
 /// The machine's memory bandwidth as STREAM's triad measures it (McCalpin 1995): a = b + s·c
-/// over f64 arrays of [`TRIAD_LEN`], split over every thread of rayon's pool (the CPU engine's
+/// over f64 arrays of 20 Mi elements (3 × 160 MB), split over every thread of rayon's pool (the CPU engine's
 /// threads), best of five passes after one untimed pass (which also maps the pages); 24 bytes
 /// per element, as STREAM counts (the write-allocate read of `a` is not counted).
 pub fn triad_gbytes_per_s() -> f64 {
