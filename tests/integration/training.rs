@@ -166,7 +166,7 @@ fn run_summary(scene: &str, seed: u64, sets: &[&str]) -> serde_json::Value {
 /// pins seed 1 only: over seeds 1–5 at full size the book finds no consistent difference
 /// between STDP on and off ([Training experiments], `scripts/training_experiments.sh`).
 #[test]
-fn contingent_seed_1_learns_with_stdp_and_not_without() {
+fn contingent_seed_1_falls_faster_with_stdp_than_without_on_that_seed_only() {
     let short = [
         "training.cycles=8",
         "training.rest_s=30",
